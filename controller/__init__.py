@@ -1,0 +1,1 @@
+"""The operator side: session state machine, CLI, validated configuration and session store."""

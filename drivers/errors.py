@@ -1,0 +1,49 @@
+"""One error tree for every driver, with builtins mixed in so callers can catch either.
+
+::
+
+    ScannerError(Exception)                  optional device ``code`` rendered into str()
+    ├── DeviceConnectionError                port open failed or link lost
+    ├── DeviceTimeoutError(TimeoutError)     no (complete) reply in time
+    ├── ProtocolError                        malformed frame, bad CRC, unexpected reply
+    ├── DeviceFault                          the device replied ``! E<nnn> <text>``
+    └── LimitError(ValueError)               pose outside travel limits, checked before sending
+
+Errors are translated from pyserial's only at the port boundary, always ``raise ... from err``.
+"""
+
+from __future__ import annotations
+
+
+class ScannerError(Exception):
+    """Base of every driver error; ``code`` is the device's numeric error code, if any."""
+
+    def __init__(self, message: str, code: int | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.code = code
+
+    def __str__(self) -> str:
+        if self.code is None:
+            return self.message
+        return f"{self.message} [device error E{self.code:03d}]"
+
+
+class DeviceConnectionError(ScannerError):
+    """The port could not be opened, or the link was lost."""
+
+
+class DeviceTimeoutError(ScannerError, TimeoutError):
+    """The device did not answer (completely) within the timeout."""
+
+
+class ProtocolError(ScannerError):
+    """Bytes that break the protocol: a bad frame or CRC, or an unexpected reply."""
+
+
+class DeviceFault(ScannerError):
+    """The device rejected a command with an error reply (``! E<nnn> <text>``)."""
+
+
+class LimitError(ScannerError, ValueError):
+    """A pose outside the device's travel limits; raised before anything is sent."""

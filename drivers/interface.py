@@ -1,0 +1,138 @@
+"""The scanner driver interface that the controller programs against.
+
+Any object with these methods is a driver; the serial protocol driver is one, the composite
+PTU + rangefinder driver another. Angles are degrees, ranges metres, "no return" is NaN.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from types import TracebackType
+from typing import Protocol, Self, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+from selscan.windows import ScanWindow
+
+
+class SampleFlags(enum.IntFlag):
+    """Per-sample status bits, as carried in the wire protocol's SAMPLE frames."""
+
+    VALID = 0x01
+    NO_RETURN = 0x02
+    WEAK = 0x04
+    SATURATED = 0x08
+    LIMIT = 0x10
+
+
+@dataclass(frozen=True)
+class AxisInfo:
+    """Travel limits and resolution of one axis, in degrees."""
+
+    min_deg: float
+    max_deg: float
+    resolution_deg: float
+
+    def contains(self, angle_deg: float) -> bool:
+        """Whether ``angle_deg`` lies within the travel limits (half a position of slack)."""
+        slack = 0.5 * self.resolution_deg
+        return self.min_deg - slack <= angle_deg <= self.max_deg + slack
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """What :meth:`ScannerDriver.identify` reports."""
+
+    model: str
+    serial: str
+    firmware: str
+    protocol_version: str
+    pan: AxisInfo
+    tilt: AxisInfo
+    extra: dict[str, str] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One laser shot: range in metres (NaN for no return), strength and :class:`SampleFlags`."""
+
+    range_m: float
+    strength: int
+    flags: int
+
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """A block of raster samples, all arrays of shape (n,).
+
+    ``row`` and ``col`` index the sample in its window; ``range_m`` is NaN where there was no
+    return. Blocks arrive in row order and never split a row across a resume.
+    """
+
+    row: npt.NDArray[np.int32]
+    col: npt.NDArray[np.int32]
+    pan_deg: npt.NDArray[np.float64]
+    tilt_deg: npt.NDArray[np.float64]
+    range_m: npt.NDArray[np.float64]
+    strength: npt.NDArray[np.uint16]
+    flags: npt.NDArray[np.uint16]
+
+    def __len__(self) -> int:
+        return int(self.range_m.shape[0])
+
+
+@runtime_checkable
+class ScannerDriver(Protocol):
+    """A pan-tilt head with a rangefinder.
+
+    The driver is a context manager: ``with driver: ...`` opens the link, and leaving the block
+    makes the head safe and closes it.
+    """
+
+    def open(self) -> DeviceInfo:
+        """Open the link, bring the head into a known state and identify it."""
+        ...
+
+    def close(self) -> None:
+        """Close the link; closing twice is harmless."""
+        ...
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None: ...
+
+    def identify(self) -> DeviceInfo:
+        """Model, firmware, protocol version, limits and resolution."""
+        ...
+
+    def move_to(self, pan_deg: float, tilt_deg: float) -> None:
+        """Move both axes and wait until they stand; raises LimitError before sending."""
+        ...
+
+    def measure(self) -> Measurement:
+        """One measurement at the current pose."""
+        ...
+
+    def raster(self, window: ScanWindow, *, start_row: int = 0) -> Iterator[SampleBlock]:
+        """Scan ``window`` from row ``start_row`` on, yielding blocks of whole rows."""
+        ...
+
+    def abort(self) -> None:
+        """Stop a running raster stream."""
+        ...
+
+    def safe_stop(self) -> None:
+        """Halt the axes and switch the laser off; best effort, never raises."""
+        ...
+
+    def device_seconds(self) -> float:
+        """The device clock: motion and measurement time since power-up, in seconds."""
+        ...
