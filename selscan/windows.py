@@ -29,7 +29,7 @@ def axis_count(min_deg: float, max_deg: float, step_deg: float) -> int:
         raise ValueError(f"step must be positive, got {step_deg}")
     if max_deg < min_deg:
         raise ValueError(f"window max {max_deg} is below its min {min_deg}")
-    return int(math.floor((max_deg - min_deg) / step_deg + _STEP_SLACK)) + 1
+    return math.floor((max_deg - min_deg) / step_deg + _STEP_SLACK) + 1
 
 
 @dataclass(frozen=True)
