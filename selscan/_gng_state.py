@@ -1,0 +1,182 @@
+"""The arrays a GNG run keeps between kernel calls, and how they grow.
+
+The compiled kernel (`selscan._gng_kernel.run_gng`) never allocates: when nodes, an adjacency row
+or the grid run out, it returns before touching the signal and this class grows the storage
+(doubling, or refining the grid by 1.5), so a run behaves as if storage were unbounded.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from selscan import _gng_kernel as k
+from selscan.neural_map import NeuralMap
+
+if TYPE_CHECKING:
+    from selscan.gng import GNGParams
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+I32 = np.int32
+INITIAL_WIDTH = 24
+MIN_CELLS = 4096
+
+
+class GNGState:
+    """Node, edge, heap and grid arrays of one run (capacity >= live nodes)."""
+
+    def __init__(self, pts: FloatArray, params: GNGParams, capacity: int) -> None:
+        self.params = params
+        self.w = np.zeros((capacity, 3), np.float64)
+        self.es = np.zeros(capacity, np.float64)
+        self.nbr = np.zeros((capacity, INITIAL_WIDTH), I32)
+        self.nage = np.zeros((capacity, INITIAL_WIDTH), np.int64)
+        self.deg = np.zeros(capacity, I32)
+        self.heap = np.zeros(capacity, I32)
+        self.hpos = np.zeros(capacity, I32)
+        self.nxt = np.full(capacity, -1, I32)
+        self.prv = np.full(capacity, -1, I32)
+        self.ncell = np.zeros(capacity, I32)
+        self.istate = np.zeros(3, np.int64)
+        self.fstate = np.ones(1, np.float64)
+        lo = pts.min(axis=0)
+        hi = pts.max(axis=0)
+        pad = 1e-9 * max(float((hi - lo).max()), 1e-12)
+        self.glo = lo - pad
+        self.extent = (hi + pad) - self.glo
+        self.gh = float(self.extent.max())
+        self._allocate_grid()
+
+    @classmethod
+    def start(cls, pts: FloatArray, start: IntArray, params: GNGParams, budget: int) -> GNGState:
+        """A two-node state at the start points, sized for the run's likely growth."""
+        bound = 2 + budget // params.lam
+        if params.max_nodes is not None:
+            bound = min(bound, params.max_nodes)
+        capacity = max(4, min(bound, max(1024, 2 * pts.shape[0])))
+        state = cls(pts, params, capacity)
+        state.w[0] = pts[start[0]]
+        state.w[1] = pts[start[1]]
+        state.istate[k.I_N] = 2
+        k.heap_rebuild(state.heap, state.hpos, state.es, 2)
+        state._fill_grid()
+        return state
+
+    @property
+    def n(self) -> int:
+        """Live nodes."""
+        return int(self.istate[k.I_N])
+
+    def _allocate_grid(self) -> None:
+        self.gdim = np.maximum(1, np.ceil(self.extent / self.gh - 1e-9)).astype(np.int64)
+        cells = int(np.prod(self.gdim))
+        self.head = np.full(cells, -1, I32)
+        self.ccount = np.zeros(cells, I32)
+
+    def _fill_grid(self) -> None:
+        k.grid_fill(
+            self.w, self.n, self.glo, self.gh, self.gdim, self.head,
+            self.nxt, self.prv, self.ncell, self.ccount, self.istate,
+        )  # fmt: skip
+
+    @property
+    def max_cells(self) -> int:
+        """Grid size cap: memory stays O(capacity)."""
+        return max(MIN_CELLS, 16 * self.w.shape[0])
+
+    def run(self, pts: FloatArray, order: IntArray, pos: int, end: int) -> tuple[int, int]:
+        """Feed points[order[pos:end]] to the kernel; (status, next position)."""
+        p = self.params
+        status, new_pos = k.run_gng(
+            pts, order, pos, end,
+            self.w, self.es, self.nbr, self.nage, self.deg, self.heap, self.hpos,
+            self.glo, self.gh, self.gdim, self.head, self.nxt, self.prv, self.ncell,
+            self.ccount, self.max_cells, self.istate, self.fstate,
+            p.eps_b, p.eps_n, p.alpha, p.d, p.lam, p.a_max,
+            0 if p.max_nodes is None else p.max_nodes, p.insertion == "tutorial1997",
+        )  # fmt: skip
+        return int(status), int(new_pos)
+
+    def grow_nodes(self) -> None:
+        """Double the node capacity."""
+        new = 2 * self.w.shape[0]
+        if self.params.max_nodes is not None:
+            new = min(new, self.params.max_nodes + 1)
+        for name in ("w", "es", "nbr", "nage", "deg", "heap", "hpos", "ncell"):
+            old = getattr(self, name)
+            grown = np.zeros((new, *old.shape[1:]), old.dtype)
+            grown[: old.shape[0]] = old
+            setattr(self, name, grown)
+        for name in ("nxt", "prv"):
+            old = getattr(self, name)
+            grown = np.full(new, -1, old.dtype)
+            grown[: old.shape[0]] = old
+            setattr(self, name, grown)
+
+    def widen(self) -> None:
+        """Double the adjacency row width."""
+        width = self.nbr.shape[1]
+        for name in ("nbr", "nage"):
+            old = getattr(self, name)
+            wide = np.zeros((old.shape[0], 2 * width), old.dtype)
+            wide[:, :width] = old
+            setattr(self, name, wide)
+
+    def refine_grid(self) -> None:
+        """Shrink the cell edge by the refinement factor and rebuild the cell lists."""
+        self.gh /= k.GRID_REFINE
+        self._allocate_grid()
+        self._fill_grid()
+
+    def nodes(self) -> FloatArray:
+        """Copy of the live node positions, (n, 3)."""
+        return self.w[: self.n].copy()
+
+    def edges(self) -> tuple[IntArray, IntArray]:
+        """Edges (e, 2) with i < j sorted, and their ages (e,)."""
+        n = self.n
+        deg = self.deg[:n].astype(np.int64)
+        slots = np.arange(self.nbr.shape[1]) < deg[:, None]
+        src = np.broadcast_to(np.arange(n)[:, None], slots.shape)[slots]
+        dst = self.nbr[:n][slots].astype(np.int64)
+        age = self.nage[:n][slots]
+        keep = src < dst
+        src, dst, age = src[keep], dst[keep], age[keep]
+        idx = np.lexsort((dst, src))
+        return np.stack([src[idx], dst[idx]], axis=1).astype(np.int64), age[idx].astype(np.int64)
+
+    def to_map(self, signals: int, epochs: float, seconds: float, reason: str) -> NeuralMap:
+        """The result as a NeuralMap (errors are the true, decayed values)."""
+        edges, ages = self.edges()
+        errors = self.es[: self.n] * float(self.fstate[k.F_S])
+        return NeuralMap(
+            nodes=self.nodes(),
+            edges=edges.reshape(-1, 2),
+            edge_ages=ages,
+            errors=errors,
+            signals=signals,
+            epochs=epochs,
+            train_seconds=seconds,
+            stop_reason=reason,
+        )
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once, outside any timed region."""
+    global _warm
+    if _warm:
+        return
+    from selscan.gng import GNGParams
+
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(64, 3))
+    params = GNGParams(lam=2, a_max=2, max_signals=64)
+    state = GNGState.start(pts, np.array([0, 1]), params, 64)
+    state.run(pts, rng.permutation(64), 0, 64)
+    _warm = True
