@@ -1,0 +1,351 @@
+"""The session configuration: pydantic models, TOML loading, CLI overrides, the example.
+
+Every section forbids unknown keys, so a typo is an error naming the key rather than a setting
+silently ignored. Checks that need the device (the coarse window against its travel limits) run
+in :func:`check_against_device`, after identification and before the first move.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from controller.errors import ConfigError
+from drivers.interface import DeviceInfo
+from selscan.gng import GNGParams
+from selscan.selection import available_strategies
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+OptionValue = str | int | float | bool
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class DriverConfig(_Section):
+    """Which driver talks to the head, where, and with what options."""
+
+    name: str = "serial"
+    url: str | None = None
+    options: dict[str, OptionValue] = Field(default_factory=dict)
+
+
+class CoarseConfig(_Section):
+    """The coarse window (degrees, inclusive) and its raster step."""
+
+    pan_deg: tuple[float, float] = (-20.0, 20.0)
+    tilt_deg: tuple[float, float] = (-15.0, 15.0)
+    step_deg: PositiveFloat = 1.0
+
+    @field_validator("pan_deg", "tilt_deg")
+    @classmethod
+    def _ordered(cls, value: tuple[float, float], info: Any) -> tuple[float, float]:
+        lo, hi = value
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ValueError("the window bounds must be finite numbers")
+        if lo > hi:
+            raise ValueError(f"min {lo} is above max {hi}: write it as [min, max]")
+        limit = 180.0 if info.field_name == "pan_deg" else 90.0
+        if lo < -limit or hi > limit:
+            raise ValueError(f"must lie within [-{limit:g}, {limit:g}] degrees")
+        return value
+
+
+class GNGConfig(_Section):
+    """GNG parameters (the paper's by default) and its stopping rule."""
+
+    eps_b: PositiveFloat = 0.05
+    eps_n: float = Field(default=0.0006, ge=0, le=1)
+    lam: int = Field(default=3, ge=1)
+    a_max: int = Field(default=20, ge=0)
+    alpha: float = Field(default=0.5, gt=0, le=1)
+    d: float = Field(default=0.995, gt=0, le=1)
+    max_nodes_fraction: float | None = Field(default=0.25, gt=0, le=1)
+    max_nodes: int | None = Field(default=None, ge=3)
+    target_error: PositiveFloat | None = None
+    max_epochs: int | None = Field(default=20, ge=1)
+
+    def params(self, n_points: int) -> GNGParams:
+        """The :class:`GNGParams` for a cloud of ``n_points`` (the size rule made absolute)."""
+        caps = [c for c in (self.max_nodes,) if c is not None]
+        if self.max_nodes_fraction is not None:
+            caps.append(max(3, math.ceil(self.max_nodes_fraction * n_points)))
+        return GNGParams(
+            eps_b=self.eps_b,
+            eps_n=self.eps_n,
+            lam=self.lam,
+            a_max=self.a_max,
+            alpha=self.alpha,
+            d=self.d,
+            max_nodes=min(caps) if caps else None,
+            target_error=self.target_error,
+            max_epochs=self.max_epochs,
+        )
+
+    @model_validator(mode="after")
+    def _has_stop(self) -> GNGConfig:
+        if self.max_nodes is None and self.max_nodes_fraction is None and not self.target_error:
+            if self.max_epochs is None:
+                raise ValueError(
+                    "gng needs a stopping rule: set max_nodes, max_nodes_fraction, "
+                    "target_error or max_epochs"
+                )
+        self.params(1000)  # the library's own checks, with its messages
+        return self
+
+
+class RoiConfig(_Section):
+    """How regions are chosen and how much border their windows get."""
+
+    strategy: str = "paper"
+    options: dict[str, OptionValue] = Field(default_factory=dict)
+    margin_deg: float = Field(default=0.5, ge=0, allow_inf_nan=False)
+    min_window_points: int = Field(default=4, ge=1)
+
+    @field_validator("strategy")
+    @classmethod
+    def _known(cls, value: str) -> str:
+        if value not in available_strategies():
+            raise ValueError(
+                f"unknown ROI strategy {value!r}; available: {', '.join(available_strategies())}"
+            )
+        return value
+
+
+class FineConfig(_Section):
+    """Fine rescans: the first level's step, and how much finer each further level is."""
+
+    step_deg: PositiveFloat = 0.25
+    level_step_ratio: float = Field(default=0.5, gt=0, lt=1)
+
+    def step_of_level(self, level: int) -> float:
+        """Raster step of fine level ``level`` (1-based)."""
+        return self.step_deg * self.level_step_ratio ** (level - 1)
+
+
+class BudgetConfig(_Section):
+    """Limits on the whole session (coarse scan included); None for no limit."""
+
+    points: int | None = Field(default=None, ge=1)
+    device_seconds: PositiveFloat | None = None
+
+
+class RetryConfig(_Section):
+    """Automatic retry of recoverable device faults."""
+
+    max_attempts: int = Field(default=3, ge=1, le=100)
+    backoff_s: float = Field(default=0.2, ge=0, le=60)
+
+
+class OutputConfig(_Section):
+    """Where the session directory goes (None: ``selscan-<time>`` in the working directory)."""
+
+    dir: str | None = None
+
+
+class MergeConfig(_Section):
+    """What happens to lower-level points inside rescanned windows (see selscan.merge)."""
+
+    rule: Literal["replace", "keep"] = "replace"
+
+
+class SessionConfig(_Section):
+    """A whole selective scanning session."""
+
+    seed: int = Field(default=0, ge=0)
+    levels: int = Field(default=1, ge=1, le=5)
+    driver: DriverConfig = DriverConfig()
+    coarse: CoarseConfig = CoarseConfig()
+    gng: GNGConfig = GNGConfig()
+    roi: RoiConfig = RoiConfig()
+    fine: FineConfig = FineConfig()
+    budget: BudgetConfig = BudgetConfig()
+    retry: RetryConfig = RetryConfig()
+    merge: MergeConfig = MergeConfig()
+    output: OutputConfig = OutputConfig()
+
+    @model_validator(mode="after")
+    def _fine_finer_than_coarse(self) -> SessionConfig:
+        if not self.fine.step_deg < self.coarse.step_deg:
+            raise ValueError(
+                f"fine.step_deg ({self.fine.step_deg:g}) must be smaller than coarse.step_deg "
+                f"({self.coarse.step_deg:g})"
+            )
+        n = coarse_points(self)
+        if self.budget.points is not None and self.budget.points < n:
+            raise ValueError(
+                f"budget.points ({self.budget.points}) is below the coarse scan's {n} points: "
+                "raise the budget or use a larger coarse step"
+            )
+        return self
+
+
+def coarse_points(config: SessionConfig) -> int:
+    """Rays of the coarse raster."""
+    from selscan.windows import ScanWindow
+
+    c = config.coarse
+    return ScanWindow.square(c.pan_deg, c.tilt_deg, c.step_deg).n_points
+
+
+def _format_errors(err: ValidationError, source: str) -> str:
+    lines = []
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"] if not isinstance(p, int))
+        if e["type"] == "extra_forbidden":
+            lines.append(f"unknown key '{key}': remove it or check its spelling")
+        else:
+            msg = str(e["msg"]).removeprefix("Value error, ")
+            lines.append(f"{key}: {msg}" if key else msg)
+    return f"{source}: invalid configuration: " + "; ".join(lines)
+
+
+def validate_config(data: Mapping[str, Any], source: str = "configuration") -> SessionConfig:
+    """Validate a plain mapping (parsed TOML, a manifest's copy) into a config.
+
+    Raises
+    ------
+    ConfigError
+        Naming every bad or unknown key.
+    """
+    try:
+        return SessionConfig.model_validate(dict(data))
+    except ValidationError as err:
+        raise ConfigError(_format_errors(err, source)) from err
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file into a mapping.
+
+    Raises
+    ------
+    ConfigError
+        For a missing, unreadable or malformed file.
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError as err:
+        raise ConfigError(f"{p}: config file not found") from err
+    except OSError as err:
+        raise ConfigError(f"{p}: cannot read the config file: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{p}: not valid TOML: {err}") from err
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with dotted keys (``coarse.step_deg``) set; None values are skipped."""
+    result: dict[str, Any] = {k: dict(v) if isinstance(v, dict) else v for k, v in data.items()}
+    for dotted, value in overrides.items():
+        if value is None:
+            continue
+        *parents, leaf = dotted.split(".")
+        node = result
+        for key in parents:
+            child = node.get(key)
+            node[key] = dict(child) if isinstance(child, dict) else {}
+            node = node[key]
+        node[leaf] = value
+    return result
+
+
+def load_config(
+    path: str | Path | None = None, overrides: Mapping[str, Any] | None = None
+) -> SessionConfig:
+    """Load a session from TOML (or defaults), apply CLI overrides and validate it.
+
+    Raises
+    ------
+    ConfigError
+    """
+    data = load_toml(path) if path is not None else {}
+    source = str(path) if path is not None else "configuration"
+    return validate_config(apply_overrides(data, overrides or {}), source)
+
+
+def check_against_device(config: SessionConfig, info: DeviceInfo) -> None:
+    """Check the coarse window against the identified device, before the first move.
+
+    Raises
+    ------
+    ConfigError
+        Naming the axis, the window and the device's limits.
+    """
+    c = config.coarse
+    for axis, (lo, hi), limits in (("pan", c.pan_deg, info.pan), ("tilt", c.tilt_deg, info.tilt)):
+        if not (limits.contains(lo) and limits.contains(hi)):
+            raise ConfigError(
+                f"coarse.{axis}_deg [{lo:g}, {hi:g}] is outside the travel limits of "
+                f"{info.model} ({axis} {limits.min_deg:g} .. {limits.max_deg:g} deg): "
+                "shrink the window"
+            )
+    finest = config.fine.step_of_level(config.levels)
+    for axis, limits in (("pan", info.pan), ("tilt", info.tilt)):
+        if finest < 0.999 * limits.resolution_deg:
+            raise ConfigError(
+                f"the finest step ({finest:g} deg at level {config.levels}) is below the {axis} "
+                f"resolution of {info.model} ({limits.resolution_deg:g} deg): use a coarser "
+                "fine.step_deg or fewer levels"
+            )
+
+
+EXAMPLE_TOML = """\
+# selscan session configuration. Every key is optional; unknown keys are errors.
+# Angles are degrees, lengths metres. Command-line flags of `selscan run` override these.
+
+seed = 0      # seeds GNG training (and so the whole session): same seed, same model
+levels = 1    # fine rescans: 2 rescans each region's own regions once more, finer
+
+[driver]
+name = "serial"              # a driver registered under the `selscan.drivers` entry points
+url = "/dev/ttyUSB0"         # any pyserial URL: /dev/ttyUSB0, socket://127.0.0.1:7777, ...
+# options = { baudrate = 115200 }   # passed to the driver
+
+[coarse]
+pan_deg = [-20.0, 20.0]      # inclusive window, checked against the device's limits
+tilt_deg = [-15.0, 15.0]
+step_deg = 1.0
+
+[gng]                        # the paper's settings (Cretu, Petriu, Payeur 2008)
+eps_b = 0.05
+eps_n = 0.0006
+lam = 3
+a_max = 20
+alpha = 0.5
+d = 0.995
+max_nodes_fraction = 0.25    # stop growing at this share of the coarse points ...
+# max_nodes = 500            # ... or at this many nodes (the smaller cap wins)
+# target_error = 0.05        # ... or when the mean quantisation error (normalised) is this low
+max_epochs = 20              # safety bound on passes over the cloud
+
+[roi]
+strategy = "paper"           # ROI selection rule, by name
+options = { factor = 1.0, min_nodes = 3 }
+margin_deg = 0.5             # border added around every selected cell
+min_window_points = 4        # smaller windows are skipped
+
+[fine]
+step_deg = 0.25              # must be smaller than coarse.step_deg
+level_step_ratio = 0.5       # each further level's step = previous step x this
+
+[budget]                     # whole-session limits; most valuable regions are planned first
+# points = 200000
+# device_seconds = 1800.0
+
+[retry]
+max_attempts = 3             # tries of one operation on a recoverable device fault
+backoff_s = 0.2
+
+[merge]
+rule = "replace"             # or "keep": coarse points inside rescanned windows
+
+[output]
+# dir = "sessions/door-01"   # default: selscan-<date>-<time> in the working directory
+"""

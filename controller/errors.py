@@ -1,0 +1,27 @@
+"""Controller errors, with builtins mixed in so callers can catch either.
+
+::
+
+    ControllerError(Exception)
+    ├── ConfigError(ValueError)          an impossible or unknown configuration value
+    ├── SessionStorageError(OSError)     the session directory cannot be read or written
+    └── SessionAborted                   the operator aborted; the session can be resumed
+"""
+
+from __future__ import annotations
+
+
+class ControllerError(Exception):
+    """Base of the controller's own errors."""
+
+
+class ConfigError(ControllerError, ValueError):
+    """A configuration that cannot run; the message names the key and what to do."""
+
+
+class SessionStorageError(ControllerError, OSError):
+    """The session store failed (not a session, unreadable, disk full, ...)."""
+
+
+class SessionAborted(ControllerError):
+    """The operator aborted the session (Ctrl-C twice, or 'a' at the pause prompt)."""
