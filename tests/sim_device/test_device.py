@@ -171,7 +171,8 @@ def test_single_measurement_hits_the_wall(head: EmulatedScanner) -> None:
     range_units, strength, flags = (int(x) for x in reply[2:].split(b","))
     pan = math.radians(194 * RES_DEG)
     assert range_units == round(WALL_Z / math.cos(pan) / RANGE_UNIT_M)
-    assert flags & 1 and 0 < strength <= 255
+    assert flags & 1
+    assert 0 < strength <= 255
 
 
 def test_identify_and_version(head: EmulatedScanner) -> None:
@@ -225,7 +226,8 @@ def test_commands_during_a_stream(head: EmulatedScanner) -> None:
     busy = decode(head.receive(b"PP10 "))
     assert busy == [ReplyFrame(1, "! E102 Scan running")]
     halted = decode(head.receive(b"H "))
-    assert isinstance(halted[0], ReplyFrame) and halted[0].text == "*"
+    assert isinstance(halted[0], ReplyFrame)
+    assert halted[0].text == "*"
     assert end_of(halted).status == EndStatus.HALTED
     assert ask(head, "$RQ") == b"* 1,HALTED,1,21\r\n"
 
@@ -252,7 +254,8 @@ def test_raster_beyond_a_hard_stop_ends_with_a_limit_event(head: EmulatedScanner
     assert ask(head, "$RS3100,3300,50,0,10,10,0") == b"* 1,2,5\r\n"
     frames = decode(drain_stream(head))
     event = frames[0]
-    assert isinstance(event, EventFrame) and (event.code, event.axis) == (1, 1)
+    assert isinstance(event, EventFrame)
+    assert (event.code, event.axis) == (1, 1)
     assert end_of(frames).status == EndStatus.LIMIT
 
 
@@ -309,6 +312,7 @@ def test_power_cycle_cuts_a_stream_without_end(wall_laser: Rangefinder) -> None:
     units = drain_stream(device)
     assert units[-1] == banner
     frames = decode(units[:-1])
-    assert frames and all(isinstance(f, SampleFrame) for f in frames)
+    assert frames
+    assert all(isinstance(f, SampleFrame) for f in frames)
     assert not device.streaming
     assert ask(device, "$RQ") == b"* 0,IDLE,0,0\r\n"

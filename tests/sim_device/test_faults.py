@@ -19,7 +19,8 @@ UNITS = [bytes([i % 251]) * 40 for i in range(500)]
 
 def test_no_faults_pass_everything_through() -> None:
     data, drop = FaultInjector().filter(UNITS)
-    assert data == b"".join(UNITS) and not drop
+    assert data == b"".join(UNITS)
+    assert not drop
 
 
 def test_corruption_rate_and_reproducibility() -> None:
@@ -104,5 +105,5 @@ def test_parse_byte_counts() -> None:
     [{"corrupt_p": 1.5}, {"drop_p": -0.1}, {"delay_ms": -1}, {"power_cycle_after_s": 0}],
 )
 def test_config_rejects_bad_values(kwargs: dict[str, float]) -> None:
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="must"):
         FaultConfig(**kwargs)  # type: ignore[arg-type]
