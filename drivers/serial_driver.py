@@ -1,0 +1,480 @@
+"""The serial pan-tilt/laser driver: :class:`SerialScannerDriver` speaks docs/protocol.md.
+
+Open it with any pyserial URL (``/dev/ttyUSB0``, a pty path, ``socket://host:port``,
+``rfc2217://...``, ``spy://...``, ``loop://`` or a registered handler such as ``scansim://``), or
+hand it an already open ``serial.SerialBase``::
+
+    with SerialScannerDriver.from_url("socket://127.0.0.1:4000") as head:
+        head.move_to(10.0, -5.0)
+        for block in head.raster(ScanWindow.square((-10, 10), (-5, 5), 0.5)):
+            xyz = head.points(block)
+
+Degrees become positions with the resolution the head reports at connect. Rasters stream in
+CRC-checked frames; a lost or corrupt frame makes the driver abort and resume from the first
+row it lacks, so rows reach the caller whole, in order and without silent loss.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Generator, Iterator
+from dataclasses import dataclass
+from types import TracebackType
+from typing import Self
+
+import numpy as np
+import numpy.typing as npt
+import serial
+
+from drivers import protocol as p
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    DeviceTimeoutError,
+    ProtocolError,
+    ScannerError,
+)
+from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
+from drivers.raster_rows import AxisUnits, RowAssembler, RowMismatch, plan_raster
+from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, event_from_frame, open_port
+from selscan.geometry import points_from_polar
+from selscan.windows import ScanWindow
+
+log = logging.getLogger(__name__)
+
+_END_TEXT = {
+    int(p.EndStatus.HALTED): "halted (H)",
+    int(p.EndStatus.LIMIT): "an axis hit a limit",
+    int(p.EndStatus.LASER_FAULT): "the laser failed",
+    int(p.EndStatus.ABORTED): "aborted by another command",
+}
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Speeds and accelerations read at connect, to time moves and rows."""
+
+    pan_speed: int
+    tilt_speed: int
+    pan_accel: int
+    tilt_accel: int
+
+    def move_s(self, d_pan: int, d_tilt: int) -> float:
+        """Time of a move by ``d_pan``/``d_tilt`` positions (both axes at once)."""
+        return max(
+            p.move_time_s(d_pan, self.pan_speed, self.pan_accel),
+            p.move_time_s(d_tilt, self.tilt_speed, self.tilt_accel),
+        )
+
+
+@dataclass
+class _Stream:
+    """One ``$RS`` stream in flight."""
+
+    command: p.RasterCommand
+    ack: p.RasterAck
+    rows: RowAssembler
+    decoder: p.FrameDecoder
+    expected_seq: int = 0
+    active: bool = True
+    end: p.EndFrame | None = None
+    broken: str = ""
+
+
+class SerialScannerDriver:
+    """A :class:`~drivers.interface.ScannerDriver` for the selscan head over pyserial.
+
+    Parameters
+    ----------
+    port
+        A pyserial URL or device path (opened by :meth:`open`), or an open ``serial.SerialBase``.
+    baudrate
+        The port's rate at open (the head's power-up default is 115200).
+    link_baud
+        If set, switch the head and the port to this rate after connecting (``@(b,0,F)``).
+    mode
+        Raster mode bits: stop-and-shoot or continuous, serpentine or not.
+    beam_offset_m
+        The beam origin's offset from the axes' crossing in the head frame (metres), used by
+        :meth:`points`.
+    timeouts, retries
+        Per-class timeouts, and how often idempotent commands are retried after a timeout.
+    max_resumes
+        Resumes in a row without progress before a raster gives up with a ProtocolError.
+    """
+
+    def __init__(
+        self,
+        port: str | serial.SerialBase,
+        *,
+        baudrate: int = p.DEFAULTS.baud,
+        link_baud: int | None = None,
+        mode: p.RasterMode = p.RasterMode.STOP_AND_SHOOT,
+        beam_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        timeouts: Timeouts | None = None,
+        retries: int = 2,
+        max_resumes: int = 5,
+    ) -> None:
+        self._port_arg = port
+        self.baudrate = baudrate
+        self.link_baud = link_baud
+        self.mode = p.RasterMode(mode)
+        self.beam_offset_m = tuple(float(v) for v in beam_offset_m)
+        self.timeouts = timeouts or Timeouts()
+        self.retries = retries
+        self.max_resumes = max_resumes
+        self._link: SerialLink | None = None
+        self._info: DeviceInfo | None = None
+        self._pan: AxisUnits | None = None
+        self._tilt: AxisUnits | None = None
+        self._motion = Motion(p.DEFAULTS.speed_pos_s, p.DEFAULTS.speed_pos_s, 2000, 2000)
+        self._pos = (0, 0)
+        self._laser_on = False
+        self._abort = threading.Event()
+        self.resumes = 0
+
+    @classmethod
+    def from_url(cls, url: str, **options: object) -> SerialScannerDriver:
+        """A driver for ``url``; ``options`` are the keyword arguments of the constructor."""
+        return cls(url, **options)  # type: ignore[arg-type]
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def __enter__(self) -> Self:
+        if self._link is None:
+            self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.safe_stop()
+        self.close()
+
+    def open(self) -> DeviceInfo:
+        """Open the link, force terse mode and echo off, drain, read identity and limits."""
+        if self._link is not None:
+            return self.identify()
+        if isinstance(self._port_arg, serial.SerialBase):
+            port = self._port_arg
+        else:
+            port = open_port(self._port_arg, self.baudrate, self.timeouts)
+        self._link = SerialLink(port, self.timeouts, self.retries)
+        try:
+            self._connect()
+        except BaseException:
+            self.close()
+            raise
+        return self.identify()
+
+    def _connect(self) -> None:
+        link = self._require_link()
+        link.write(p.encode_command(p.Command("$RX")))  # ends a stream a previous host left
+        link.drain()
+        link.exchange(p.Command("ED"))
+        link.exchange(p.Command("FT"))
+        if self.link_baud is not None:
+            self._switch_baud(self.link_baud)
+        identity = p.Identity.parse(link.exchange(p.Command("$ID")))
+        if identity.protocol_version.split(".")[0] != p.PROTOCOL_VERSION.split(".")[0]:
+            raise ProtocolError(
+                f"the head speaks protocol {identity.protocol_version}, this driver "
+                f"{p.PROTOCOL_VERSION}; update selscan or the head's firmware"
+            )
+        self._pan = AxisUnits(link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
+        self._tilt = AxisUnits(link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
+        self._motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
+        self._pos = (link.query_int("PP"), link.query_int("TP"))
+        self._laser_on = link.exchange(p.Command("$LQ")) == "1"
+        self._info = DeviceInfo(
+            identity.model,
+            identity.serial,
+            identity.firmware,
+            identity.protocol_version,
+            self._pan.info(),
+            self._tilt.info(),
+            {"port": str(getattr(link.port, "port", "") or ""), "baud": str(link.port.baudrate)},
+        )
+        log.info("connected to %s %s", identity.model, identity.serial)
+
+    def _switch_baud(self, baud: int) -> None:
+        link = self._require_link()
+        link.exchange(p.BaudCommand(baud))
+        try:
+            link.port.baudrate = baud
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceConnectionError(f"the port cannot run at {baud} baud: {err}") from err
+        link.drain()
+        try:
+            link.exchange(p.Command("V"))
+        except DeviceTimeoutError as err:
+            raise DeviceConnectionError(
+                f"the head stopped answering after switching to {baud} baud; power-cycle it "
+                "(it restarts at its saved rate) and use a lower link_baud"
+            ) from err
+
+    def close(self) -> None:
+        """Close the link; closing twice is harmless."""
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+    # ------------------------------------------------------------------ queries
+
+    def _require_link(self) -> SerialLink:
+        if self._link is None:
+            raise DeviceConnectionError("the driver is not open; call open() or use `with`")
+        return self._link
+
+    def identify(self) -> DeviceInfo:
+        """Model, firmware, protocol version, limits and resolution read at connect."""
+        self._require_link()
+        if self._info is None:
+            raise DeviceConnectionError("the driver is not connected")
+        return self._info
+
+    def _axes(self) -> tuple[AxisUnits, AxisUnits]:
+        self._require_link()
+        if self._pan is None or self._tilt is None:
+            raise DeviceConnectionError("the driver is not connected")
+        return self._pan, self._tilt
+
+    def device_seconds(self) -> float:
+        """The head's clock (``$CK``), seconds since power-up."""
+        return self._require_link().query_float("$CK")
+
+    def events(self) -> list[DeviceEvent]:
+        """Take the unprompted events (limit hits, faults) seen so far."""
+        link = self._require_link()
+        taken = list(link.events)
+        link.events.clear()
+        return taken
+
+    # ------------------------------------------------------------------ motion and laser
+
+    def move_to(self, pan_deg: float, tilt_deg: float) -> None:
+        """Move both axes and wait until they stand; raises LimitError before sending."""
+        pan, tilt = self._axes()
+        target = (pan.to_pos(pan_deg, "pan"), tilt.to_pos(tilt_deg, "tilt"))
+        link = self._require_link()
+        wait_s = self._motion.move_s(target[0] - self._pos[0], target[1] - self._pos[1])
+        link.exchange(p.Command("PP", target[0]))
+        link.exchange(p.Command("TP", target[1]))
+        link.exchange(p.Command("A"), wait_s + self.timeouts.move_margin_s)
+        self._pos = target
+
+    def set_laser(self, on: bool) -> None:
+        """Switch the laser on or off."""
+        self._require_link().exchange(p.Command("$LO" if on else "$LF"))
+        self._laser_on = on
+
+    def measure(self) -> Measurement:
+        """One measurement at the current pose (switches the laser on if needed)."""
+        if not self._laser_on:
+            self.set_laser(True)
+        value = p.MeasurementValue.parse(self._require_link().exchange(p.Command("$LM")))
+        no_return = value.range_units == 0 or value.flags & int(SampleFlags.NO_RETURN)
+        range_m = float("nan") if no_return else value.range_units * p.RANGE_UNIT_M
+        return Measurement(range_m, value.strength, value.flags)
+
+    def points(self, block: SampleBlock) -> npt.NDArray[np.float64]:
+        """Scanner-frame points (n, 3) of ``block`` in metres; NaN rows for no return."""
+        return points_from_polar(block.pan_deg, block.tilt_deg, block.range_m, self.beam_offset_m)
+
+    # ------------------------------------------------------------------ stopping
+
+    def abort(self) -> None:
+        """Stop a running raster stream (from the consumer's thread or another one)."""
+        self._abort.set()
+
+    def safe_stop(self) -> None:
+        """Halt the axes and switch the laser off; best effort, never raises."""
+        link = self._link
+        if link is None:
+            return
+        try:
+            link.write(b"H $LF ")
+            link.drain(max_s=0.5)
+            self._laser_on = False
+        except Exception as err:  # a safe stop must not raise on a dead link
+            log.warning("safe stop could not reach the head: %s", err)
+
+    # ------------------------------------------------------------------ raster
+
+    def raster(self, window: ScanWindow, *, start_row: int = 0) -> Iterator[SampleBlock]:
+        """Scan ``window`` from row ``start_row`` on, yielding one block per whole row.
+
+        Raises
+        ------
+        LimitError
+            Before anything is sent, if the window leaves the travel limits.
+        DeviceFault
+            If the head ends the stream early (halt, limit, laser fault); rows received
+            before that have been yielded.
+        ProtocolError
+            If the link stays too corrupt to make progress after ``max_resumes`` resumes.
+        """
+        pan, tilt = self._axes()
+        command = plan_raster(window, pan, tilt, self.mode, start_row)
+        self._abort.clear()
+        return self._rows(command)
+
+    def _rows(self, command: p.RasterCommand) -> Generator[SampleBlock, None, None]:
+        if not self._laser_on:
+            self.set_laser(True)
+        next_row = command.start_row
+        stalled = 0
+        while next_row < command.rows:
+            stream = self._start(command, next_row)
+            try:
+                yield from self._receive(stream)
+            finally:
+                if stream.active:
+                    self._stop(stream)
+            progressed = stream.rows.next_row > next_row
+            next_row = stream.rows.next_row
+            if self._abort.is_set():
+                return
+            if stream.end is not None and not stream.broken:
+                self._check_end(stream, next_row)
+                if stream.end.status == p.EndStatus.COMPLETE and next_row >= command.rows:
+                    return
+            stalled = 0 if progressed else stalled + 1
+            if stalled > self.max_resumes:
+                raise ProtocolError(
+                    f"the raster made no progress after {self.max_resumes} resumes at row "
+                    f"{next_row} ({stream.broken or 'stream ended early'}); the link is too "
+                    "noisy: check the cable or lower the baud rate"
+                )
+            self.resumes += 1
+            log.warning("resuming the raster at row %d: %s", next_row, stream.broken)
+
+    def _check_end(self, stream: _Stream, next_row: int) -> None:
+        end = stream.end
+        if end is None or end.status == p.EndStatus.COMPLETE:
+            return
+        reason = _END_TEXT.get(end.status, f"status {end.status}")
+        raise DeviceFault(
+            f"the head ended the raster early: {reason}; rows {stream.command.start_row}.."
+            f"{next_row - 1} were received, resume with start_row={next_row}"
+        )
+
+    def _start(self, command: p.RasterCommand, row: int) -> _Stream:
+        link = self._require_link()
+        pan, tilt = self._axes()
+        resumed = p.RasterCommand(
+            command.pan_start,
+            command.pan_stop,
+            command.pan_step,
+            command.tilt_start,
+            command.tilt_stop,
+            command.tilt_step,
+            command.mode,
+            row,
+        )
+        ack = p.RasterAck.parse(link.exchange(resumed, retry=False))
+        if (ack.rows, ack.cols) != (command.rows, command.cols):
+            raise ProtocolError(
+                f"the head acknowledged a {ack.rows} x {ack.cols} raster, "
+                f"{command.rows} x {command.cols} was asked"
+            )
+        decoder = p.FrameDecoder()
+        decoder.feed(link.take_pending())
+        return _Stream(resumed, ack, RowAssembler(command, ack.scan_id, row, pan, tilt), decoder)
+
+    def _row_timeout_s(self, command: p.RasterCommand, first: bool) -> float:
+        cols = command.cols
+        motion = self._motion
+        if command.mode & p.RasterMode.CONTINUOUS:
+            interval = max(command.pan_step / motion.pan_speed, p.DEFAULTS.measure_s)
+            row_s = cols * interval
+        else:
+            per_point = motion.move_s(command.pan_step, 0) + p.DEFAULTS.settle_s
+            row_s = cols * (per_point + p.DEFAULTS.measure_s)
+        row_s += motion.move_s(command.pan_stop - command.pan_start, command.tilt_step)
+        if first:
+            start = (command.pan_start - self._pos[0], command.tilt_start - self._pos[1])
+            row_s += motion.move_s(*start)
+        frame_bytes = cols * p.RECORD_SIZE + 28 * (cols // p.MAX_SAMPLES_PER_FRAME + 1)
+        link_s = frame_bytes * 10.0 / max(int(self._require_link().port.baudrate or 0), 9600)
+        return row_s + link_s + self.timeouts.frame_margin_s
+
+    def _receive(self, stream: _Stream) -> Generator[SampleBlock, None, None]:
+        link = self._require_link()
+        clock = link.clock
+        timeout_s = self._row_timeout_s(stream.command, first=True)
+        deadline = clock() + timeout_s
+        while True:
+            frame = stream.decoder.next_frame()
+            if frame is None:
+                if self._abort.is_set():
+                    return
+                if clock() > deadline:
+                    stream.broken = f"no frame for {timeout_s:.3g} s"
+                    return
+                stream.decoder.feed(link.read_chunk())
+                continue
+            timeout_s = self._row_timeout_s(stream.command, first=False)
+            deadline = clock() + timeout_s
+            if frame.seq != stream.expected_seq & 0xFFFF:
+                stream.broken = f"frame {stream.expected_seq} lost (got {frame.seq})"
+                return
+            stream.expected_seq += 1
+            block = self._handle(stream, frame)
+            if block is not None:
+                yield block
+            if not stream.active or stream.broken:
+                return
+
+    def _handle(self, stream: _Stream, frame: p.Frame) -> SampleBlock | None:
+        link = self._require_link()
+        if isinstance(frame, p.SampleFrame):
+            try:
+                return stream.rows.add(frame)
+            except RowMismatch as err:
+                stream.broken = str(err)
+                return None
+        if isinstance(frame, p.EventFrame):
+            link.events.append(event_from_frame(frame))
+        elif isinstance(frame, p.EndFrame):
+            stream.active = False
+            stream.end = frame
+            link.feed_back(stream.decoder.take_pending())
+            if frame.status == p.EndStatus.COMPLETE and stream.rows.next_row < stream.command.rows:
+                stream.broken = f"END after row {stream.rows.next_row - 1} of a complete scan"
+        else:
+            log.debug("reply frame during a stream: %r", frame.text)
+        return None
+
+    def _stop(self, stream: _Stream) -> None:
+        """Abort the stream and read up to its END, or confirm by ``$RQ`` that it is over."""
+        link = self._require_link()
+        link.write(p.encode_command(p.Command("$RX")))
+        clock = link.clock
+        deadline = clock() + self._row_timeout_s(stream.command, first=False)
+        while clock() < deadline:
+            frame = stream.decoder.next_frame()
+            if frame is None:
+                stream.decoder.feed(link.read_chunk())
+                continue
+            if isinstance(frame, p.EventFrame):
+                link.events.append(event_from_frame(frame))
+            if isinstance(frame, p.EndFrame):
+                stream.active = False
+                link.feed_back(stream.decoder.take_pending())
+                return
+        # No END: the stream had already ended (its END was lost) and "*" came in ASCII.
+        link.drain()
+        try:
+            progress = p.Progress.parse(link.exchange(p.Command("$RQ")))
+        except ScannerError as err:
+            raise DeviceTimeoutError(
+                f"the head did not end the raster stream after $RX: {err}"
+            ) from err
+        if progress.state == "RUNNING":
+            raise ProtocolError("the head still reports a running raster after $RX")
+        stream.active = False

@@ -1,0 +1,295 @@
+"""The host side of the ASCII command channel on a pyserial port.
+
+One job: turn a command into its reply over a byte link, robustly. It owns the port boundary
+(pyserial errors become :mod:`drivers.errors` here and nowhere else), reads in chunks into its
+own buffers (never a byte per system call once data flows), strips echoes, routes unprompted
+``!P``/``!T`` lines to an event queue, ignores noise (banner, verbose chatter), applies a timeout
+per command and retries idempotent commands a bounded number of times. The raster stream reads
+through :meth:`SerialLink.read_chunk` as well.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import serial
+
+from drivers import protocol as p
+from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError
+
+log = logging.getLogger(__name__)
+
+MAX_LINE_BYTES = 4096
+
+# Commands whose repetition cannot change the outcome (queries, absolute settings, waits).
+IDEMPOTENT_OPS = frozenset(
+    {"PP", "TP", "PS", "TS", "PA", "TA", "PU", "PL", "TU", "TL", "PR", "TR", "PN", "PX", "TN"}
+    | {"TX", "I", "S", "A", "H", "V", "F", "FT", "FV", "E", "EE", "ED", "L", "LE", "LD"}
+    | {"$ID", "$LM", "$LO", "$LF", "$LQ", "$CK", "$RX", "$RQ"}
+)
+
+
+@dataclass(frozen=True)
+class DeviceEvent:
+    """Something the device reported unprompted: a limit hit or a fault.
+
+    ``kind`` is ``"limit"`` or ``"laser_fault"`` (or ``"event<code>"`` for codes this host does
+    not know); ``axis`` is ``"pan"``, ``"tilt"`` or ``""``; ``position`` is set for EVENT frames.
+    """
+
+    kind: str
+    axis: str
+    position: int | None = None
+    scan_id: int | None = None
+    at_s: float = field(default_factory=time.monotonic)
+
+
+def event_from_limit(event: p.LimitEvent) -> DeviceEvent:
+    """The :class:`DeviceEvent` of an ASCII ``!P``/``!T``."""
+    return DeviceEvent("limit", "pan" if event.axis == "P" else "tilt")
+
+
+def event_from_frame(frame: p.EventFrame) -> DeviceEvent:
+    """The :class:`DeviceEvent` of an EVENT frame."""
+    kinds = {int(p.EventCode.LIMIT): "limit", int(p.EventCode.LASER_FAULT): "laser_fault"}
+    axes = {int(p.EventAxis.PAN): "pan", int(p.EventAxis.TILT): "tilt"}
+    kind = kinds.get(frame.code, f"event{frame.code}")
+    return DeviceEvent(kind, axes.get(frame.axis, ""), frame.position, frame.scan_id)
+
+
+@dataclass(frozen=True)
+class Timeouts:
+    """Seconds allowed per class of command (docs/protocol.md section 7)."""
+
+    query_s: float = 1.0
+    move_margin_s: float = 2.0
+    reset_s: float = 30.0
+    frame_margin_s: float = 2.0
+    drain_quiet_s: float = 0.05
+    drain_max_s: float = 3.0
+    write_s: float = 2.0
+    poll_s: float = 0.02
+
+
+def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
+    """Open ``url`` with :func:`serial.serial_for_url` (any pyserial URL or a device path).
+
+    Raises
+    ------
+    DeviceConnectionError
+        If pyserial cannot open it; the message names the URL and what to check.
+    """
+    try:
+        port: serial.SerialBase = serial.serial_for_url(
+            url, baudrate=baudrate, timeout=timeouts.poll_s, write_timeout=timeouts.write_s
+        )
+    except (serial.SerialException, OSError, ValueError) as err:
+        raise DeviceConnectionError(
+            f"cannot open {url!r}: {err}; check the device path or URL, that the head is "
+            "powered and connected, and that no other program holds the port"
+        ) from err
+    return port
+
+
+class SerialLink:
+    """Command/reply transactions and chunked reads on an open pyserial port."""
+
+    def __init__(
+        self,
+        port: serial.SerialBase,
+        timeouts: Timeouts | None = None,
+        retries: int = 2,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.port = port
+        self.timeouts = timeouts or Timeouts()
+        self.retries = retries
+        self.events: deque[DeviceEvent] = deque(maxlen=10000)
+        self.stale_replies = 0
+        self.clock = clock
+        self._buffer = bytearray()
+        self.dropped_bytes = 0
+        try:
+            if port.timeout is None or port.timeout > self.timeouts.poll_s:
+                port.timeout = self.timeouts.poll_s
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceConnectionError(f"cannot configure the port: {err}") from err
+
+    # ---------------------------------------------------------------- the port boundary
+
+    def write(self, data: bytes) -> None:
+        """Send ``data`` completely."""
+        try:
+            self.port.write(data)
+            self.port.flush()
+        except serial.SerialTimeoutException as err:
+            raise DeviceTimeoutError(f"writing {data!r} to the port timed out: {err}") from err
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceConnectionError(f"the link was lost while writing: {err}") from err
+
+    def read_chunk(self, limit: int = 65536) -> bytes:
+        """Whatever bytes are waiting (at least one unless the poll timeout expires)."""
+        try:
+            waiting = self.port.in_waiting
+            data: bytes = self.port.read(max(1, min(waiting, limit)))
+            if data:
+                more = self.port.in_waiting
+                if more:
+                    data += self.port.read(min(more, limit))
+        except (serial.SerialException, OSError, ValueError, TypeError) as err:
+            raise DeviceConnectionError(f"the link was lost while reading: {err}") from err
+        return data
+
+    def close(self) -> None:
+        """Close the port; never raises."""
+        try:
+            self.port.close()
+        except Exception as err:  # closing a dead port must not mask the real error
+            log.debug("closing the port failed: %s", err)
+
+    # ---------------------------------------------------------------- line handling
+
+    def _pop_line(self) -> bytes | None:
+        """The next complete line (CR LF stripped) from the raw buffer, if there is one."""
+        end = self._buffer.find(b"\n")
+        if end < 0:
+            if len(self._buffer) > MAX_LINE_BYTES:  # garbage without line ends: stay bounded
+                excess = len(self._buffer) - MAX_LINE_BYTES
+                del self._buffer[:excess]
+                self.dropped_bytes += excess
+            return None
+        line = bytes(self._buffer[:end]).rstrip(b"\r")
+        del self._buffer[: end + 1]
+        return line
+
+    def take_pending(self) -> bytes:
+        """Raw bytes read but not consumed as lines (e.g. the start of a binary stream)."""
+        pending = bytes(self._buffer)
+        self._buffer.clear()
+        return pending
+
+    def feed_back(self, data: bytes) -> None:
+        """Return bytes read past the end of a binary stream to the line reader."""
+        self._buffer += data
+
+    def drain(self, quiet_s: float | None = None, max_s: float | None = None) -> int:
+        """Read and discard input until the line is quiet; returns the bytes dropped.
+
+        Limit events found in what is dropped still reach :attr:`events`.
+        """
+        quiet = self.timeouts.drain_quiet_s if quiet_s is None else quiet_s
+        deadline = self.clock() + (self.timeouts.drain_max_s if max_s is None else max_s)
+        dropped = 0
+        last_data = self.clock()
+        while self.clock() < deadline and self.clock() - last_data < quiet:
+            data = self.read_chunk()
+            if data:
+                last_data = self.clock()
+                self._buffer += data
+            while (line := self._pop_line()) is not None:
+                dropped += len(line) + 1
+                self._note_events(p.parse_reply_line(line).events)
+        dropped += len(self.take_pending())
+        self.dropped_bytes += dropped
+        return dropped
+
+    def _discard_stale(self) -> None:
+        """Handle lines that arrived while nobody asked (events, late replies)."""
+        try:
+            waiting = self.port.in_waiting
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceConnectionError(f"the link was lost: {err}") from err
+        if waiting:
+            self._buffer += self.read_chunk()
+        while (line := self._pop_line()) is not None:
+            parsed = p.parse_reply_line(line)
+            self._note_events(parsed.events)
+            if parsed.reply is not None:
+                self.stale_replies += 1
+                log.warning("discarding a stale reply %r", parsed.reply)
+
+    def _note_events(self, events: tuple[p.LimitEvent, ...]) -> None:
+        for event in events:
+            self.events.append(event_from_limit(event))
+
+    def read_reply(self, sent: bytes, timeout_s: float, *, keep_events: bool = True) -> p.Reply:
+        """The next reply line, skipping echo, events and noise; raises on timeout.
+
+        Reading stops right after the reply's line end, so binary frames that follow it stay
+        in :meth:`take_pending`.
+        """
+        echo = sent.strip().decode("ascii", errors="replace").upper()
+        deadline = self.clock() + timeout_s
+        while True:
+            while (line := self._pop_line()) is not None:
+                text = line.decode("ascii", errors="replace")
+                if echo and text.upper().startswith(echo):
+                    text = text[len(echo) :]
+                parsed = p.parse_reply_line(text)
+                if keep_events:
+                    self._note_events(parsed.events)
+                if parsed.reply is not None:
+                    return parsed.reply
+                if parsed.noise is not None:
+                    log.debug("ignoring device line %r", parsed.noise)
+            if self.clock() >= deadline:
+                raise DeviceTimeoutError(
+                    f"no reply to {sent.strip().decode(errors='replace')!r} within "
+                    f"{timeout_s:.3g} s; check the baud rate, cable and that the head is on"
+                )
+            self._buffer += self.read_chunk()
+
+    # ---------------------------------------------------------------- transactions
+
+    def exchange(
+        self,
+        command: p.AnyCommand,
+        timeout_s: float | None = None,
+        *,
+        retry: bool | None = None,
+        keep_events: bool = True,
+    ) -> str:
+        """Send ``command``, return the value of its ``*`` reply.
+
+        Idempotent commands are retried up to :attr:`retries` times after a timeout.
+
+        Raises
+        ------
+        DeviceFault
+            The device rejected the command (``! E<nnn>``); ``code`` carries the number.
+        DeviceTimeoutError
+            No reply, even after the retries.
+        """
+        data = p.encode_command(command)
+        if retry is None:
+            retry = isinstance(command, p.Command) and command.op in IDEMPOTENT_OPS
+        attempts = 1 + (self.retries if retry else 0)
+        timeout = self.timeouts.query_s if timeout_s is None else timeout_s
+        for attempt in range(attempts):
+            self._discard_stale()
+            self.write(data)
+            try:
+                reply = self.read_reply(data, timeout, keep_events=keep_events)
+            except DeviceTimeoutError:
+                if attempt + 1 == attempts:
+                    raise
+                log.warning("no reply to %r, retrying (%d/%d)", data, attempt + 1, self.retries)
+                continue
+            if isinstance(reply, p.ErrorReply):
+                raise DeviceFault(
+                    f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
+                )
+            return reply.value
+        raise DeviceTimeoutError(f"no reply to {data!r}")  # unreachable: the loop raises
+
+    def query_int(self, op: str) -> int:
+        """An integer query (``PP``, ``PN``, ...)."""
+        return p.parse_int_value(self.exchange(p.Command(op)), op)
+
+    def query_float(self, op: str) -> float:
+        """A decimal query (``PR``, ``$CK``)."""
+        return p.parse_float_value(self.exchange(p.Command(op)), op)

@@ -1,0 +1,57 @@
+"""Transcripts of whole driver operations, built from the golden vectors of docs/protocol.md."""
+
+from __future__ import annotations
+
+from protocol_golden import VECTORS, unhex
+from scripted_port import ScriptedPort
+
+from drivers.serial_driver import SerialScannerDriver
+from drivers.serial_link import Timeouts
+
+FAST = Timeouts(query_s=0.2, drain_quiet_s=0.01, drain_max_s=0.2, frame_margin_s=0.3, poll_s=0.002)
+
+
+def golden(name: str) -> tuple[bytes, bytes]:
+    """The (request, reply) bytes of the exchange vector called ``name``."""
+    for vector in VECTORS["exchange"]:
+        if vector["name"] == name:
+            return unhex(vector["send_hex"]), unhex(vector["reply_hex"])
+    raise KeyError(f"docs/protocol.md has no exchange vector {name!r}")
+
+
+def frame_bytes(*indices: int) -> bytes:
+    """The concatenated hex of frame vectors by position."""
+    return b"".join(unhex(VECTORS["frame"][i]["hex"]) for i in indices)
+
+
+def connect_script(laser_on: bool = False) -> list[tuple[bytes, bytes | None]]:
+    """What the driver sends at open (docs/protocol.md section 10), with a default head."""
+    return [
+        (b"$RX ", b"*\r\n"),
+        golden("echo off"),
+        golden("terse replies"),
+        golden("identify"),
+        golden("pan minimum position"),
+        golden("pan maximum position"),
+        golden("pan resolution (arc-seconds per position)"),
+        golden("tilt minimum position"),
+        golden("tilt maximum position"),
+        (b"TR ", b"* 185.1428\r\n"),
+        golden("query pan speed"),
+        (b"TS ", b"* 1000\r\n"),
+        (b"PA ", b"* 2000\r\n"),
+        (b"TA ", b"* 2000\r\n"),
+        golden("query pan position"),
+        (b"TP ", b"* 0\r\n"),
+        (b"$LQ ", b"* 1\r\n" if laser_on else b"* 0\r\n"),
+    ]
+
+
+SAFE_STOP = (b"H $LF ", b"*\r\n*\r\n")
+
+
+def open_driver(port: ScriptedPort, **options: object) -> SerialScannerDriver:
+    """A driver opened on ``port`` with fast timeouts."""
+    driver = SerialScannerDriver(port, timeouts=FAST, **options)  # type: ignore[arg-type]
+    driver.open()
+    return driver
