@@ -23,6 +23,7 @@ import contextlib
 import io
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -169,7 +170,7 @@ def write_cloud(
         writer = lambda f: _write_pcd(f, table, binary)  # noqa: E731
     else:
         writer = lambda f: _write_text(f, table, "," if ext == ".csv" else " ")  # noqa: E731
-    with _atomic_file(path) as handle:
+    with atomic_open(path) as handle:
         writer(handle)
 
 
@@ -235,18 +236,36 @@ def _build_table(points: npt.ArrayLike, attributes: Attributes) -> _Columns:
 
 
 @contextlib.contextmanager
-def _atomic_file(path: Path) -> Iterator[IO[bytes]]:
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+def atomic_open(path: PathLike) -> Iterator[IO[bytes]]:
+    """Open ``path`` for binary writing so that it appears complete or not at all.
+
+    The data goes to a temporary file in the same directory, is flushed to disk, and then
+    replaces ``path`` with :func:`os.replace`; on any error the temporary file is removed and
+    an existing ``path`` is left untouched. The new file gets the mode an ordinary ``open``
+    would give it (the old file's mode when replacing one).
+    """
+    target = Path(path)
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp_name, _mode_for(target))
         with os.fdopen(fd, "wb") as handle:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp_name, path)
+        os.replace(tmp_name, target)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp_name)
         raise
+
+
+def _mode_for(target: Path) -> int:
+    try:
+        return stat.S_IMODE(target.stat().st_mode)
+    except OSError:
+        umask = os.umask(0)
+        os.umask(umask)
+        return 0o666 & ~umask
 
 
 def _storage_dtype(

@@ -394,3 +394,16 @@ def test_write_rejects_bad_arguments(
     with pytest.raises(ValueError, match=match):
         write_cloud(tmp_path / "c.pcd", points, attributes)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_written_files_get_ordinary_permissions(tmp_path: Path) -> None:
+    old = os.umask(0o022)
+    try:
+        write_cloud(tmp_path / "new.ply", _cloud(3))
+        assert stat.S_IMODE((tmp_path / "new.ply").stat().st_mode) == 0o644
+        (tmp_path / "kept.xyz").write_text("")
+        (tmp_path / "kept.xyz").chmod(0o640)
+        write_cloud(tmp_path / "kept.xyz", _cloud(3))  # replacing keeps the old file's mode
+        assert stat.S_IMODE((tmp_path / "kept.xyz").stat().st_mode) == 0o640
+    finally:
+        os.umask(old)

@@ -1,0 +1,421 @@
+"""``selscan model CLOUD``: model a cloud with GNG (or the NG baseline) and find its ROIs.
+
+The pipeline of the paper's steps 2-3 on a cloud file: read it, normalise it isotropically
+(zero mean, unit average variance), train the map, measure it, detect the regions of interest,
+then report (one JSON object with ``--json``, a readable summary otherwise) and, with ``--out``,
+write the map and the regions. Lengths on the command line (``--target-error``) and in every
+report are in the cloud's own units (metres for selscan's scans).
+
+Files written with ``--out DIR`` (atomically, each via a temporary file and a rename):
+
+- ``map_nodes.ply``: the map's nodes in cloud units, with vertex properties ``error`` (the
+  node's accumulated error) and ``roi_id`` (-1 outside every region);
+- ``map_edges.npy``: the edges, an (E, 2) int64 array (``numpy.load``) of row indices into
+  ``map_nodes.ply``, each pair ``i < j``;
+- ``rois.json``: the threshold used and every region with its node ids, counts, box, centroid;
+- ``roi_nodes.ply``: the nodes inside regions, with ``roi_id`` and ``node_id`` (the row in
+  ``map_nodes.ply``);
+- ``summary.json``: the ``--json`` object plus the stop reason, parameters and normalisation.
+
+Module imports stay light (numpy and the trainers load inside the handler) because
+``controller.cli`` imports every command module to build its parser.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from controller.exit_codes import ExitCode
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from selscan.metrics import MapMetrics
+    from selscan.neural_map import NeuralMap
+    from selscan.normalize import Normalization
+    from selscan.roi import RoiDetection
+
+# Options that only one algorithm reads: passing them to the other one is an error, not a no-op.
+_GNG_ONLY = ("lam", "eps_b", "eps_n", "alpha", "decay", "max_nodes", "target_error")
+_NG_ONLY = ("nodes",)
+_FLAG_OF = {
+    "lam": "--lambda",
+    "eps_b": "--eps-b",
+    "eps_n": "--eps-n",
+    "alpha": "--alpha",
+    "decay": "--decay",
+    "max_nodes": "--max-nodes",
+    "target_error": "--target-error",
+    "nodes": "--nodes",
+}
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``model`` subcommand."""
+    p = subparsers.add_parser(
+        "model",
+        help="model a point cloud with GNG (or NG) and find its regions of interest",
+        description=(
+            "Train a Growing Neural Gas (or, with --algo ng, a fixed-size Neural Gas) on a "
+            "normalised point cloud, report map size, quantisation error and training time, "
+            "and detect the regions of interest (edges longer than the mean edge removed). "
+            "Lengths are in the cloud's own units."
+        ),
+    )
+    p.add_argument("cloud", metavar="CLOUD", help="point cloud: .ply, .pcd, .xyz, .csv or .txt")
+    add_model_options(p)
+    p.set_defaults(handler=handle)
+
+
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    """The training, ROI and output options of ``selscan model``."""
+    p.add_argument("--algo", choices=("gng", "ng"), default="gng", help="default: gng")
+    gng = p.add_argument_group("Growing Neural Gas (paper defaults: lambda=3, a_max=20)")
+    gng.add_argument("--lambda", dest="lam", type=int, metavar="N", help="signals per insertion")
+    gng.add_argument("--a-max", dest="a_max", type=int, metavar="N", help="maximum edge age")
+    gng.add_argument("--eps-b", type=float, metavar="F", help="winner step size")
+    gng.add_argument("--eps-n", type=float, metavar="F", help="neighbour step size")
+    gng.add_argument("--alpha", type=float, metavar="F", help="error factor at an insertion")
+    gng.add_argument("--decay", type=float, metavar="F", help="error factor per signal (d)")
+    stop = p.add_argument_group("stopping (whichever comes first; default: one pass)")
+    stop.add_argument("--max-nodes", type=int, metavar="N", help="stop at this map size (GNG)")
+    stop.add_argument("--max-signals", type=int, metavar="N", help="stop after N signals")
+    stop.add_argument("--max-epochs", type=int, metavar="N", help="stop after N passes")
+    stop.add_argument(
+        "--target-error",
+        type=float,
+        metavar="E",
+        help="stop at this mean quantisation error, in cloud units (GNG)",
+    )
+    ng = p.add_argument_group("Neural Gas")
+    ng.add_argument("--nodes", type=int, metavar="N", help="NG map size (required for ng)")
+    roi = p.add_argument_group("regions of interest")
+    roi.add_argument(
+        "--roi-factor",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="drop edges longer than F x the mean edge length (default 1.0, the paper's)",
+    )
+    roi.add_argument(
+        "--min-roi-nodes",
+        type=int,
+        default=3,
+        metavar="N",
+        help="smallest region kept, in nodes (default 3)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write the map, ROIs and summary here")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument(
+        "--drop-nonfinite",
+        action="store_true",
+        help="drop rows with NaN or inf coordinates instead of refusing the cloud",
+    )
+
+
+@dataclass(frozen=True)
+class ModelRun:
+    """Everything one ``selscan model`` run computed."""
+
+    cloud: str
+    algo: str
+    params: dict[str, Any]
+    points: npt.NDArray[np.float64]
+    dropped_nonfinite: int
+    normalization: Normalization
+    neural_map: NeuralMap
+    metrics: MapMetrics
+    rois: RoiDetection
+    roi_factor: float
+    min_roi_nodes: int
+
+    def summary(self) -> dict[str, Any]:
+        """The documented ``--json`` object: counts, error and coordinates in cloud units."""
+        return {
+            "algo": self.algo,
+            "points": int(self.points.shape[0]),
+            "map_size": self.metrics.map_size,
+            "edges": self.metrics.edges,
+            "quantization_error": self.metrics.quantization_error,
+            "quantization_error_normalized": self.metrics.quantization_error_normalized,
+            "train_seconds": self.metrics.train_seconds,
+            "signals": self.metrics.signals,
+            "rois": [region.to_dict() for region in self.rois.regions],
+        }
+
+    def details(self) -> dict[str, Any]:
+        """The summary plus how it was made (``summary.json``)."""
+        scale = float(self.normalization.scale[0])
+        return {
+            **self.summary(),
+            "cloud": self.cloud,
+            "dropped_nonfinite": self.dropped_nonfinite,
+            "stop_reason": self.neural_map.stop_reason,
+            "epochs": self.neural_map.epochs,
+            "params": self.params,
+            "normalization": {
+                "mode": self.normalization.mode,
+                "mean": [float(v) for v in self.normalization.mean],
+                "scale": scale,
+            },
+            "roi_factor": self.roi_factor,
+            "min_roi_nodes": self.min_roi_nodes,
+            "roi_threshold": self.rois.threshold * scale,
+            "mean_edge_length": self.rois.mean_edge_length * scale,
+            "small_regions_dropped": self.rois.small_regions,
+        }
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run ``selscan model``; bad input raises :class:`controller.cli.CliError`."""
+    from controller.cli import CliError
+    from selscan.cloud_io import CloudFormatError, read_cloud
+
+    algo, options = training_options(args)
+    try:
+        cloud = read_cloud(args.cloud, drop_nonfinite=args.drop_nonfinite)
+    except CloudFormatError as err:
+        raise CliError(str(err), ExitCode.INPUT) from err
+    run = run_model(
+        str(args.cloud),
+        cloud.points,
+        algo,
+        options,
+        seed=args.seed,
+        roi_factor=args.roi_factor,
+        min_roi_nodes=args.min_roi_nodes,
+        dropped_nonfinite=cloud.dropped_nonfinite,
+    )
+    written = write_outputs(run, args.out) if args.out is not None else []
+    if args.json:
+        sys.stdout.write(json.dumps(run.summary()) + "\n")
+    else:
+        print_summary(run, written)
+    return int(ExitCode.OK)
+
+
+def training_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """The chosen algorithm and the options given for it (unset ones left to the defaults)."""
+    from controller.cli import CliError
+
+    given = {k: v for k, v in vars(args).items() if v is not None}
+    foreign = _NG_ONLY if args.algo == "gng" else _GNG_ONLY
+    wrong = [_FLAG_OF[k] for k in foreign if k in given]
+    if wrong:
+        raise CliError(f"{', '.join(wrong)} do(es) not apply to --algo {args.algo}")
+    if args.algo == "ng" and "nodes" not in given:
+        raise CliError("--algo ng needs --nodes N, the map size")
+    keys = (*_GNG_ONLY, *_NG_ONLY, "a_max", "max_signals", "max_epochs")
+    return args.algo, {k: given[k] for k in keys if k in given}
+
+
+def run_model(
+    cloud: str,
+    points: npt.NDArray[np.float64],
+    algo: str,
+    options: dict[str, Any],
+    *,
+    seed: int,
+    roi_factor: float = 1.0,
+    min_roi_nodes: int = 3,
+    dropped_nonfinite: int = 0,
+) -> ModelRun:
+    """Normalise, train, measure and detect regions: the shared path of ``model`` and ``demo``.
+
+    Raises
+    ------
+    controller.cli.CliError
+        Invalid parameters (USAGE) or a cloud that cannot be normalised (INPUT).
+    """
+    import numpy as np
+
+    from controller.cli import CliError
+    from selscan.metrics import map_metrics
+    from selscan.normalize import fit_normalization
+    from selscan.quantization import nearest_nodes
+    from selscan.roi import detect_regions
+
+    try:
+        normalization = fit_normalization(points)
+    except ValueError as err:
+        raise CliError(f"{cloud}: {err}", ExitCode.INPUT) from err
+    normalized = normalization.apply(points)
+    params = _make_params(algo, options, normalization)
+    rng = np.random.default_rng(seed)
+    if algo == "gng":
+        from selscan.gng import train_gng
+
+        neural_map = train_gng(normalized, params, rng)
+    else:
+        neural_map = _neural_gas().train_ng(normalized, params, rng)
+    winners = nearest_nodes(normalized, neural_map.nodes)
+    metrics = map_metrics(neural_map, points, normalization, winners=winners)
+    try:
+        rois = detect_regions(
+            neural_map,
+            points,
+            factor=roi_factor,
+            min_nodes=min_roi_nodes,
+            normalization=normalization,
+            winners=winners,
+        )
+    except ValueError as err:
+        raise CliError(f"invalid ROI option: {err}") from err
+    return ModelRun(
+        cloud,
+        algo,
+        {"seed": seed, **_jsonable(asdict(params))},
+        points,
+        dropped_nonfinite,
+        normalization,
+        neural_map,
+        metrics,
+        rois,
+        roi_factor,
+        min_roi_nodes,
+    )
+
+
+def _make_params(algo: str, options: dict[str, Any], normalization: Normalization) -> Any:
+    from controller.cli import CliError
+
+    opts = dict(options)
+    try:
+        if algo == "gng":
+            from selscan.gng import GNGParams
+
+            if "decay" in opts:
+                opts["d"] = opts.pop("decay")
+            if "target_error" in opts:  # cloud units in, normalised units for training
+                target = opts["target_error"]
+                if not target > 0.0:
+                    raise ValueError(f"target_error must be a positive number; got {target!r}")
+                opts["target_error"] = float(normalization.unscale_length(target))
+            return GNGParams(**opts)
+        opts["n_nodes"] = opts.pop("nodes")
+        return _neural_gas().NGParams(**opts)
+    except (TypeError, ValueError) as err:
+        raise CliError(f"invalid {algo} parameter: {err}") from err
+
+
+def _neural_gas() -> Any:
+    # Imported by name: the NG module is being written in parallel with this command.
+    import importlib
+
+    return importlib.import_module("selscan.neural_gas")
+
+
+def _jsonable(params: dict[str, Any]) -> dict[str, Any]:
+    return {
+        k: v if isinstance(v, str | int | float | bool | None) else str(v)
+        for k, v in params.items()
+    }
+
+
+def write_outputs(run: ModelRun, out_dir: Path) -> list[Path]:
+    """Write the map, the regions and the summary into ``out_dir``; return the paths."""
+    import numpy as np
+
+    from controller.cli import CliError
+    from selscan.cloud_io import write_cloud
+
+    nodes = run.normalization.invert(run.neural_map.nodes)
+    labels = run.rois.node_labels(run.neural_map.size)
+    in_roi = np.flatnonzero(labels >= 0)
+    paths = {
+        name: out_dir / name
+        for name in ("map_nodes.ply", "map_edges.npy", "rois.json", "roi_nodes.ply", "summary.json")
+    }
+    rois = {
+        "units": "cloud",
+        "roi_factor": run.roi_factor,
+        "min_roi_nodes": run.min_roi_nodes,
+        "threshold": run.rois.threshold * float(run.normalization.scale[0]),
+        "regions": [{**r.to_dict(), "node_ids": r.node_ids.tolist()} for r in run.rois.regions],
+    }
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_cloud(
+            paths["map_nodes.ply"],
+            nodes,
+            {"error": run.neural_map.errors, "roi_id": labels.astype(np.int32)},
+        )
+        _atomic_bytes(paths["map_edges.npy"], _npy_bytes(run.neural_map.edges.astype(np.int64)))
+        _atomic_bytes(paths["rois.json"], _json_bytes(rois))
+        write_cloud(
+            paths["roi_nodes.ply"],
+            nodes[in_roi],
+            {"roi_id": labels[in_roi].astype(np.int32), "node_id": in_roi.astype(np.int32)},
+        )
+        _atomic_bytes(paths["summary.json"], _json_bytes(run.details()))
+    except OSError as err:
+        raise CliError(
+            f"cannot write to {out_dir}: {err.strerror or err}; choose another --out directory",
+            ExitCode.STORAGE,
+        ) from err
+    return list(paths.values())
+
+
+def _npy_bytes(array: npt.NDArray[Any]) -> bytes:
+    import io
+
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.save(buffer, array, allow_pickle=False)
+    return buffer.getvalue()
+
+
+def _json_bytes(obj: dict[str, Any]) -> bytes:
+    return (json.dumps(obj, indent=2) + "\n").encode("utf-8")
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    from selscan.cloud_io import atomic_open
+
+    with atomic_open(path) as handle:
+        handle.write(data)
+
+
+def print_summary(run: ModelRun, written: list[Path]) -> None:
+    """The human-readable report on stdout."""
+    s = run.summary()
+    scale = float(run.normalization.scale[0])
+    dropped = f" ({run.dropped_nonfinite} non-finite rows dropped)" if run.dropped_nonfinite else ""
+    print(f"cloud       {run.cloud}: {s['points']} points{dropped}")
+    print(f"            normalised by mean {_xyz(run.normalization.mean)}, scale {scale:.4g}")
+    print(f"algorithm   {run.algo}, stopped by {run.neural_map.stop_reason or 'end of data'}")
+    print(f"map         {s['map_size']} nodes, {s['edges']} edges")
+    print(
+        f"error       {s['quantization_error']:.4g} (cloud units), "
+        f"{s['quantization_error_normalized']:.4g} (normalised)"
+    )
+    print(f"training    {s['train_seconds']:.3f} s, {s['signals']} signals")
+    print(
+        f"regions     {len(s['rois'])} (edges <= {run.rois.threshold * scale:.4g} = "
+        f"{run.roi_factor:g} x mean edge; {run.rois.small_regions} under "
+        f"{run.min_roi_nodes} nodes dropped)"
+    )
+    if s["rois"]:
+        print(f"  {'id':>3} {'nodes':>6} {'points':>7}  {'centroid':<30} size")
+        for r in s["rois"][:20]:
+            size = [hi - lo for lo, hi in zip(r["bbox_min"], r["bbox_max"], strict=True)]
+            print(
+                f"  {r['id']:>3} {r['nodes']:>6} {r['points']:>7}  "
+                f"{_xyz(r['centroid']):<30} {_xyz(size)}"
+            )
+        if len(s["rois"]) > 20:
+            print(f"  ... {len(s['rois']) - 20} more (see --json or --out)")
+    for path in written:
+        print(f"wrote       {path}")
+
+
+def _xyz(values: Any) -> str:
+    return "(" + ", ".join(f"{float(v):.4g}" for v in values) + ")"
