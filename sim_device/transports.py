@@ -332,7 +332,10 @@ class PtyServer:
         return _BAUD_CONSTANTS.get(speed)
 
 
-def _run_dark(link: DeviceLink) -> None:
-    """No client: a streaming device keeps streaming into the void."""
-    if link.streaming:
-        link.pump()
+def _run_dark(link: DeviceLink, budget_s: float = _POLL_S) -> None:
+    """No client: a streaming device keeps streaming into the void (for ``budget_s`` at most)."""
+    deadline = time.monotonic() + budget_s
+    while link.streaming and time.monotonic() < deadline:
+        out = link.pump()
+        if link.realtime:
+            time.sleep(min(out.hold_s, max(deadline - time.monotonic(), 0.0)))
