@@ -18,7 +18,11 @@ from controller.exit_codes import ExitCode
 Handler = Callable[[argparse.Namespace], int]
 
 # Subcommand modules, in the order `selscan --help` lists them.
-COMMAND_MODULES: tuple[str, ...] = ("controller.commands.demo", "controller.commands.model")
+COMMAND_MODULES: tuple[str, ...] = (
+    "controller.commands.demo",
+    "controller.commands.model",
+    "controller.commands.evaluate",
+)
 
 
 class CliError(Exception):

@@ -43,8 +43,10 @@ MAX_INCIDENCE_DEG = 80.0
 FEATURE_RADIUS_FRACTION = 0.015
 #: Share of the mesh's samples, highest surface variation first, that are features.
 FEATURE_TOP_FRACTION = 0.10
-#: Mean number of probes inside one PCA neighbourhood (see :func:`surface_variation`).
-PROBES_PER_NEIGHBOURHOOD = 100
+#: Mean number of probes inside one PCA neighbourhood: the variation is computed on a uniform
+#: subsample (the probes) because a neighbourhood holds hundreds of dense samples, far more than
+#: a stable covariance needs; every location takes the label of its nearest probe.
+PROBES_PER_NEIGHBOURHOOD = 50
 #: Occlusion test tolerance, as a fraction of ``D``: a first hit on another triangle this much
 #: nearer than the sample still counts as the sample itself (float32 ray casting, samples on a
 #: shared edge). About ten times the float32 rounding of coordinates near 1 m for D = 0.5 m.
@@ -106,7 +108,9 @@ def sample_surface(
         The triangle each point lies on.
     """
     areas, _ = _face_geometry(vertices, triangles)
-    faces = rng.choice(triangles.shape[0], size=count, p=areas / areas.sum())
+    cdf = np.cumsum(areas)
+    faces = np.searchsorted(cdf, rng.random(count) * cdf[-1], side="right")
+    faces = np.minimum(faces, triangles.shape[0] - 1)  # a draw of exactly cdf[-1]
     u, v = rng.random(count), rng.random(count)
     flip = u + v > 1.0
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
@@ -115,41 +119,35 @@ def sample_surface(
     return points, faces.astype(np.int64)
 
 
-def surface_variation(points: FloatArray, radius: float, probes: int) -> FloatArray:
-    """PCA surface variation ``l0 / (l0 + l1 + l2)`` of every sample within ``radius``.
+def surface_variation(points: FloatArray, radius: float) -> FloatArray:
+    """PCA surface variation ``l0 / (l0 + l1 + l2)`` of each point's neighbourhood.
 
-    A neighbourhood of 1.5 % ``D`` holds hundreds of dense samples, far more than a stable
-    covariance needs, so the covariance is taken over ``probes`` samples (the first ones, which
-    are a uniform subsample because the sample is random) and each sample gets the value of its
-    nearest probe. ``PROBES_PER_NEIGHBOURHOOD`` probes fall in a neighbourhood on average.
+    The neighbourhood of a point is every point within ``radius``, itself included; ``l0`` is
+    the smallest eigenvalue of its covariance.
 
     Parameters
     ----------
-    points : (n, 3) float
-        An area-uniform, randomly ordered surface sample.
+    points : (m, 3) float
+        An area-uniform surface sample (the probes).
     radius : float
         Neighbourhood radius, metres.
-    probes : int
-        How many samples the covariances are computed at.
 
     Returns
     -------
-    (n,) float
+    (m,) float
         Surface variation in ``[0, 1/3]``; 0 for a flat neighbourhood.
     """
-    m = max(1, min(probes, points.shape[0]))
-    probe_pts = points[:m]
-    tree = cKDTree(probe_pts)
-    pairs = tree.query_pairs(radius, output_type="ndarray")
+    m = points.shape[0]
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
     # Raw first and second moments of every neighbourhood as one sparse product; coordinates
     # are centred first so the moments lose no precision to a far-away origin.
-    x = probe_pts - probe_pts.mean(axis=0)
+    x = points - points.mean(axis=0)
     upper = [(r, c) for r in range(3) for c in range(r, 3)]
     moments = np.column_stack([np.ones(m), x, *(x[:, r] * x[:, c] for r, c in upper)])
     adjacency = sparse.csr_matrix(
         (np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(m, m)
     )
-    sums = adjacency @ moments + adjacency.T @ moments + moments  # each probe is its own neighbour
+    sums = adjacency @ moments + adjacency.T @ moments + moments  # each point is its own neighbour
     count = sums[:, 0]
     mean = sums[:, 1:4] / count[:, None]
     cov = np.zeros((m, 3, 3))
@@ -158,12 +156,8 @@ def surface_variation(points: FloatArray, radius: float, probes: int) -> FloatAr
         cov[:, c, r] = cov[:, r, c]
     eig = np.linalg.eigvalsh(cov)
     total = eig.sum(axis=1)
-    probe_var = np.divide(eig[:, 0], total, out=np.zeros(m), where=total > 0)
-    probe_var = np.asarray(np.clip(probe_var, 0.0, None), dtype=np.float64)
-    if m == points.shape[0]:
-        return probe_var
-    _, nearest = tree.query(points, workers=-1)
-    return np.asarray(probe_var[nearest], dtype=np.float64)
+    variation = np.divide(eig[:, 0], total, out=np.zeros(m), where=total > 0)
+    return np.asarray(np.clip(variation, 0.0, None), dtype=np.float64)
 
 
 def _top_share(values: FloatArray, share: float, floor: float) -> BoolArray:
@@ -191,9 +185,12 @@ class GroundTruth:
     ``MAX_INCIDENCE_DEG``. The angle uses ``|cos|`` so that meshes with inconsistent winding work;
     back faces of a closed object are rejected by the occlusion test, not by the normal.
 
-    Features: the top ``FEATURE_TOP_FRACTION`` of all samples (visible or not) by PCA surface
+    Features: the top ``FEATURE_TOP_FRACTION`` of the whole mesh (visible or not) by PCA surface
     variation within ``FEATURE_RADIUS_FRACTION * D``, less any that are flat
-    (``FLAT_VARIATION``): on a box, fewer than 10 % of the samples are features.
+    (``FLAT_VARIATION``): on a box, fewer than 10 % of the surface is feature. The variation is
+    computed at the probes, the first ``probe_count`` samples (a uniform subsample, since the
+    sample is random), with ``PROBES_PER_NEIGHBOURHOOD`` probes per neighbourhood on average;
+    any location (a visible sample, a cloud point) is a feature when its nearest probe is.
 
     Parameters
     ----------
@@ -243,9 +240,16 @@ class GroundTruth:
         self.visible = self._visibility(self.samples, faces, face_normals[faces])
         radius = FEATURE_RADIUS_FRACTION * self.diagonal
         probes = math.ceil(PROBES_PER_NEIGHBOURHOOD * self.area / (math.pi * radius**2))
-        self.variation = surface_variation(self.samples, radius, probes)
-        self.feature = _top_share(self.variation, FEATURE_TOP_FRACTION, FLAT_VARIATION)
-        self._sample_tree: cKDTree | None = None
+        self.probe_count = max(1, min(probes, count))
+        self.probe_variation = surface_variation(self.samples[: self.probe_count], radius)
+        self.probe_feature = _top_share(self.probe_variation, FEATURE_TOP_FRACTION, FLAT_VARIATION)
+        self._probe_tree = cKDTree(self.samples[: self.probe_count])
+        self.visible_feature = self.is_feature(self.samples[self.visible])
+
+    def is_feature(self, points: FloatArray) -> BoolArray:
+        """Whether each point's nearest probe is a feature: the label of a surface location."""
+        _, idx = self._probe_tree.query(points, workers=-1)
+        return np.asarray(self.probe_feature[idx], dtype=bool)
 
     def _visibility(
         self, points: FloatArray, faces: npt.NDArray[np.int64], normals: FloatArray
@@ -270,13 +274,6 @@ class GroundTruth:
         o3d = open3d()
         query = o3d.core.Tensor((points - self._centre).astype(np.float32))
         return np.asarray(self._scene.compute_distance(query).numpy(), dtype=np.float64)
-
-    def nearest_sample(self, points: FloatArray) -> npt.NDArray[np.int64]:
-        """Index of the dense sample nearest to each point."""
-        if self._sample_tree is None:
-            self._sample_tree = cKDTree(self.samples)
-        _, idx = self._sample_tree.query(points, workers=-1)
-        return np.asarray(idx, dtype=np.int64)
 
 
 def _raycasting_scene(verts: FloatArray, tris: npt.NDArray[np.int64]) -> Any:
@@ -427,7 +424,7 @@ def evaluate_cloud(
     taus = [float(t) * diag for t in tau_fractions]
     to_mesh = truth.distance_to_mesh(cloud)
     visible = truth.samples[truth.visible]
-    visible_feature = truth.feature[truth.visible]
+    visible_feature = truth.visible_feature
     to_cloud, _ = cKDTree(cloud).query(visible, distance_upper_bound=max(taus), workers=-1)
 
     scores = []
@@ -449,7 +446,7 @@ def evaluate_cloud(
         )
 
     feature_share_visible = _share(visible_feature)
-    cloud_on_feature = _share(truth.feature[truth.nearest_sample(cloud)])
+    cloud_on_feature = _share(truth.is_feature(cloud))
     ratio = cloud_on_feature / feature_share_visible if feature_share_visible > 0 else float("nan")
     o = truth.origin
     return Evaluation(

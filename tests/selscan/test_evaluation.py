@@ -23,7 +23,7 @@ from selscan.evaluation import (
 )
 from selscan.o3d import open3d
 
-SAMPLES = 150_000  # small enough for fast tests; the default count is documented in the module
+SAMPLES = 100_000  # small enough for fast tests; the default count is documented in the module
 
 
 def box_mesh(
@@ -253,19 +253,23 @@ def _distance_to_box_edge(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) ->
 
 def test_feature_samples_lie_on_the_box_edges_and_corners(box_truth: GroundTruth) -> None:
     lo, hi = np.array([-0.15, -0.15, 1.0]), np.array([0.15, 0.15, 1.3])
-    s, feature = box_truth.samples, box_truth.feature
+    probes, feature = box_truth.samples[: box_truth.probe_count], box_truth.probe_feature
     radius = FEATURE_RADIUS_FRACTION * box_truth.diagonal
-    to_edge = _distance_to_box_edge(s, lo, hi)
+    to_edge = _distance_to_box_edge(probes, lo, hi)
     assert 0.08 < feature.mean() <= 0.10  # the top 10 %, less flat samples
-    assert (to_edge[feature] < radius).mean() > 0.95
-    assert feature[to_edge < radius / 2].mean() > 0.95  # the edges themselves are all features
-    assert not feature[to_edge > 2 * radius].any()  # flat face interiors are not
+    assert (to_edge[feature] < radius).all()  # nothing farther than the PCA radius from an edge
+    assert feature[to_edge < radius / 2].all()  # and the edges themselves are all features
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                         for z in (lo[2], hi[2])])  # fmt: skip
     for corner in corners:
-        near = np.linalg.norm(s - corner, axis=1) < radius
+        near = np.linalg.norm(probes - corner, axis=1) < radius
         assert near.sum() > 20
         assert feature[near].mean() > 0.95
+    # Visible samples carry their location's label: on the front face, near its rim.
+    front = box_truth.samples[box_truth.visible]
+    rim = 0.15 - np.abs(front[:, :2]).max(axis=1)
+    assert box_truth.visible_feature[rim < radius / 2].all()
+    assert not box_truth.visible_feature[rim > 1.25 * radius].any()  # a probe spacing beyond
 
 
 def test_feature_density_ratio_is_one_for_uniform_sampling(

@@ -1,0 +1,304 @@
+"""``selscan evaluate``: score a scanned cloud against the mesh it was scanned from.
+
+Two forms::
+
+    selscan evaluate SESSION_DIR --mesh FILE [--json]
+    selscan evaluate --cloud FILE --mesh FILE [--json]
+
+The mesh must be in the scanner frame (metres), as given to ``sim-device`` (its ``--export``
+writes the placed mesh). The figures (accuracy, completeness, precision, F-score, feature
+completeness, feature density ratio; see ``docs/architecture.md``, section "Evaluation") come
+from :mod:`selscan.evaluation`; this module reads the inputs, checks them and prints a table or,
+with ``--json``, one JSON object on stdout.
+
+A session directory is read by :func:`read_session`: ``manifest.json`` gives the cost figures
+and the merged cloud's file name. Module imports stay light (numpy, open3d and the evaluation
+load inside the handler) because ``controller.cli`` imports every command module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from controller.exit_codes import ExitCode
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from selscan.evaluation import AcquisitionCost, Evaluation
+
+MESH_EXTENSIONS = (".ply", ".stl", ".obj", ".off", ".gltf", ".glb")
+MANIFEST = "manifest.json"
+#: Where the merged model may be named in a manifest, first match wins, then the file name.
+_MERGED_KEYS = (("merged",), ("files", "merged"), ("outputs", "merged"), ("paths", "merged"))
+_MERGED_DEFAULT = "merged.ply"
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``evaluate`` subcommand."""
+    p = subparsers.add_parser(
+        "evaluate",
+        help="score a session's merged cloud (or any cloud) against the ground-truth mesh",
+        description=(
+            "Compare a scanned cloud with the mesh it was scanned from: accuracy (mean and "
+            "p95 point-to-mesh distance), completeness of the surface the scanner could see, "
+            "precision and F-score at tau = 0.25, 0.5 and 1 % of the mesh's bounding-box "
+            "diagonal D, feature completeness and the feature density ratio, and the cost. "
+            "Give a session directory or --cloud FILE."
+        ),
+    )
+    p.add_argument("session", metavar="SESSION_DIR", nargs="?", help="a session directory")
+    p.add_argument("--cloud", type=Path, metavar="FILE", help="a cloud file instead of a session")
+    p.add_argument(
+        "--mesh",
+        type=Path,
+        metavar="FILE",
+        required=True,
+        help=f"ground-truth mesh in the scanner frame, metres ({', '.join(MESH_EXTENSIONS)})",
+    )
+    p.add_argument(
+        "--origin",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        default=(0.0, 0.0, 0.0),
+        help="scanner origin the cloud was seen from (default 0 0 0)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="seed of the surface sample (default 0)"
+    )
+    p.add_argument(
+        "--max-samples",
+        type=int,
+        metavar="N",
+        help="cap on the dense surface sample (default 3,000,000; lower is faster, coarser)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(handler=handle)
+
+
+# --------------------------------------------------------------------------- the session reader
+
+
+@dataclass(frozen=True)
+class SessionCloud:
+    """What ``evaluate`` needs from a session: the merged cloud's path and the cost figures."""
+
+    merged: Path
+    points_acquired: int | None
+    rays_fired: int | None
+    device_seconds: float | None
+
+
+def _lookup(manifest: dict[str, Any], keys: tuple[str, ...]) -> Any:
+    node: Any = manifest
+    for key in keys:
+        if not isinstance(node, dict) or key not in node:
+            return None
+        node = node[key]
+    return node
+
+
+def _number(manifest: dict[str, Any], *names: str) -> float | None:
+    """The first numeric value found at ``names`` (top level, then under ``counts``)."""
+    for name in names:
+        for keys in ((name,), ("counts", name), ("totals", name)):
+            value = _lookup(manifest, keys)
+            if isinstance(value, int | float) and not isinstance(value, bool):
+                return float(value)
+    return None
+
+
+def read_session(directory: Path) -> SessionCloud:
+    """Read the merged cloud's path and the cost of a session directory.
+
+    Raises
+    ------
+    controller.cli.CliError
+        Not a directory, no or unreadable ``manifest.json``, or no merged cloud (yet).
+    """
+    from controller.cli import CliError
+
+    if not directory.is_dir():
+        raise CliError(f"{directory}: no such session directory", ExitCode.INPUT)
+    path = directory / MANIFEST
+    if not path.is_file():
+        raise CliError(
+            f"{directory}: not a session directory (no {MANIFEST}); "
+            "give a directory written by `selscan run`, or a cloud file with --cloud",
+            ExitCode.INPUT,
+        )
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CliError(f"{path}: unreadable session manifest: {err}", ExitCode.INPUT) from err
+    if not isinstance(manifest, dict):
+        raise CliError(f"{path}: the manifest is not a JSON object", ExitCode.INPUT)
+    named = next(
+        (v for keys in _MERGED_KEYS if isinstance(v := _lookup(manifest, keys), str)), None
+    )
+    merged = directory / (named or _MERGED_DEFAULT)
+    if not merged.is_file():
+        raise CliError(
+            f"{directory}: the session has no merged model ({merged.name} is missing); "
+            "finish it with `selscan resume`, or evaluate a stage's cloud with --cloud",
+            ExitCode.INPUT,
+        )
+    points = _number(manifest, "points_total", "points_acquired", "points")
+    rays = _number(manifest, "rays_fired", "rays_total", "rays")
+    seconds = _number(manifest, "device_seconds")
+    return SessionCloud(
+        merged=merged,
+        points_acquired=None if points is None else int(points),
+        rays_fired=None if rays is None else int(rays),
+        device_seconds=seconds,
+    )
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def load_mesh(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Read a triangle mesh's vertices and triangles.
+
+    Raises
+    ------
+    controller.cli.CliError
+        Missing file, unknown format, unreadable or corrupt file, or no triangles.
+    """
+    import numpy as np
+
+    from controller.cli import CliError
+    from selscan.o3d import open3d
+
+    if not path.is_file():
+        raise CliError(f"{path}: no such mesh file; check the path", ExitCode.INPUT)
+    if path.suffix.lower() not in MESH_EXTENSIONS:
+        raise CliError(
+            f"{path}: unknown mesh format {path.suffix or '(no extension)'!r}; "
+            f"use one of {', '.join(MESH_EXTENSIONS)}",
+            ExitCode.INPUT,
+        )
+    o3d = open3d()
+    # Open3D reports a failed read as a warning on stdout, which would break --json output.
+    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+        mesh = o3d.io.read_triangle_mesh(str(path))
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    tris = np.asarray(mesh.triangles, dtype=np.int64)
+    if tris.shape[0] == 0:
+        what = "a point cloud, not a mesh" if verts.shape[0] else "corrupt or empty"
+        raise CliError(
+            f"{path}: holds no triangles ({what}); give the triangle mesh the cloud was "
+            "scanned from, e.g. the one `sim-device --export` writes",
+            ExitCode.INPUT,
+        )
+    return verts, tris
+
+
+def _cloud_and_cost(args: argparse.Namespace) -> tuple[Path, AcquisitionCost | None]:
+    from controller.cli import CliError
+    from selscan.evaluation import AcquisitionCost
+
+    if (args.session is None) == (args.cloud is None):
+        raise CliError("give either SESSION_DIR or --cloud FILE (exactly one)")
+    if args.cloud is not None:
+        return Path(args.cloud), None
+    session = read_session(Path(args.session))
+    if session.points_acquired is None:
+        return session.merged, None  # the cloud's own size stands in
+    cost = AcquisitionCost(session.points_acquired, session.rays_fired, session.device_seconds)
+    return session.merged, cost
+
+
+def _read_points(path: Path) -> npt.NDArray[np.float64]:
+    from controller.cli import CliError
+    from selscan.cloud_io import CloudFormatError, read_points
+
+    try:
+        return read_points(path)
+    except CloudFormatError as err:
+        raise CliError(str(err), ExitCode.INPUT) from err
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run ``selscan evaluate``; bad input raises :class:`controller.cli.CliError`."""
+    from controller.cli import CliError
+    from selscan.evaluation import MAX_SAMPLES, GroundTruth, evaluate_cloud
+
+    if args.max_samples is not None and args.max_samples < 1000:
+        raise CliError("--max-samples must be at least 1000")
+    cloud_path, cost = _cloud_and_cost(args)
+    verts, tris = load_mesh(Path(args.mesh))
+    points = _read_points(cloud_path)
+    try:
+        truth = GroundTruth(
+            verts,
+            tris,
+            origin=args.origin,
+            seed=args.seed,
+            max_samples=args.max_samples or MAX_SAMPLES,
+        )
+    except ValueError as err:
+        raise CliError(f"{args.mesh}: {err}", ExitCode.INPUT) from err
+    try:
+        result = evaluate_cloud(points, truth, cost=cost)
+    except ValueError as err:
+        raise CliError(f"{cloud_path}: {err}", ExitCode.INPUT) from err
+    if args.json:
+        out = {"cloud": str(cloud_path), "mesh": str(args.mesh), **result.to_dict()}
+        if args.session is not None:
+            out["session_dir"] = str(args.session)
+        sys.stdout.write(json.dumps(out) + "\n")
+    else:
+        print_table(result, cloud_path, Path(args.mesh))
+    return int(ExitCode.OK)
+
+
+def _mm(metres: float) -> str:
+    return f"{1000 * metres:.3f} mm"
+
+
+def _pct(share: float) -> str:
+    return "-" if math.isnan(share) else f"{100 * share:6.2f} %"
+
+
+def print_table(result: Evaluation, cloud: Path, mesh: Path) -> None:
+    """The human-readable report."""
+    d = result.diagonal_m
+    cost = result.cost
+    print(f"cloud  {cloud} ({result.cloud_points:,} points)")
+    print(f"mesh   {mesh} (bounding-box diagonal D = {d:.4f} m)")
+    print(
+        f"ground truth: {result.samples:,} surface samples, spacing "
+        f"{_mm(result.sample_spacing_m)} ({100 * result.sample_spacing_m / d:.3f} % D); "
+        f"{result.visible_samples:,} visible from {result.origin}, "
+        f"{result.visible_feature_samples:,} of them features"
+    )
+    print(
+        f"accuracy: mean {_mm(result.accuracy_mean_m)} ({100 * result.accuracy_mean_rel:.4f} % D)"
+        f", p95 {_mm(result.accuracy_p95_m)} ({100 * result.accuracy_p95_rel:.4f} % D)"
+    )
+    print()
+    header = ("tau", "tau (mm)", "completeness", "precision", "F-score", "feature compl.")
+    print(f"{header[0]:>9}  {header[1]:>9}  " + "  ".join(f"{h:>14}" for h in header[2:]))
+    for s in result.taus:
+        cells = (s.completeness, s.precision, s.fscore, s.feature_completeness)
+        print(
+            f"{100 * s.tau_fraction:>5.2f} % D  {1000 * s.tau_m:>9.3f}  "
+            + "  ".join(f"{_pct(c):>14}" for c in cells)
+        )
+    print()
+    print(f"feature density ratio: {result.feature_density_ratio:.3f} (1 for uniform sampling)")
+    rays = "-" if cost.rays_fired is None else f"{cost.rays_fired:,}"
+    secs = "-" if cost.device_seconds is None else f"{cost.device_seconds:.1f}"
+    print(f"cost: {cost.points_acquired:,} points acquired, {rays} rays fired, {secs} device s")
