@@ -21,7 +21,7 @@ from selscan.gng import GNGParams
 from selscan.selection import available_strategies
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-OptionValue = str | int | float | bool
+OptionValue = str | int | float | bool | list[str | int | float | bool]
 
 
 class _Section(BaseModel):

@@ -1,0 +1,617 @@
+"""The scanning session's domain object: it drives the machine, the driver and selscan.
+
+:class:`ScanJob` runs the stages in the order :class:`~controller.machine.ScanMachine` allows and
+sends the machine one event per completed step. Every stage first looks in the store: a raster
+continues from its first missing row, a model or plan already on disk is loaded instead of
+recomputed. So a resumed session (``selscan resume``) runs the same code as a fresh one and,
+because GNG seeds come from ``(seed, level, roi)`` and the data comes back bit for bit from the
+store, ends with the same merged model as an uninterrupted run.
+
+Safe points are the moments between two stored blocks and between stages. There a pause request
+(Ctrl-C once) stops the raster stream, makes the head safe and asks the operator; an abort
+request (Ctrl-C twice, or "a" at the prompt) ends the session in ``aborted`` with everything
+acquired so far on disk. Recoverable device faults (timeouts, protocol errors, a lost link,
+device fault replies) are retried ``retry.max_attempts`` times per operation without progress.
+On every failure or abort the head is halted and the laser switched off.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.config import SessionConfig, check_against_device
+from controller.errors import ConfigError, SessionAborted
+from controller.machine import ScanMachine
+from controller.store import RasterData, SessionStore, window_from_dict, window_to_dict
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    DeviceTimeoutError,
+    LimitError,
+    ProtocolError,
+)
+from drivers.interface import DeviceInfo, ScannerDriver
+from selscan.geometry import points_from_polar
+from selscan.gng import train_gng
+from selscan.merge import LevelCloud, MergedModel, merge_clouds
+from selscan.normalize import fit_normalization
+from selscan.planning import AngularLimits, GridOrigin, Plan, PlanParams, RoiRequest, plan_windows
+from selscan.planning import check_limits as check_window_limits
+from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+from selscan.windows import ScanWindow
+
+RECOVERABLE: tuple[type[Exception], ...] = (
+    DeviceTimeoutError,
+    ProtocolError,
+    DeviceConnectionError,
+    DeviceFault,
+)
+MIN_MODEL_POINTS = 20
+T = TypeVar("T")
+
+
+class JobListener(Protocol):
+    """Receives the job's events (progress, retries, pauses, stage summaries)."""
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        """Handle one event; ``event["kind"]`` names it."""
+        ...
+
+
+@dataclass(frozen=True)
+class Source:
+    """A cloud to model at one level: the coarse scan, or one ROI's fine cloud."""
+
+    key: str
+    level: int
+    roi_id: int
+    scan: ScanCloud
+    windows: tuple[ScanWindow, ...]
+
+
+@dataclass
+class SessionTotals:
+    """Counts the job keeps for the manifest and the ``--json`` result."""
+
+    points_coarse: int = 0
+    points_fine: int = 0
+    rays: int = 0
+    rois: int = 0
+    device_seconds: float = 0.0
+    merged_points: int = 0
+    merged_path: str | None = None
+    per_level: dict[int, dict[str, int]] = field(default_factory=dict)
+
+
+def raster_key(level: int, roi_id: int, window_index: int) -> str:
+    """Store key of one fine window's raster."""
+    return f"L{level}-R{roi_id:04d}-W{window_index:03d}"
+
+
+def model_key(level: int, roi_id: int) -> str:
+    """Store key of the map trained at the start of ``level`` on one source."""
+    return "coarse" if level == 1 else f"L{level - 1}-R{roi_id:04d}"
+
+
+def limits_of(info: DeviceInfo) -> AngularLimits:
+    """Planning limits from the identified device (half a position of slack)."""
+    return AngularLimits(
+        info.pan.min_deg,
+        info.pan.max_deg,
+        info.tilt.min_deg,
+        info.tilt.max_deg,
+        slack_deg=0.5 * min(info.pan.resolution_deg, info.tilt.resolution_deg),
+    )
+
+
+def _plan_to_json(plan: Plan, parents: dict[int, int], values: dict[int, float]) -> dict[str, Any]:
+    return {
+        "order": list(plan.order),
+        "over_budget": list(plan.over_budget),
+        "empty": list(plan.empty),
+        "skipped_small": plan.skipped_small,
+        "rois": [
+            {
+                "roi_id": rid,
+                "parent": parents.get(rid, -1),
+                "value": values.get(rid, 0.0),
+                "points": plan.roi_points.get(rid, 0),
+                "windows": [window_to_dict(w) for w in plan.windows_of(rid)],
+            }
+            for rid in plan.order
+            if plan.roi_points.get(rid)
+        ],
+    }
+
+
+class ScanJob:
+    """One session run (fresh or resumed) on one driver and one store."""
+
+    def __init__(
+        self,
+        config: SessionConfig,
+        store: SessionStore,
+        driver: ScannerDriver,
+        *,
+        machine_listeners: Sequence[object] = (),
+        listeners: Sequence[JobListener] = (),
+        pause_prompt: Callable[[], bool] | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.config = config
+        self.store = store
+        self.driver = driver
+        self.listeners = list(listeners)
+        self.pause_prompt = pause_prompt or (lambda: True)
+        self.sleep = sleep
+        self.machine = ScanMachine(listeners=list(machine_listeners))
+        self.totals = SessionTotals()
+        self.info: DeviceInfo | None = None
+        self.merged: MergedModel | None = None
+        self.error: BaseException | None = None
+        self._pause_requested = False
+        self._abort_requested = False
+        self._progress = 0
+        self._origin = GridOrigin(config.coarse.pan_deg[0], config.coarse.tilt_deg[0])
+        offset = config.driver.options.get("beam_offset_m")
+        self._offset = (0.0, 0.0, 0.0) if not isinstance(offset, list) else tuple(offset)
+
+    # ----------------------------------------------------------------- operator control
+    def request_pause(self) -> None:
+        """Pause at the next safe point (thread- and signal-safe: it only sets a flag)."""
+        self._pause_requested = True
+
+    def request_abort(self) -> None:
+        """Abort at the next safe point."""
+        self._abort_requested = True
+
+    @property
+    def state(self) -> str:
+        """The machine's current state id."""
+        return str(self.machine.current_state_value)
+
+    def emit(self, kind: str, **fields: Any) -> None:
+        """Send an event to every job listener."""
+        event = {"kind": kind, "state": self.state, **fields}
+        for listener in self.listeners:
+            listener.on_job_event(event)
+
+    def _safe_point(self) -> None:
+        if self._abort_requested:
+            raise SessionAborted("aborted by the operator")
+        if not self._pause_requested:
+            return
+        self._pause_requested = False
+        self.driver.safe_stop()
+        self.emit("paused")
+        if not self.pause_prompt():
+            raise SessionAborted("aborted by the operator at the pause prompt")
+        if self._abort_requested:
+            raise SessionAborted("aborted by the operator")
+        self.emit("resumed")
+
+    # ----------------------------------------------------------------- the session
+    def run(self) -> str:
+        """Run (or continue) the session to a final state and return it.
+
+        Raises
+        ------
+        SessionAborted
+            After the machine reached ``aborted`` (the head is safe, the data on disk).
+        Exception
+            Whatever failed, after the machine reached ``failed`` and the head was made safe.
+        """
+        try:
+            self.machine.send("start")
+            self._connect()
+            self.machine.send("connected")
+            self._coarse()
+            self.machine.send("coarse_done")
+            self._levels()
+            self._merge()
+            self.machine.send("merged")
+        except (SessionAborted, KeyboardInterrupt) as err:
+            self._make_safe()
+            self.error = err
+            self.machine.send("abort")
+            if isinstance(err, SessionAborted):
+                raise
+            raise SessionAborted("aborted by the operator (Ctrl-C)") from err
+        except BaseException as err:
+            self._make_safe()
+            self.error = err
+            if self.state not in ("done", "failed", "aborted", "idle"):
+                self.machine.send("fail")
+            raise
+        finally:
+            self._close()
+        return self.state
+
+    def _make_safe(self) -> None:
+        try:
+            self.driver.abort()
+        except Exception as err:  # the head's safety comes first; report and go on
+            self.emit("warning", message=f"abort of the raster stream failed: {err}")
+        self.driver.safe_stop()
+        self.emit("safe_stop")
+
+    def _close(self) -> None:
+        try:
+            self.driver.close()
+        except Exception as err:  # closing must not mask the session's own outcome
+            self.emit("warning", message=f"closing the driver failed: {err}")
+
+    # ----------------------------------------------------------------- retry
+    def _with_retry(self, what: str, action: Callable[[], T]) -> T:
+        attempts = 0
+        while True:
+            self._safe_point()
+            try:
+                return action()
+            except LimitError:
+                raise
+            except RECOVERABLE as err:
+                attempts += 1
+                if attempts >= self.config.retry.max_attempts:
+                    self.emit("retry_exhausted", what=what, error=str(err), attempts=attempts)
+                    raise
+                self.emit("retry", what=what, error=str(err), attempt=attempts)
+                self._recover(err)
+                self.sleep(self.config.retry.backoff_s * attempts)
+
+    def _recover(self, err: Exception) -> None:
+        try:
+            self.driver.abort()
+            if isinstance(err, DeviceConnectionError):
+                self.driver.close()
+                self.driver.open()
+        except RECOVERABLE as again:
+            self.emit("recover_failed", error=str(again))
+
+    # ----------------------------------------------------------------- connecting
+    def _connect(self) -> None:
+        info = self._with_retry("connect", self.driver.open)
+        self.info = info
+        check_against_device(self.config, info)
+        c = self.config.coarse
+        try:
+            check_window_limits([self._coarse_window()], limits_of(info))
+        except ValueError as err:
+            raise ConfigError(f"coarse window: {err}") from err
+        if c.step_deg <= 0:  # pragma: no cover - guarded by the config model
+            raise ConfigError("coarse.step_deg must be positive")
+        self.emit("connected", device=device_to_dict(info))
+
+    def _coarse_window(self) -> ScanWindow:
+        c = self.config.coarse
+        return ScanWindow.square(c.pan_deg, c.tilt_deg, c.step_deg)
+
+    # ----------------------------------------------------------------- rasters
+    def _raster(self, key: str, window: ScanWindow, stage: str) -> RasterData:
+        """Acquire (or finish) one raster, storing each block as it arrives."""
+        self.store.begin_raster(key, window)
+        data = self.store.read_raster(key)
+        self.emit(
+            "raster_begin",
+            key=key,
+            stage=stage,
+            rows=window.n_rows,
+            rays=window.n_points,
+            done_rows=data.next_row,
+            done_rays=len(data),
+        )
+        self._progress = data.next_row
+        attempts = 0
+        while self._progress < window.n_rows:
+            self._safe_point()
+            start = self._progress
+            try:
+                self._stream(key, window, start)
+            except LimitError:
+                raise
+            except RECOVERABLE as err:
+                attempts = 1 if self._progress > start else attempts + 1
+                if attempts >= self.config.retry.max_attempts:
+                    self.emit("retry_exhausted", what=key, error=str(err), attempts=attempts)
+                    raise
+                self.emit("retry", what=key, error=str(err), attempt=attempts, row=self._progress)
+                self._recover(err)
+                self.sleep(self.config.retry.backoff_s * attempts)
+        data = self.store.read_raster(key)
+        self.emit("raster_end", key=key, stage=stage, rays=len(data), chunks=data.chunks)
+        return data
+
+    def _stream(self, key: str, window: ScanWindow, start_row: int) -> None:
+        """Stream rows from ``start_row`` until done or a pause request, storing each block."""
+        before = self.driver.device_seconds()
+        blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
+        try:
+            for block in blocks:
+                now = self.driver.device_seconds()
+                self.store.write_chunk(key, block, now - before)
+                before = now
+                self._progress = int(block.row.max()) + 1
+                self.emit("block", key=key, rays=len(block), next_row=self._progress)
+                if self._pause_requested or self._abort_requested:
+                    self.driver.abort()
+                    break
+        finally:
+            close = getattr(blocks, "close", None)
+            if close is not None:
+                close()
+
+    def _cloud(self, data: Sequence[RasterData], step: float) -> ScanCloud:
+        pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
+        tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
+        rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
+        points = points_from_polar(pan, tilt, rng, self._offset).reshape(-1, 3)
+        return ScanCloud(step, pan, tilt, rng, points)
+
+    def _coarse(self) -> None:
+        window = self._coarse_window()
+        data = self._raster("coarse", window, "coarse")
+        scan = self._cloud([data], window.pan_step_deg)
+        self.totals.points_coarse = int(scan.valid.sum())
+        self.totals.rays += len(data)
+        self.totals.device_seconds += data.device_seconds
+        self._coarse_source = Source("coarse", 0, -1, scan, (window,))
+        self.emit(
+            "stage_summary",
+            stage="coarse",
+            rays=len(data),
+            points=self.totals.points_coarse,
+            device_seconds=data.device_seconds,
+        )
+
+    # ----------------------------------------------------------------- levels
+    def _levels(self) -> None:
+        sources = [self._coarse_source]
+        self._fine_parts: list[LevelCloud] = []
+        for level in range(1, self.config.levels + 1):
+            models = self._model(level, sources)
+            self.machine.send("modelled")
+            plan_json = self._select(level, sources, models)
+            rois = plan_json["rois"]
+            if not rois:
+                self.machine.send("no_rois")
+                return
+            self.machine.send("rois_selected")
+            sources = []
+            for roi in rois:
+                sources.append(self._fine_roi(level, roi))
+                self.machine.send("roi_done")
+            if level < self.config.levels:
+                self.machine.send("next_level")
+        self.machine.send("fine_done")
+
+    def _model(self, level: int, sources: Sequence[Source]) -> dict[int, MapModel]:
+        models: dict[int, MapModel] = {}
+        for src in sources:
+            self._safe_point()
+            key = model_key(level, src.roi_id)
+            stored = self.store.read_model(key)
+            if stored is not None:
+                models[src.roi_id] = MapModel(*stored)
+                continue
+            valid = np.flatnonzero(src.scan.valid).astype(np.int64)
+            if valid.size < MIN_MODEL_POINTS:
+                self.emit("model_skipped", key=key, points=int(valid.size))
+                continue
+            pts = src.scan.points[valid]
+            norm = fit_normalization(pts)
+            rng = np.random.default_rng([self.config.seed, level, src.roi_id + 1])
+            started = time.perf_counter()
+            nm = train_gng(norm.apply(pts), self.config.gng.params(int(valid.size)), rng)
+            self.store.write_model(key, nm, norm, valid)
+            models[src.roi_id] = MapModel(nm, norm, valid)
+            self.emit(
+                "stage_summary",
+                stage="modelling",
+                key=key,
+                level=level,
+                points=int(valid.size),
+                nodes=nm.size,
+                edges=int(nm.edges.shape[0]),
+                stop_reason=nm.stop_reason,
+                wall_seconds=time.perf_counter() - started,
+            )
+        return models
+
+    def _budget_points(self) -> int | None:
+        b = self.config.budget
+        left: list[int] = []
+        if b.points is not None:
+            left.append(b.points - self.totals.rays)
+        if b.device_seconds is not None and self.totals.rays:
+            per_ray = max(self.totals.device_seconds / self.totals.rays, 1e-9)
+            left.append(int((b.device_seconds - self.totals.device_seconds) / per_ray))
+        return max(0, min(left)) if left else None
+
+    def _select(
+        self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
+    ) -> dict[str, Any]:
+        """Choose the ROIs of ``level`` and plan their windows (loaded if already planned)."""
+        relpath = f"plans/level-{level}.json"
+        stored = self.store.read_json(relpath)
+        if stored is not None:
+            self.totals.rois += len(stored["rois"])
+            return dict(stored)
+        self._safe_point()
+        if self.info is None:
+            raise RuntimeError("ROI selection before the device was identified")
+        limits = limits_of(self.info)
+        step = self.config.fine.step_of_level(level)
+        strategy = make_strategy(self.config.roi.strategy, dict(self.config.roi.options))
+        previous = self.store.read_json(f"plans/level-{level - 1}.json") if level > 1 else None
+        next_id = int(previous["next_roi_id"]) if previous else 0
+        requests: list[RoiRequest] = []
+        parents: dict[int, int] = {}
+        values: dict[int, float] = {}
+        for src in sources:
+            if src.roi_id not in models:
+                continue
+            request = SelectionRequest(
+                self._origin,
+                limits,
+                step,
+                self.config.roi.margin_deg,
+                self.config.roi.min_window_points,
+                None,
+                first_roi_id=next_id,
+            )
+            selection = strategy.select(src.scan, models[src.roi_id], request)
+            for roi in selection.rois:
+                requests.append(
+                    RoiRequest(
+                        roi.roi_id,
+                        roi.value,
+                        src.scan.pan_deg[roi.sample_ids],
+                        src.scan.tilt_deg[roi.sample_ids],
+                    )
+                )
+                parents[roi.roi_id] = src.roi_id
+                values[roi.roi_id] = roi.value
+            next_id += len(selection.rois)
+        params = PlanParams(
+            source_step_deg=sources[0].scan.step_deg,
+            fine_step_deg=step,
+            margin_deg=self.config.roi.margin_deg,
+            min_window_points=self.config.roi.min_window_points,
+            budget_points=self._budget_points(),
+        )
+        plan = plan_windows(requests, self._origin, params, limits)
+        check_window_limits([w.window for w in plan.windows], limits)
+        plan_json = _plan_to_json(plan, parents, values)
+        plan_json["level"] = level
+        plan_json["step_deg"] = step
+        plan_json["next_roi_id"] = next_id
+        self.store.write_json(relpath, plan_json)
+        self.totals.rois += len(plan_json["rois"])
+        self.emit(
+            "stage_summary",
+            stage="selecting_rois",
+            level=level,
+            rois=len(plan_json["rois"]),
+            candidates=len(requests),
+            rays=plan.n_points,
+            windows=len(plan.windows),
+            over_budget=list(plan.over_budget),
+            next_roi_id=next_id,
+        )
+        return plan_json
+
+    def _fine_roi(self, level: int, roi: dict[str, Any]) -> Source:
+        roi_id = int(roi["roi_id"])
+        windows = tuple(window_from_dict(w) for w in roi["windows"])
+        data = [
+            self._raster(raster_key(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
+            for i, w in enumerate(windows)
+        ]
+        step = windows[0].pan_step_deg
+        scan = self._cloud(data, step)
+        n_valid = int(scan.valid.sum())
+        rays = sum(len(d) for d in data)
+        seconds = sum(d.device_seconds for d in data)
+        self.totals.points_fine += n_valid
+        self.totals.rays += rays
+        self.totals.device_seconds += seconds
+        lv = self.totals.per_level.setdefault(level, {"rois": 0, "rays": 0, "points": 0})
+        lv["rois"] += 1
+        lv["rays"] += rays
+        lv["points"] += n_valid
+        self._fine_parts.append(
+            LevelCloud(level, roi_id, step, scan.pan_deg, scan.tilt_deg, scan.points, windows)
+        )
+        self.emit(
+            "stage_summary",
+            stage="fine_scanning",
+            level=level,
+            roi_id=roi_id,
+            rays=rays,
+            points=n_valid,
+            device_seconds=seconds,
+            windows=len(windows),
+        )
+        return Source(f"L{level}-R{roi_id:04d}", level, roi_id, scan, windows)
+
+    # ----------------------------------------------------------------- merging
+    def _merge(self) -> None:
+        self._safe_point()
+        started = time.perf_counter()
+        c = self._coarse_source
+        coarse = LevelCloud(
+            0, -1, c.scan.step_deg, c.scan.pan_deg, c.scan.tilt_deg, c.scan.points, c.windows
+        )
+        parts = [coarse, *getattr(self, "_fine_parts", [])]
+        merged = merge_clouds(parts, self.config.merge.rule)
+        self.merged = merged
+        from selscan.cloud_io import write_cloud
+
+        self.store.path("clouds").mkdir(exist_ok=True)
+        write_stage_cloud(write_cloud, self.store.path("clouds/coarse.ply"), [coarse])
+        for level in sorted({p.level for p in parts if p.level > 0}):
+            write_stage_cloud(
+                write_cloud,
+                self.store.path(f"clouds/level-{level}.ply"),
+                [p for p in parts if p.level == level],
+            )
+        if len(merged) < 3:
+            raise ValueError(
+                f"the merged model has only {len(merged)} points: the scan saw (almost) "
+                "nothing; check the window and that the object is in range"
+            )
+        write_cloud(self.store.path("merged.ply"), merged.points, model_attributes(merged))
+        self.totals.merged_points = len(merged)
+        self.totals.merged_path = str(self.store.path("merged.ply"))
+        self.emit(
+            "stage_summary",
+            stage="merging",
+            points=len(merged),
+            by_level={str(k): v for k, v in merged.counts_by_level().items()},
+            wall_seconds=time.perf_counter() - started,
+        )
+
+
+def model_attributes(merged: MergedModel) -> dict[str, npt.NDArray[Any]]:
+    """The per-point attributes written with the merged model."""
+    return {
+        "level": merged.level.astype(np.int32),
+        "roi_id": merged.roi_id.astype(np.int32),
+        "step": merged.step_deg.astype(np.float64),
+        "pan": merged.pan_deg,
+        "tilt": merged.tilt_deg,
+    }
+
+
+def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[LevelCloud]) -> None:
+    """Write a stage's own cloud (all its points with a return), if it has enough of them."""
+    model = merge_clouds(parts, "keep")
+    if len(model) >= 3:
+        writer(path, model.points, model_attributes(model))
+
+
+def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
+    """JSON form of the device identity."""
+    return {
+        "model": info.model,
+        "serial": info.serial,
+        "firmware": info.firmware,
+        "protocol_version": info.protocol_version,
+        "pan": {
+            "min_deg": info.pan.min_deg,
+            "max_deg": info.pan.max_deg,
+            "resolution_deg": info.pan.resolution_deg,
+        },
+        "tilt": {
+            "min_deg": info.tilt.min_deg,
+            "max_deg": info.tilt.max_deg,
+            "resolution_deg": info.tilt.resolution_deg,
+        },
+        "extra": dict(info.extra),
+    }
