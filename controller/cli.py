@@ -22,6 +22,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.demo",
     "controller.commands.model",
     "controller.commands.evaluate",
+    "controller.commands.raster",
 )
 
 

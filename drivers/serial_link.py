@@ -210,7 +210,7 @@ class SerialLink:
             self._note_events(parsed.events)
             if parsed.reply is not None:
                 self.stale_replies += 1
-                log.warning("discarding a stale reply %r", parsed.reply)
+                log.info("discarding a stale reply %r", parsed.reply)
 
     def _note_events(self, events: tuple[p.LimitEvent, ...]) -> None:
         for event in events:

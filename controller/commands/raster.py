@@ -1,0 +1,198 @@
+"""``selscan raster``: acquire one uniform pan/tilt raster into a PLY file.
+
+The uniform scan users take by hand, and the baseline that selective scans are compared
+against. The driver is chosen by name (``--driver``, default ``serial``) from the
+``selscan.drivers`` entry points and opened on ``--device`` (any pyserial URL for the serial
+driver). The PLY holds xyz in metres in the scanner frame (only shots with a return) and the
+vertex properties ``range`` (m), ``strength``, ``pan`` and ``tilt`` (degrees).
+
+If the device fails or the operator interrupts, the rows already received are still written,
+and the message says which row to resume from (``--start-row``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from controller.exit_codes import ExitCode
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+    from drivers.interface import SampleBlock, ScannerDriver
+    from selscan.windows import ScanWindow
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``raster`` subcommand."""
+    p = subparsers.add_parser(
+        "raster",
+        help="acquire one uniform pan/tilt raster window into a PLY",
+        description=(
+            "Scan the window --pan MIN:MAX x --tilt MIN:MAX (degrees) at --step degrees with "
+            "the scanner on --device and write the returns as a PLY (xyz in metres, scanner "
+            "frame; range, strength, pan, tilt as vertex properties). Give negative ranges "
+            "with '=': --pan=-10:10."
+        ),
+    )
+    p.add_argument("--device", required=True, metavar="URL", help="device path or pyserial URL")
+    p.add_argument("--driver", default="serial", metavar="NAME", help="driver (default serial)")
+    p.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="driver option, repeatable (e.g. --option link_baud=460800)",
+    )
+    p.add_argument("--pan", required=True, metavar="MIN:MAX", help="pan range in degrees")
+    p.add_argument("--tilt", required=True, metavar="MIN:MAX", help="tilt range in degrees")
+    p.add_argument("--step", required=True, type=float, metavar="DEG", help="step in degrees")
+    p.add_argument("--start-row", type=int, default=0, metavar="N", help="resume from row N")
+    p.add_argument("--out", type=Path, metavar="FILE.ply", help="write the cloud here")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=handle)
+
+
+def parse_range(text: str, what: str) -> tuple[float, float]:
+    """``MIN:MAX`` in degrees."""
+    from controller.cli import CliError
+
+    parts = text.split(":")
+    try:
+        low, high = (float(v) for v in parts)
+    except ValueError:
+        raise CliError(f"--{what} must be MIN:MAX in degrees, e.g. --{what}=-10:10") from None
+    if not low <= high:
+        raise CliError(f"--{what} {text}: MIN must not exceed MAX")
+    return low, high
+
+
+@dataclass
+class Acquired:
+    """What a raster brought back so far."""
+
+    blocks: list[SampleBlock] = field(default_factory=list)
+    device_seconds: float = 0.0
+
+    @property
+    def rays(self) -> int:
+        """Shots fired."""
+        return sum(len(b) for b in self.blocks)
+
+    def next_row(self, start_row: int) -> int:
+        """Where a resume would start."""
+        return int(self.blocks[-1].row[0]) + 1 if self.blocks else start_row
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run ``selscan raster``."""
+    from controller.cli import CliError
+    from drivers.errors import LimitError, ScannerError
+    from drivers.registry import UnknownDriverError, create_driver, parse_option
+    from selscan.windows import ScanWindow
+
+    pan = parse_range(args.pan, "pan")
+    tilt = parse_range(args.tilt, "tilt")
+    if args.out is not None and args.out.suffix.lower() != ".ply":
+        raise CliError(f"--out {args.out}: the raster is written as PLY; name it FILE.ply")
+    try:
+        window = ScanWindow.square(pan, tilt, args.step)
+        options = dict(parse_option(text) for text in args.option)
+        driver = create_driver(args.driver, args.device, options)
+    except (UnknownDriverError, ValueError) as err:
+        raise CliError(str(err)) from err
+    acquired = Acquired()
+    try:
+        _acquire(driver, window, args.start_row, acquired)
+    except LimitError as err:
+        raise CliError(f"{err}") from err
+    except (ScannerError, KeyboardInterrupt) as err:
+        out = _write(args.out, driver, acquired)
+        row = acquired.next_row(args.start_row)
+        saved = f"; {acquired.rays} rays saved to {out}" if out else ""
+        hint = f"; resume with --start-row {row}" if row < window.n_rows else ""
+        if isinstance(err, KeyboardInterrupt):
+            raise CliError(f"interrupted{saved}{hint}", ExitCode.ABORTED) from None
+        raise CliError(f"{args.device}: {err}{saved}{hint}", ExitCode.DEVICE) from err
+    out = _write(args.out, driver, acquired)
+    _report(args, acquired, out, driver)
+    return int(ExitCode.OK)
+
+
+def _acquire(driver: ScannerDriver, window: ScanWindow, start_row: int, acquired: Acquired) -> None:
+    with driver:
+        before = driver.device_seconds()
+        try:
+            for block in driver.raster(window, start_row=start_row):
+                acquired.blocks.append(block)
+        finally:
+            try:
+                acquired.device_seconds = driver.device_seconds() - before
+            except Exception:  # the clock must not mask the raster's own error
+                acquired.device_seconds = float("nan")
+
+
+def _points(
+    driver: ScannerDriver, acquired: Acquired
+) -> tuple[npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
+    import numpy as np
+
+    from selscan.geometry import points_from_polar
+
+    def column(name: str) -> npt.NDArray[np.float64]:
+        if not acquired.blocks:
+            return np.zeros(0)
+        return np.concatenate([getattr(b, name) for b in acquired.blocks]).astype(np.float64)
+
+    pan, tilt, range_m = column("pan_deg"), column("tilt_deg"), column("range_m")
+    offset = getattr(driver, "beam_offset_m", (0.0, 0.0, 0.0))
+    keep = np.isfinite(range_m)
+    xyz = points_from_polar(pan[keep], tilt[keep], range_m[keep], offset).reshape(-1, 3)
+    attributes = {
+        "range": range_m[keep],
+        "strength": column("strength")[keep],
+        "pan": pan[keep],
+        "tilt": tilt[keep],
+    }
+    return xyz, attributes
+
+
+def _write(out: Path | None, driver: ScannerDriver, acquired: Acquired) -> Path | None:
+    from controller.cli import CliError
+    from selscan.cloud_io import write_cloud
+
+    if out is None or not acquired.blocks:
+        return None
+    xyz, attributes = _points(driver, acquired)
+    try:
+        write_cloud(out, xyz, attributes)
+    except OSError as err:
+        raise CliError(f"cannot write {out}: {err}", ExitCode.STORAGE) from err
+    return out
+
+
+def _report(
+    args: argparse.Namespace, acquired: Acquired, out: Path | None, driver: ScannerDriver
+) -> None:
+    xyz, _ = _points(driver, acquired)
+    summary = {
+        "points": int(xyz.shape[0]),
+        "rays": acquired.rays,
+        "device_seconds": round(acquired.device_seconds, 6),
+        "out": str(out) if out is not None else None,
+    }
+    if args.json:
+        print(json.dumps(summary))
+        return
+    where = f", written to {out}" if out else " (no --out: nothing written)"
+    print(
+        f"{summary['points']} points from {summary['rays']} rays in "
+        f"{summary['device_seconds']} s of device time{where}",
+        file=sys.stdout,
+    )

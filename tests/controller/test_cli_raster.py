@@ -1,0 +1,74 @@
+"""``selscan raster`` end to end on the in-process emulator (``scansim://``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.cli import main
+from controller.exit_codes import ExitCode
+
+urlhandler = pytest.importorskip("sim_device.urlhandler")
+
+SCENE = "scansim://?scene=door&seed=1&noise=0"
+
+
+@pytest.fixture(autouse=True)
+def _scansim() -> None:
+    urlhandler.register_url_handler()
+
+
+def test_raster_writes_a_ply_and_reports_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from selscan.cloud_io import read_cloud
+
+    out = tmp_path / "uniform.ply"
+    argv = ["raster", "--device", SCENE, "--pan=-4:4", "--tilt=-2:2", "--step", "1"]
+    assert main([*argv, "--out", str(out), "--json"]) == ExitCode.OK
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["rays"] == 9 * 5
+    assert 0 < summary["points"] <= summary["rays"]
+    assert summary["device_seconds"] > 0
+    assert summary["out"] == str(out)
+    cloud = read_cloud(out)
+    assert len(cloud) == summary["points"]
+    assert set(cloud.attributes) == {"range", "strength", "pan", "tilt"}
+    norms = np.linalg.norm(cloud.points, axis=1)
+    np.testing.assert_allclose(norms, cloud.attributes["range"], rtol=1e-9)
+    assert np.all(cloud.points[:, 2] > 0)  # the door stands in front of the scanner (+Z)
+    assert cloud.attributes["pan"].min() == pytest.approx(-4.0, abs=0.03)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--pan=5:-5", "--tilt=0:1", "--step", "1"], "MIN must not exceed MAX"),
+        (["--pan=a:b", "--tilt=0:1", "--step", "1"], "MIN:MAX"),
+        (["--pan=0:1", "--tilt=0:1", "--step", "0"], "step must be positive"),
+        (["--pan=0:1", "--tilt=0:1", "--step", "1", "--driver", "nope"], "no scanner driver"),
+        (["--pan=0:1", "--tilt=0:1", "--step", "1", "--out", "x.txt"], "FILE.ply"),
+        (["--pan=0:170", "--tilt=0:1", "--step", "1"], "outside the travel limits"),
+    ],
+)
+def test_bad_input_is_a_usage_error(
+    args: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["raster", "--device", SCENE, *args]) == ExitCode.USAGE
+    assert message in capsys.readouterr().err
+
+
+def test_device_fault_keeps_the_rows_already_received(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "partial.ply"
+    device = f"{SCENE}&power_cycle_after_s=30"
+    argv = ["raster", "--device", device, "--pan=-4:4", "--tilt=-3:3", "--step", "0.5"]
+    code = main([*argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == ExitCode.DEVICE, err
+    assert "--start-row" in err
+    assert out.exists()
