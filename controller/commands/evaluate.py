@@ -19,9 +19,13 @@ load inside the handler) because ``controller.cli`` imports every command module
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
+import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -186,20 +190,59 @@ def load_mesh(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64
             f"use one of {', '.join(MESH_EXTENSIONS)}",
             ExitCode.INPUT,
         )
+    if path.suffix.lower() == ".ply" and not _starts_with(path, b"ply"):
+        raise CliError(f"{path}: not a PLY file (it does not start with 'ply')", ExitCode.INPUT)
     o3d = open3d()
     # Open3D reports a failed read as a warning on stdout, which would break --json output.
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+    with (
+        o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error),
+        _native_stderr_captured() as native_errors,
+    ):
         mesh = o3d.io.read_triangle_mesh(str(path))
     verts = np.asarray(mesh.vertices, dtype=np.float64)
     tris = np.asarray(mesh.triangles, dtype=np.int64)
-    if tris.shape[0] == 0:
-        what = "a point cloud, not a mesh" if verts.shape[0] else "corrupt or empty"
+    errors = [line for line in native_errors if "error" in line.lower()]
+    if tris.shape[0] == 0 or errors:
+        if errors:
+            what = f"the file is corrupt or truncated: {errors[0]}"
+        elif verts.shape[0]:
+            what = "it is a point cloud, not a mesh"
+        else:
+            what = "the file is empty or not a mesh"
         raise CliError(
-            f"{path}: holds no triangles ({what}); give the triangle mesh the cloud was "
+            f"{path}: cannot be read as a triangle mesh ({what}); give the mesh the cloud was "
             "scanned from, e.g. the one `sim-device --export` writes",
             ExitCode.INPUT,
         )
     return verts, tris
+
+
+@contextlib.contextmanager
+def _native_stderr_captured() -> Iterator[list[str]]:
+    """Collect what C code (Open3D's file readers) writes to fd 2, instead of showing it."""
+    lines: list[str] = []
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read().decode("utf-8", "replace")
+            lines.extend(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _starts_with(path: Path, magic: bytes) -> bool:
+    from controller.cli import CliError
+
+    try:
+        with path.open("rb") as f:
+            return f.read(len(magic)) == magic
+    except OSError as err:
+        raise CliError(f"{path}: cannot be read: {err.strerror or err}", ExitCode.INPUT) from err
 
 
 def _cloud_and_cost(args: argparse.Namespace) -> tuple[Path, AcquisitionCost | None]:
