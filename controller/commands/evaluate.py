@@ -11,9 +11,10 @@ completeness, feature density ratio; see ``docs/architecture.md``, section "Eval
 from :mod:`selscan.evaluation`; this module reads the inputs, checks them and prints a table or,
 with ``--json``, one JSON object on stdout.
 
-A session directory is read by :func:`read_session`: ``manifest.json`` gives the cost figures
-and the merged cloud's file name. Module imports stay light (numpy, open3d and the evaluation
-load inside the handler) because ``controller.cli`` imports every command module.
+A session directory (``controller/store.py``) is read by :func:`read_session`: its
+``manifest.json`` gives the cost figures and the merged model's file name. Module imports stay
+light (numpy, open3d and the evaluation load inside the handler) because ``controller.cli``
+imports every command module.
 """
 
 from __future__ import annotations
@@ -39,10 +40,7 @@ if TYPE_CHECKING:
     from selscan.evaluation import AcquisitionCost, Evaluation
 
 MESH_EXTENSIONS = (".ply", ".stl", ".obj", ".off", ".gltf", ".glb")
-MANIFEST = "manifest.json"
-#: Where the merged model may be named in a manifest, first match wins, then the file name.
-_MERGED_KEYS = (("merged",), ("files", "merged"), ("outputs", "merged"), ("paths", "merged"))
-_MERGED_DEFAULT = "merged.ply"
+MERGED_DEFAULT = "merged.ply"  # where the session store writes the merged model
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -101,34 +99,28 @@ class SessionCloud:
     device_seconds: float | None
 
 
-def _lookup(manifest: dict[str, Any], keys: tuple[str, ...]) -> Any:
-    node: Any = manifest
-    for key in keys:
-        if not isinstance(node, dict) or key not in node:
-            return None
-        node = node[key]
-    return node
-
-
-def _number(manifest: dict[str, Any], *names: str) -> float | None:
-    """The first numeric value found at ``names`` (top level, then under ``counts``)."""
-    for name in names:
-        for keys in ((name,), ("counts", name), ("totals", name)):
-            value = _lookup(manifest, keys)
-            if isinstance(value, int | float) and not isinstance(value, bool):
-                return float(value)
+def _count(manifest: dict[str, Any], name: str) -> float | None:
+    value = manifest.get(name)
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
     return None
 
 
 def read_session(directory: Path) -> SessionCloud:
-    """Read the merged cloud's path and the cost of a session directory.
+    """Read the merged cloud's path and the cost of a session directory, without changing it.
+
+    The manifest is the one :mod:`controller.store` writes: ``format``, ``state``, ``merged``
+    (the merged model's path in the directory), ``points_coarse`` + ``points_fine`` (the points
+    acquired), ``rays`` and ``device_seconds``. The store itself is not opened, because opening
+    cleans leftover temporary files, which would race a session still running.
 
     Raises
     ------
     controller.cli.CliError
-        Not a directory, no or unreadable ``manifest.json``, or no merged cloud (yet).
+        Not a directory, no or unreadable ``manifest.json``, or no merged model (yet).
     """
     from controller.cli import CliError
+    from controller.store import FORMAT, MANIFEST
 
     if not directory.is_dir():
         raise CliError(f"{directory}: no such session directory", ExitCode.INPUT)
@@ -143,26 +135,27 @@ def read_session(directory: Path) -> SessionCloud:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise CliError(f"{path}: unreadable session manifest: {err}", ExitCode.INPUT) from err
-    if not isinstance(manifest, dict):
-        raise CliError(f"{path}: the manifest is not a JSON object", ExitCode.INPUT)
-    named = next(
-        (v for keys in _MERGED_KEYS if isinstance(v := _lookup(manifest, keys), str)), None
-    )
-    merged = directory / (named or _MERGED_DEFAULT)
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise CliError(
+            f"{path}: not a selscan session manifest (expected format {FORMAT!r})", ExitCode.INPUT
+        )
+    named = manifest.get("merged")
+    merged = directory / (named if isinstance(named, str) else MERGED_DEFAULT)
     if not merged.is_file():
         raise CliError(
-            f"{directory}: the session has no merged model ({merged.name} is missing); "
-            "finish it with `selscan resume`, or evaluate a stage's cloud with --cloud",
+            f"{directory}: the session (state {manifest.get('state', 'unknown')!r}) has no "
+            f"merged model ({merged.name} is missing); finish it with `selscan resume`, or "
+            "evaluate a stage's cloud under clouds/ with --cloud",
             ExitCode.INPUT,
         )
-    points = _number(manifest, "points_total", "points_acquired", "points")
-    rays = _number(manifest, "rays_fired", "rays_total", "rays")
-    seconds = _number(manifest, "device_seconds")
+    coarse, fine = _count(manifest, "points_coarse"), _count(manifest, "points_fine")
+    points = None if coarse is None and fine is None else int((coarse or 0) + (fine or 0))
+    rays = _count(manifest, "rays")
     return SessionCloud(
         merged=merged,
-        points_acquired=None if points is None else int(points),
+        points_acquired=points,
         rays_fired=None if rays is None else int(rays),
-        device_seconds=seconds,
+        device_seconds=_count(manifest, "device_seconds"),
     )
 
 

@@ -10,7 +10,8 @@ import pytest
 
 from controller.cli import main
 from controller.exit_codes import ExitCode
-from selscan.cloud_io import write_cloud
+from controller.store import FORMAT, MANIFEST, SessionStore
+from selscan.cloud_io import read_points, write_cloud
 from selscan.o3d import open3d
 
 FAST = ["--max-samples", "30000"]  # a coarse ground truth keeps each run quick
@@ -69,15 +70,28 @@ def test_table_by_default(files: dict[str, Path], capsys: pytest.CaptureFixture[
         json.loads(out)
 
 
+def _session(root: Path, cloud: Path, **manifest: object) -> Path:
+    """A session directory as controller.store lays it out, with a finished merged model."""
+    root.mkdir(exist_ok=True)
+    (root / "merged.ply").write_bytes(cloud.read_bytes())
+    (root / MANIFEST).write_text(json.dumps({"format": FORMAT, **manifest}))
+    return root
+
+
 def test_a_session_directory_passes_its_cost_through(
     files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    session = tmp_path / "session"
-    session.mkdir()
-    (session / "merged.ply").write_bytes(files["cloud"].read_bytes())
-    manifest = {"state": "done", "points_total": 61_000, "rays_fired": 75_000,
-                "device_seconds": 42.5}  # fmt: skip
-    (session / "manifest.json").write_text(json.dumps(manifest))
+    session = _session(
+        tmp_path / "session",
+        files["cloud"],
+        state="done",
+        merged="merged.ply",
+        points_coarse=6_000,
+        points_fine=55_000,
+        points_merged=60_000,
+        rays=75_000,
+        device_seconds=42.5,
+    )
     code, out, err = run([str(session), "--mesh", str(files["mesh"]), "--json", *FAST], capsys)
     assert code == ExitCode.OK, err
     result = json.loads(out)
@@ -88,15 +102,16 @@ def test_a_session_directory_passes_its_cost_through(
                               "device_seconds": 42.5}  # fmt: skip
 
 
-def test_a_session_names_its_merged_model_and_nests_counts(
+def test_a_real_session_store_directory_is_read(
     files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    (tmp_path / "model.ply").write_bytes(files["cloud"].read_bytes())
-    manifest = {"files": {"merged": "model.ply"}, "counts": {"points_total": 7}}
-    (tmp_path / "manifest.json").write_text(json.dumps(manifest))
-    code, out, err = run([str(tmp_path), "--mesh", str(files["mesh"]), "--json", *FAST], capsys)
+    store = SessionStore.create(tmp_path / "s", {"state": "done", "merged": "merged.ply",
+                                                 "points_coarse": 9, "rays": 12})  # fmt: skip
+    write_cloud(store.path("merged.ply"), read_points(files["cloud"]))
+    code, out, err = run([str(store.root), "--mesh", str(files["mesh"]), "--json", *FAST], capsys)
     assert code == ExitCode.OK, err
-    assert json.loads(out)["cost"]["points_acquired"] == 7
+    assert json.loads(out)["cost"] == {"points_acquired": 9, "rays_fired": 12,
+                                       "device_seconds": None}  # fmt: skip
 
 
 def _empty_ply(path: Path) -> Path:
@@ -121,6 +136,7 @@ def _empty_ply(path: Path) -> Path:
         ("not a session", "not a session directory"),
         ("no merged model", "no merged model"),
         ("corrupt manifest", "unreadable session manifest"),
+        ("foreign manifest", "not a selscan session manifest"),
     ],
 )
 def test_bad_input_names_the_problem(
@@ -156,7 +172,10 @@ def test_bad_input_names_the_problem(
     elif case == "not a session":
         cloud = [str(tmp_path)]
     elif case == "no merged model":
-        (tmp_path / "manifest.json").write_text("{}")
+        (tmp_path / MANIFEST).write_text(json.dumps({"format": FORMAT, "state": "fine_scanning"}))
+        cloud = [str(tmp_path)]
+    elif case == "foreign manifest":
+        (tmp_path / MANIFEST).write_text(json.dumps({"format": "something-else/1"}))
         cloud = [str(tmp_path)]
     elif case == "corrupt manifest":
         (tmp_path / "manifest.json").write_text("{not json")
