@@ -24,8 +24,13 @@ def frame_bytes(*indices: int) -> bytes:
     return b"".join(unhex(VECTORS["frame"][i]["hex"]) for i in indices)
 
 
-def connect_script(laser_on: bool = False) -> list[tuple[bytes, bytes | None]]:
-    """What the driver sends at open (docs/protocol.md section 10), with a default head."""
+def connect_script(laser_on: bool = False, fast: bool = False) -> list[tuple[bytes, bytes | None]]:
+    """What the driver sends at open (docs/protocol.md section 10), with a default head.
+
+    ``fast`` reports quick axes (speed 10000, acceleration 100000) so modelled move and row
+    times, and with them the driver's stream timeouts, stay short in tests.
+    """
+    speed, accel = (b"10000", b"100000") if fast else (b"1000", b"2000")
     return [
         (b"$RX ", b"*\r\n"),
         golden("echo off"),
@@ -37,10 +42,10 @@ def connect_script(laser_on: bool = False) -> list[tuple[bytes, bytes | None]]:
         golden("tilt minimum position"),
         golden("tilt maximum position"),
         (b"TR ", b"* 185.1428\r\n"),
-        golden("query pan speed"),
-        (b"TS ", b"* 1000\r\n"),
-        (b"PA ", b"* 2000\r\n"),
-        (b"TA ", b"* 2000\r\n"),
+        (b"PS ", b"* " + speed + b"\r\n") if fast else golden("query pan speed"),
+        (b"TS ", b"* " + speed + b"\r\n"),
+        (b"PA ", b"* " + accel + b"\r\n"),
+        (b"TA ", b"* " + accel + b"\r\n"),
         golden("query pan position"),
         (b"TP ", b"* 0\r\n"),
         (b"$LQ ", b"* 1\r\n" if laser_on else b"* 0\r\n"),

@@ -315,3 +315,73 @@ def test_loop_url_opens_but_a_loopback_is_no_head() -> None:
 def test_methods_need_an_open_driver() -> None:
     with pytest.raises(DeviceConnectionError, match="not open"):
         SerialScannerDriver("loop://").measure()
+
+
+RESUME_FROM_1 = b"$RS-194,194,97,-97,97,97,2,1 "
+
+
+def _resumed_rows_1_2() -> bytes:
+    return (
+        b"* 2,3,5\r\n"
+        + _rebuild(1, seq=0, scan_id=2)
+        + _rebuild(2, seq=1, scan_id=2)
+        + p.encode_frame(p.EndFrame(2, 2, 10, 3, 0))
+    )
+
+
+def test_a_silent_stream_times_out_aborts_and_resumes() -> None:
+    request, ack = golden("raster 5 x 3, serpentine")
+    abort_reply = p.encode_frame(p.ReplyFrame(1, "*")) + p.encode_frame(p.EndFrame(2, 1, 5, 1, 1))
+    script = [
+        *connect_script(laser_on=True, fast=True),
+        (request, ack + frame_bytes(0)),  # then the link goes quiet
+        (b"$RX ", abort_reply),
+        (RESUME_FROM_1, _resumed_rows_1_2()),
+        SAFE_STOP,
+    ]
+    with expected_protocol(script) as port:
+        with open_driver(port, mode=p.RasterMode.SERPENTINE) as driver:
+            rows = [int(b.row[0]) for b in driver.raster(GOLDEN_WINDOW)]
+            assert driver.resumes == 1
+    assert rows == [0, 1, 2]
+
+
+def test_a_lost_end_frame_is_settled_by_the_progress_query() -> None:
+    request, ack = golden("raster 5 x 3, serpentine")
+    script = [
+        *connect_script(laser_on=True, fast=True),
+        (request, ack + frame_bytes(0, 1, 2)),  # END lost
+        (b"$RX ", b"*\r\n"),  # the head is idle already: ASCII reply, no END
+        golden("progress after a complete raster"),
+        SAFE_STOP,
+    ]
+    with expected_protocol(script) as port:
+        with open_driver(port, mode=p.RasterMode.SERPENTINE) as driver:
+            rows = [int(b.row[0]) for b in driver.raster(GOLDEN_WINDOW)]
+    assert rows == [0, 1, 2]
+
+
+def test_consumer_stopping_early_aborts_the_stream() -> None:
+    request, ack = golden("raster 5 x 3, serpentine")
+    aborted = unhex(VECTORS["frame"][5]["hex"]) + unhex(VECTORS["frame"][6]["hex"])
+    script = [
+        *connect_script(laser_on=True, fast=True),
+        (request, ack + frame_bytes(0)),
+        (b"$RX ", aborted),
+        SAFE_STOP,
+    ]
+    with expected_protocol(script) as port:
+        with open_driver(port, mode=p.RasterMode.SERPENTINE) as driver:
+            blocks = driver.raster(GOLDEN_WINDOW)
+            first = next(iter(blocks))
+            blocks.close()  # type: ignore[attr-defined]
+    assert int(first.row[0]) == 0
+
+
+def test_link_baud_switch_changes_the_port_rate() -> None:
+    script = connect_script()
+    at = 3  # after $RX, ED, FT
+    script[at:at] = [golden("host baud to 460800"), (b"V ", b"* firmware\r\n")]
+    with expected_protocol([*script, SAFE_STOP]) as port:
+        with open_driver(port, link_baud=460800):
+            assert port.baudrate == 460800
