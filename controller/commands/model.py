@@ -56,6 +56,11 @@ _FLAG_OF = {
 }
 
 
+# selscan.gng.GNGParams' defaults, repeated for --help so that building the parser does not
+# import numba; tests/controller/test_cli_model.py checks that they agree.
+GNG_DEFAULTS = {"lam": 3, "a_max": 20, "eps_b": 0.2, "eps_n": 0.006, "alpha": 0.5, "d": 0.995}
+
+
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``model`` subcommand."""
     p = subparsers.add_parser(
@@ -76,13 +81,22 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def add_model_options(p: argparse.ArgumentParser) -> None:
     """The training, ROI and output options of ``selscan model``."""
     p.add_argument("--algo", choices=("gng", "ng"), default="gng", help="default: gng")
-    gng = p.add_argument_group("Growing Neural Gas (paper defaults: lambda=3, a_max=20)")
-    gng.add_argument("--lambda", dest="lam", type=int, metavar="N", help="signals per insertion")
-    gng.add_argument("--a-max", dest="a_max", type=int, metavar="N", help="maximum edge age")
-    gng.add_argument("--eps-b", type=float, metavar="F", help="winner step size")
-    gng.add_argument("--eps-n", type=float, metavar="F", help="neighbour step size")
-    gng.add_argument("--alpha", type=float, metavar="F", help="error factor at an insertion")
-    gng.add_argument("--decay", type=float, metavar="F", help="error factor per signal (d)")
+    gng = p.add_argument_group("Growing Neural Gas (defaults: the paper's lambda and a_max)")
+    d = GNG_DEFAULTS
+    gng.add_argument(
+        "--lambda", dest="lam", type=int, metavar="N", help=f"signals per insertion ({d['lam']})"
+    )
+    gng.add_argument(
+        "--a-max", dest="a_max", type=int, metavar="N", help=f"maximum edge age ({d['a_max']})"
+    )
+    gng.add_argument("--eps-b", type=float, metavar="F", help=f"winner step ({d['eps_b']})")
+    gng.add_argument("--eps-n", type=float, metavar="F", help=f"neighbour step ({d['eps_n']})")
+    gng.add_argument(
+        "--alpha", type=float, metavar="F", help=f"error factor at an insertion ({d['alpha']})"
+    )
+    gng.add_argument(
+        "--decay", type=float, metavar="F", help=f"error factor per signal, d ({d['d']})"
+    )
     stop = p.add_argument_group("stopping (whichever comes first; default: one pass)")
     stop.add_argument("--max-nodes", type=int, metavar="N", help="stop at this map size (GNG)")
     stop.add_argument("--max-signals", type=int, metavar="N", help="stop after N signals")

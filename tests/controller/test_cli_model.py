@@ -285,3 +285,13 @@ def test_console_script_bad_input_has_no_traceback(tmp_path: Path) -> None:
     assert done.stderr.count("\n") == 1
     assert "no such file" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_help_shows_the_real_gng_defaults() -> None:
+    from dataclasses import asdict
+
+    from controller.commands.model import GNG_DEFAULTS
+    from selscan.gng import GNGParams
+
+    defaults = asdict(GNGParams())
+    assert {k: defaults[k] for k in GNG_DEFAULTS} == GNG_DEFAULTS
