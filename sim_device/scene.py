@@ -85,8 +85,8 @@ class Mesh:
         """The mesh as a legacy ``open3d.geometry.TriangleMesh`` (e.g. to write it)."""
         o3d = open3d()
         mesh = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(self.vertices),
-            o3d.utility.Vector3iVector(self.triangles),
+            o3d.utility.Vector3dVector(self.vertices.copy()),
+            o3d.utility.Vector3iVector(self.triangles.copy()),
         )
         mesh.compute_vertex_normals()
         return mesh
