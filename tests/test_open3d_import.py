@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ctypes
 import os
 import subprocess
 import sys
@@ -10,11 +9,9 @@ import textwrap
 
 
 def _system_has_libusb() -> bool:
-    try:
-        ctypes.CDLL("libusb-1.0.so.0")
-    except OSError:
-        return False
-    return True
+    # Probe in a fresh process: this one may already hold the wheel's copy, loaded by open3d.
+    probe = _run("import ctypes; ctypes.CDLL('libusb-1.0.so.0')")
+    return probe.returncode == 0
 
 
 def _run(code: str) -> subprocess.CompletedProcess[str]:
