@@ -181,19 +181,28 @@ class Rangefinder:
         Shots
             Ranges (NaN for no return), strengths and flags.
         """
-        pan, tilt = np.broadcast_arrays(
+        pan, tilt, shots = np.broadcast_arrays(
             np.atleast_1d(np.asarray(pan_pos, dtype=np.int64)),
             np.atleast_1d(np.asarray(tilt_pos, dtype=np.int64)),
+            np.asarray(shot, dtype=np.int64),
         )
         pan_deg = pan * (float(pan_res_arcsec) / 3600.0)
         tilt_deg = tilt * (float(tilt_res_arcsec) / 3600.0)
         directions = beam_directions(pan_deg, tilt_deg).reshape(-1, 3)
         origins = beam_origins(pan_deg, tilt_deg, self.config.offset_m).reshape(-1, 3)
         hits = self.scene.hits(origins, directions)
-        normals = standard_normals(self.config.seed, pan.ravel(), tilt.ravel(), shot)
-        return self._shots(hits.range_m, hits.cos_incidence, normals)
+        return self._shots(
+            hits.range_m, hits.cos_incidence, pan.ravel(), tilt.ravel(), shots.ravel()
+        )
 
-    def _shots(self, true_m: FloatArray, cos_incidence: FloatArray, z: FloatArray) -> Shots:
+    def _shots(
+        self,
+        true_m: FloatArray,
+        cos_incidence: FloatArray,
+        pan: npt.NDArray[np.int64],
+        tilt: npt.NDArray[np.int64],
+        shot: npt.NDArray[np.int64],
+    ) -> Shots:
         cfg = self.config
         raw = cfg.strength.raw(true_m, cos_incidence)
         returned = (
@@ -202,8 +211,11 @@ class Rangefinder:
             & (true_m <= cfg.max_range_m)
             & (raw >= cfg.strength.detect_threshold)
         )
-        measured = true_m + cfg.noise.sigma_m(np.where(returned, true_m, 0.0)) * z
-        range_m = np.where(returned, measured, np.nan)
+        range_m = np.where(returned, true_m, np.nan)
+        if not cfg.noise.is_zero:
+            # Draw only for returns: the draw is keyed by pose, so skipping misses is free.
+            z = standard_normals(cfg.seed, pan[returned], tilt[returned], shot[returned])
+            range_m[returned] += cfg.noise.sigma_m(true_m[returned]) * z
         strength = np.where(returned, np.clip(np.rint(raw), 0, STRENGTH_FULL_SCALE), 0)
         flags = np.where(returned, int(SampleFlags.VALID), int(SampleFlags.NO_RETURN))
         flags |= np.where(returned & (raw >= STRENGTH_FULL_SCALE), int(SampleFlags.SATURATED), 0)

@@ -10,6 +10,7 @@ code (:mod:`sim_device.scenes`). Open3D is imported only through :mod:`selscan.o
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ MESH_EXTENSIONS = (".ply", ".obj", ".stl", ".off", ".gltf", ".glb", ".fbx")
 
 #: Rays per Open3D call; bounds the float32 staging buffers to about 100 MB.
 DEFAULT_BATCH = 1 << 21
+
+_WARM_UP_RAY = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], dtype=np.float32)
 
 
 class MeshError(ValueError):
@@ -216,6 +219,11 @@ class MeshScene:
         self._scene = o3d.t.geometry.RaycastingScene(nthreads=nthreads)
         self._scene.add_triangles(tensor_mesh)
         self._o3d = o3d
+        # Embree builds its tree lazily on the first cast; do it now, so that the first
+        # raster row is not the one that pays for it.
+        self._scene.cast_rays(
+            o3d.core.Tensor(np.zeros((1, 6), dtype=np.float32)), nthreads=nthreads
+        )
 
     @classmethod
     def from_file(cls, path: str | os.PathLike[str], *, nthreads: int = 0) -> MeshScene:
@@ -253,7 +261,12 @@ class MeshScene:
         (n,) float64
             Range in metres, ``inf`` where the ray misses the mesh.
         """
-        return self.hits(origins, directions, batch=batch).range_m
+        rays = _rays(origins, directions)
+        range_m = np.full(rays.shape[0], np.inf)
+        for start, answer in self._batches(rays, batch):
+            range_m[start : start + len(answer["t_hit"])] = answer["t_hit"].numpy()
+        range_m[~np.isfinite(range_m)] = np.inf
+        return range_m
 
     def hits(
         self, origins: npt.ArrayLike, directions: npt.ArrayLike, *, batch: int = DEFAULT_BATCH
@@ -264,21 +277,26 @@ class MeshScene:
         range_m = np.full(n, np.inf)
         normal = np.zeros((n, 3))
         triangle = np.full(n, -1, dtype=np.int64)
-        step = max(1, int(batch))
-        for start in range(0, n, step):
-            stop = min(n, start + step)
-            answer = self._scene.cast_rays(
-                self._o3d.core.Tensor(rays[start:stop]), nthreads=self.nthreads
-            )
+        for start, answer in self._batches(rays, batch):
+            stop = start + len(answer["t_hit"])
             range_m[start:stop] = answer["t_hit"].numpy()
             normal[start:stop] = answer["primitive_normals"].numpy()
-            triangle[start:stop] = answer["primitive_ids"].numpy().astype(np.int64)
+            triangle[start:stop] = answer["primitive_ids"].numpy()
         missed = ~np.isfinite(range_m)
         range_m[missed] = np.inf
         normal[missed] = 0.0
         triangle[missed] = -1
-        cos_incidence = np.abs(np.einsum("ij,ij->i", normal, rays[:, 3:].astype(np.float64)))
-        return RayHits(range_m, normal, np.clip(cos_incidence, 0.0, 1.0), triangle)
+        cos_incidence = np.abs(np.einsum("ij,ij->i", normal, rays[:, 3:]))
+        return RayHits(range_m, normal, np.minimum(cos_incidence, 1.0), triangle)
+
+    def _batches(
+        self, rays: npt.NDArray[np.float32], batch: int
+    ) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Open3D's answers for consecutive slices of at most ``batch`` rays."""
+        step = max(1, int(batch))
+        for start in range(0, rays.shape[0], step):
+            chunk = self._o3d.core.Tensor(rays[start : start + step])
+            yield start, self._scene.cast_rays(chunk, nthreads=self.nthreads)
 
 
 def _rays(origins: npt.ArrayLike, directions: npt.ArrayLike) -> npt.NDArray[np.float32]:
@@ -293,7 +311,7 @@ def _rays(origins: npt.ArrayLike, directions: npt.ArrayLike) -> npt.NDArray[np.f
         raise ValueError(
             f"origins must have shape (3,) or {d.shape} like the directions, got {o.shape}"
         )
-    length = np.linalg.norm(d, axis=1)
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
     if not (np.isfinite(length).all() and np.isfinite(o).all()):
         raise ValueError("ray origins and directions must be finite numbers")
     if (length == 0).any():

@@ -1,0 +1,141 @@
+"""Emulator speed: batch ray casting in rays/s (issue 4, "Speed").
+
+Run ``.venv/bin/python benchmarks/bench_emulator.py`` (``--quick`` for a short run). The ray
+part casts a 0.1 degree raster over each built-in scene, three ways side by side in one run
+(the machine is shared and noisy, so the ratios mean more than the absolute figures):
+
+- ``open3d``: raw ``RaycastingScene.cast_rays`` on a ready float32 (n, 6) tensor, the floor;
+- ``MeshScene.cast``: our batch wrapper (packing, normalising, float64 ranges);
+- ``Rangefinder.measure``: the device's whole shot model from integer positions (directions,
+  ray casting, counter-based noise, strength and flags);
+
+and, as the simple reference, one ``MeshScene.cast`` call per ray on a small sample.
+End-to-end points/s over a pty and TCP are added by :func:`transport_figures` (the device
+side's benchmark) when it exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from selscan.geometry import beam_directions, polar_from_points
+from selscan.o3d import open3d
+from sim_device.rangefinder import Rangefinder, RangefinderConfig
+from sim_device.scene import MeshScene
+from sim_device.scenes import SCENES, build_scene
+
+
+@dataclass(frozen=True)
+class RayFigure:
+    """One measured rate."""
+
+    scene: str
+    method: str
+    rays: int
+    seconds: float
+
+    @property
+    def rays_per_s(self) -> float:
+        return self.rays / self.seconds
+
+
+def _best_of(repeats: int, work: Callable[[], object]) -> float:
+    """Fastest wall time of ``repeats`` runs: the least disturbed by other load."""
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        best = min(best, time.perf_counter() - start)
+    return float(best)
+
+
+def _raster_positions(scene: MeshScene, res_arcsec: float) -> tuple[np.ndarray, np.ndarray]:
+    """Integer positions of a raster at ``res_arcsec`` spanning the mesh as seen from 0."""
+    pan, tilt, _ = polar_from_points(scene.mesh.vertices)
+    per_deg = 3600.0 / res_arcsec
+    pp, tt = np.meshgrid(
+        np.arange(np.floor(pan.min() * per_deg), np.ceil(pan.max() * per_deg), dtype=np.int64),
+        np.arange(np.floor(tilt.min() * per_deg), np.ceil(tilt.max() * per_deg), dtype=np.int64),
+    )
+    return pp.ravel(), tt.ravel()
+
+
+def ray_casting_figures(
+    scenes: list[str] | None = None, repeats: int = 3, reference_rays: int = 2000
+) -> list[RayFigure]:
+    """Rays/s of batch ray casting on each built-in scene (0.1 degree raster, all cores)."""
+    figures: list[RayFigure] = []
+    for name in scenes or list(SCENES):
+        figures.extend(_scene_figures(name, repeats, reference_rays))
+    return figures
+
+
+def _scene_figures(name: str, repeats: int, reference_rays: int) -> list[RayFigure]:
+    o3d = open3d()
+    res = 360.0  # arc-seconds per position: 0.1 degree
+    scene = MeshScene.from_mesh(build_scene(name))
+    pan, tilt = _raster_positions(scene, res)
+    directions = beam_directions(pan * res / 3600, tilt * res / 3600)
+    origins = np.zeros(3)
+    rays = np.zeros((len(pan), 6), dtype=np.float32)
+    rays[:, 3:] = directions
+    tensor = o3d.core.Tensor(rays)
+    raw = o3d.t.geometry.RaycastingScene()
+    raw.add_triangles(
+        o3d.core.Tensor(scene.mesh.vertices.astype(np.float32)),
+        o3d.core.Tensor(scene.mesh.triangles.astype(np.uint32)),
+    )
+    raw.cast_rays(tensor[:1])  # Embree builds its tree on the first cast: keep that out
+    rf = Rangefinder(scene, RangefinderConfig(seed=1))
+    n = len(pan)
+    sample = directions[:: max(1, n // reference_rays)][:reference_rays]
+
+    def one_by_one() -> None:
+        for d in sample:
+            scene.cast(origins, d[None, :])
+
+    return [
+        RayFigure(name, "open3d", n, _best_of(repeats, lambda: raw.cast_rays(tensor))),
+        RayFigure(
+            name, "MeshScene.cast", n, _best_of(repeats, lambda: scene.cast(origins, directions))
+        ),
+        RayFigure(
+            name,
+            "Rangefinder.measure",
+            n,
+            _best_of(repeats, lambda: rf.measure(pan, tilt, res, res)),
+        ),
+        RayFigure(name, "one ray per call", len(sample), _best_of(1, one_by_one)),
+    ]
+
+
+def print_ray_casting(figures: list[RayFigure]) -> None:
+    """Print the ray-casting table, each rate also as a ratio to the per-ray reference."""
+    print("batch ray casting (0.1 deg raster over each scene, best of repeats)")
+    print(f"{'scene':<10} {'method':<22} {'rays':>9} {'Mrays/s':>9} {'x per-ray':>10}")
+    for name in dict.fromkeys(f.scene for f in figures):
+        rows = [f for f in figures if f.scene == name]
+        reference = next(f for f in rows if f.method == "one ray per call").rays_per_s
+        for f in rows:
+            ratio = f.rays_per_s / reference
+            rate = f.rays_per_s / 1e6
+            print(f"{f.scene:<10} {f.method:<22} {f.rays:>9} {rate:>9.2f} {ratio:>10.0f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one repeat, door only")
+    parser.add_argument("--scene", action="append", choices=list(SCENES), help="scene(s) to time")
+    args = parser.parse_args(argv)
+    scenes = args.scene or (["door"] if args.quick else None)
+    print_ray_casting(ray_casting_figures(scenes, repeats=1 if args.quick else 3))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
