@@ -77,11 +77,11 @@ class _Outbox:
     def add(self, out: Outgoing) -> None:
         if out.drop_link:
             self.drop_after = True
+        # The device works through requests one after another: holds add up.
+        start = max(time.monotonic(), self._free_at) + out.hold_s
         if not out.data:
-            if out.hold_s:
-                self._free_at = max(time.monotonic(), self._free_at) + out.hold_s
+            self._free_at = start
             return
-        start = max(time.monotonic() + out.hold_s, self._free_at)
         pace = self.link.realtime
         for i in range(0, len(out.data), _SLICE):
             piece = out.data[i : i + _SLICE]
