@@ -1,14 +1,16 @@
 """The compiled GNG inner loop (numba), exact to Fritzke 1995 step by step.
 
-Speed comes from three data structures, none of which changes the result:
+Speed comes from four data structures, none of which changes the result:
 
 - **Growing uniform grid** for the two nearest nodes (after Fiser, Faigl, Kulich 2013). Cubic
   cells over the cloud's bounding box (every node is a convex combination of data points, so it
-  stays inside); each cell holds a doubly linked list of its nodes. The search visits shells of
-  cells around the signal's cell and stops only when no unvisited cell can hold a node at least
-  as near as the current second best, so it returns exactly what a linear scan returns (ties go
-  to the lower node index). The grid is refined (cell edge / 1.5) when occupied cells average more
-  than ``GRID_DENSITY`` nodes, which adapts to surfaces and volumes alike.
+  stays inside); each cell holds a doubly linked list of its nodes (the forward link lives in
+  column 3 of the node array, so walking a cell touches one cache line per node). The search
+  visits shells of cells around the signal's cell, skips cells farther than the current second
+  best and stops when no unvisited cell can hold a nearer node, so it returns exactly what a
+  linear scan returns (ties go to the lower node index). The grid is refined (cell edge / 1.5)
+  when occupied cells average more than ``GRID_DENSITY`` nodes, which adapts to surfaces and
+  volumes alike.
 - **Error decay by one global factor.** Errors are stored as ``E / S`` with ``S = d**t``: step 9
   (every error times d) becomes ``S *= d``, O(1); an error increment ``e`` is stored as ``e / S``.
   Before ``S`` underflows, all stored errors are multiplied by ``S`` and ``S`` is reset to 1.
@@ -16,8 +18,11 @@ Speed comes from three data structures, none of which changes the result:
 - **Indexed binary max-heap** over the stored errors for the max-error node q, ordered by
   (error descending, node index ascending) so that it picks what ``argmax`` picks. Only the
   nodes a step touches (winner, q, f, the new node, a moved node) are sifted: O(log n).
+- **Edge ages from win counters.** An edge ages whenever either end is the winner, so its age is
+  ``wins[u] + wins[v] - stamp``, where ``stamp`` is that sum when the edge was last set to 0.
+  Step 3 (age every edge of the winner) becomes ``wins[s1] += 1``.
 
-Edges live in fixed-width adjacency rows (neighbour id and age, both directions). When a new
+Edges live in fixed-width adjacency rows (neighbour id and stamp, both directions). When a new
 winner/second edge would overflow a row, or a node would not fit, or the grid needs refining, the
 kernel returns a status *before* touching the signal, the caller grows the arrays, and calls
 again: nothing is dropped and the run is the same as with unbounded storage.
@@ -105,10 +110,10 @@ def heap_update(heap, hpos, es, node, size):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def _cell_of(w, node, glo, gh, gdim):  # type: ignore[no-untyped-def]
+def _cell_of(w, node, glo, inv_h, gdim):  # type: ignore[no-untyped-def]
     c = 0
     for a in range(3):
-        k = int((w[node, a] - glo[a]) / gh)
+        k = int((w[node, a] - glo[a]) * inv_h)
         if k < 0:
             k = 0
         elif k >= gdim[a]:
@@ -118,119 +123,152 @@ def _cell_of(w, node, glo, gh, gdim):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def _grid_link(node, cell, head, nxt, prv, ncell, ccount, istate):  # type: ignore[no-untyped-def]
+def _grid_link(node, cell, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
     first = head[cell]
+    if first < 0:
+        istate[I_OCC] += 1
+    else:
+        prv[first] = node
     nxt[node] = first
     prv[node] = -1
-    if first >= 0:
-        prv[first] = node
     head[cell] = node
     ncell[node] = cell
-    ccount[cell] += 1
-    if ccount[cell] == 1:
-        istate[I_OCC] += 1
 
 
 @nb.njit(cache=True)
-def _grid_unlink(node, head, nxt, prv, ncell, ccount, istate):  # type: ignore[no-untyped-def]
+def _grid_unlink(node, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
     cell = ncell[node]
     p = prv[node]
-    q = nxt[node]
+    q = int(nxt[node])
     if p >= 0:
         nxt[p] = q
     else:
         head[cell] = q
+        if q < 0:
+            istate[I_OCC] -= 1
     if q >= 0:
         prv[q] = p
-    ccount[cell] -= 1
-    if ccount[cell] == 0:
-        istate[I_OCC] -= 1
 
 
 @nb.njit(cache=True)
-def grid_fill(w, n, glo, gh, gdim, head, nxt, prv, ncell, ccount, istate):  # type: ignore[no-untyped-def]
-    """(Re)build every cell list for nodes 0..n-1 (head and ccount must be cleared)."""
+def grid_fill(w, n, glo, gh, gdim, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
+    """(Re)build every cell list for nodes 0..n-1 (head must be all -1)."""
     istate[I_OCC] = 0
+    inv_h = 1.0 / gh
     for node in range(n - 1, -1, -1):
-        _grid_link(node, _cell_of(w, node, glo, gh, gdim), head, nxt, prv, ncell, ccount, istate)
+        _grid_link(node, _cell_of(w, node, glo, inv_h, gdim), head, nxt, prv, ncell, istate)
 
 
 @nb.njit(cache=True)
-def _grid_move(w, node, glo, gh, gdim, head, nxt, prv, ncell, ccount, istate):  # type: ignore[no-untyped-def]
-    cell = _cell_of(w, node, glo, gh, gdim)
-    if cell != ncell[node]:
-        _grid_unlink(node, head, nxt, prv, ncell, ccount, istate)
-        _grid_link(node, cell, head, nxt, prv, ncell, ccount, istate)
+def _grid_move(w, node, cell, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
+    _grid_unlink(node, head, nxt, prv, ncell, istate)
+    _grid_link(node, cell, head, nxt, prv, ncell, istate)
+
+
+@nb.njit(cache=True, inline="always")
+def _clamp(k: int, dim: int) -> int:
+    if k < 0:
+        return 0
+    if k >= dim:
+        return dim - 1
+    return k
+
+
+@nb.njit(cache=True, inline="always")
+def _gap(i: int, c: int, xa: float, lo: float, gh: float, margin: float) -> float:
+    """Distance along one axis from x (in cell c) to cell i, shrunk by a safety margin."""
+    if i < c:
+        g = xa - (lo + (i + 1) * gh) - margin
+    elif i > c:
+        g = (lo + i * gh) - xa - margin
+    else:
+        return 0.0
+    return g if g > 0.0 else 0.0
 
 
 @nb.njit(cache=True)
-def nearest_two(x, w, n, glo, gh, gdim, head, nxt):  # type: ignore[no-untyped-def]
-    """Exact two nearest nodes of x: (s1, s2, squared distance to s1), ties to the lower index."""
-    cx = np.zeros(3, np.int64)
-    for a in range(3):
-        k = int((x[a] - glo[a]) / gh)
-        if k < 0:
-            k = 0
-        elif k >= gdim[a]:
-            k = gdim[a] - 1
-        cx[a] = k
+def nearest_two(x, w, glo, gh, inv_h, gdim, head):  # type: ignore[no-untyped-def]
+    """Exact two nearest nodes of x: (s1, s2, squared distance to s1), ties to the lower index.
+
+    Shell r holds the cells at Chebyshev distance r from x's cell. A cell is skipped when its
+    nearest point is farther than the current second best; the search ends when the box searched
+    so far is farther from x than the second best (or covers the grid). A margin far above the
+    rounding of cell indices keeps both tests conservative, hence exact.
+    """
+    x0 = x[0]
+    x1 = x[1]
+    x2 = x[2]
+    c0 = _clamp(int((x0 - glo[0]) * inv_h), gdim[0])
+    c1 = _clamp(int((x1 - glo[1]) * inv_h), gdim[1])
+    c2 = _clamp(int((x2 - glo[2]) * inv_h), gdim[2])
+    n1 = gdim[1]
+    n2 = gdim[2]
+    margin = 1e-9 * gh
     b1 = -1
     b2 = -1
     d1 = np.inf
     d2 = np.inf
     r = 0
     while True:
-        lo0 = max(cx[0] - r, 0)
-        hi0 = min(cx[0] + r, gdim[0] - 1)
-        lo1 = max(cx[1] - r, 0)
-        hi1 = min(cx[1] + r, gdim[1] - 1)
-        lo2 = max(cx[2] - r, 0)
-        hi2 = min(cx[2] + r, gdim[2] - 1)
+        lo0 = max(c0 - r, 0)
+        hi0 = min(c0 + r, gdim[0] - 1)
+        lo1 = max(c1 - r, 0)
+        hi1 = min(c1 + r, n1 - 1)
+        lo2 = max(c2 - r, 0)
+        hi2 = min(c2 + r, n2 - 1)
         for i0 in range(lo0, hi0 + 1):
-            e0 = abs(i0 - cx[0]) == r
+            g0 = _gap(i0, c0, x0, glo[0], gh, margin)
+            s0 = g0 * g0
+            if s0 > d2:
+                continue
+            e0 = abs(i0 - c0) == r
             for i1 in range(lo1, hi1 + 1):
-                e1 = e0 or abs(i1 - cx[1]) == r
-                base = (i0 * gdim[1] + i1) * gdim[2]
-                if e1:
-                    step = 1
-                else:
-                    # Interior of the shell: only its two z faces are new.
-                    step = 2 * r if r > 0 else 1
-                i2 = lo2 if e1 else cx[2] - r
+                g1 = _gap(i1, c1, x1, glo[1], gh, margin)
+                s1 = s0 + g1 * g1
+                if s1 > d2:
+                    continue
+                edge = e0 or abs(i1 - c1) == r
+                base = (i0 * n1 + i1) * n2
+                # Off the shell's x-y rim only the two z faces (c2 -/+ r) are new.
+                step = 1 if edge or r == 0 else 2 * r
+                i2 = lo2 if edge else c2 - r
                 while i2 <= hi2:
                     if i2 >= 0:
-                        node = head[base + i2]
-                        while node >= 0:
-                            dx = x[0] - w[node, 0]
-                            dy = x[1] - w[node, 1]
-                            dz = x[2] - w[node, 2]
-                            dd = dx * dx + dy * dy + dz * dz
-                            if dd < d1 or (dd == d1 and node < b1):
-                                d2 = d1
-                                b2 = b1
-                                d1 = dd
-                                b1 = node
-                            elif dd < d2 or (dd == d2 and node < b2):
-                                d2 = dd
-                                b2 = node
-                            node = nxt[node]
+                        g2 = _gap(i2, c2, x2, glo[2], gh, margin)
+                        if s1 + g2 * g2 <= d2:
+                            node = head[base + i2]
+                            while node >= 0:
+                                dx = x0 - w[node, 0]
+                                dy = x1 - w[node, 1]
+                                dz = x2 - w[node, 2]
+                                dd = dx * dx + dy * dy + dz * dz
+                                if dd < d1 or (dd == d1 and node < b1):
+                                    d2 = d1
+                                    b2 = b1
+                                    d1 = dd
+                                    b1 = node
+                                elif dd < d2 or (dd == d2 and node < b2):
+                                    d2 = dd
+                                    b2 = node
+                                node = int(w[node, 3])
                     i2 += step
         # Distance from x to the nearest face of the searched box that is not the grid's edge.
         bound = np.inf
-        covered = True
-        for a in range(3):
-            if cx[a] - r > 0:
-                covered = False
-                da = x[a] - (glo[a] + (cx[a] - r) * gh)
-                if da < bound:
-                    bound = da
-            if cx[a] + r < gdim[a] - 1:
-                covered = False
-                da = glo[a] + (cx[a] + r + 1) * gh - x[a]
-                if da < bound:
-                    bound = da
-        if covered:
-            break
+        if c0 - r > 0:
+            bound = min(bound, x0 - (glo[0] + (c0 - r) * gh))
+        if c0 + r < gdim[0] - 1:
+            bound = min(bound, glo[0] + (c0 + r + 1) * gh - x0)
+        if c1 - r > 0:
+            bound = min(bound, x1 - (glo[1] + (c1 - r) * gh))
+        if c1 + r < n1 - 1:
+            bound = min(bound, glo[1] + (c1 + r + 1) * gh - x1)
+        if c2 - r > 0:
+            bound = min(bound, x2 - (glo[2] + (c2 - r) * gh))
+        if c2 + r < n2 - 1:
+            bound = min(bound, glo[2] + (c2 + r + 1) * gh - x2)
+        if bound == np.inf:
+            break  # the box covers the whole grid
+        bound -= margin
         if b2 >= 0 and bound > 0.0 and bound * bound > d2:
             break
         r += 1
@@ -260,21 +298,21 @@ def _edge_remove(nbr, nage, deg, u, v):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def _edge_add(nbr, nage, deg, u, v):  # type: ignore[no-untyped-def]
+def _edge_add(nbr, nage, deg, u, v, stamp):  # type: ignore[no-untyped-def]
     nbr[u, deg[u]] = v
-    nage[u, deg[u]] = 0
+    nage[u, deg[u]] = stamp
     deg[u] += 1
     nbr[v, deg[v]] = u
-    nage[v, deg[v]] = 0
+    nage[v, deg[v]] = stamp
     deg[v] += 1
 
 
 @nb.njit(cache=True)
-def _node_remove(k, w, es, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, ccount, istate):  # type: ignore[no-untyped-def]
+def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
     """Swap-remove node k (isolated): the last node takes index k."""
     n = istate[I_N]
     last = n - 1
-    _grid_unlink(k, head, nxt, prv, ncell, ccount, istate)
+    _grid_unlink(k, head, nxt, prv, ncell, istate)
     # Heap: put the last heap entry in k's slot.
     hk = hpos[k]
     tail = heap[n - 1]
@@ -288,6 +326,7 @@ def _node_remove(k, w, es, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, cc
         w[k, 1] = w[last, 1]
         w[k, 2] = w[last, 2]
         es[k] = es[last]
+        wins[k] = wins[last]
         d = deg[last]
         for j in range(d):
             nbr[k, j] = nbr[last, j]
@@ -296,7 +335,7 @@ def _node_remove(k, w, es, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, cc
             nbr[o, _row_find(nbr, deg, o, last)] = k
         deg[k] = d
         p = prv[last]
-        q = nxt[last]
+        q = int(nxt[last])
         if p >= 0:
             nxt[p] = k
         else:
@@ -311,15 +350,16 @@ def _node_remove(k, w, es, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, cc
         hpos[k] = hl
         heap_sift_up(heap, hpos, es, hl)  # a lower index wins ties: it can only rise
     deg[last] = 0
+    wins[last] = 0
     istate[I_N] = last
 
 
 @nb.njit(cache=True)
 def run_gng(  # type: ignore[no-untyped-def]
     points, order, pos, end,
-    w, es, nbr, nage, deg,
+    w, es, wins, nbr, nage, deg,
     heap, hpos,
-    glo, gh, gdim, head, nxt, prv, ncell, ccount, grid_max_cells,
+    glo, gh, gdim, head, nxt, prv, ncell, grid_max_cells, grid_density,
     istate, fstate,
     eps_b, eps_n, alpha, decay, lam, a_max, max_nodes, variant_mean,
 ):  # fmt: skip
@@ -328,24 +368,23 @@ def run_gng(  # type: ignore[no-untyped-def]
     width = nbr.shape[1]
     removed = np.zeros(width, np.int64)
     ncells_now = gdim[0] * gdim[1] * gdim[2]
+    inv_h = 1.0 / gh
     while pos < end:
         n = istate[I_N]
-        if n > GRID_DENSITY * istate[I_OCC] and ncells_now * GRID_REFINE**3 <= grid_max_cells:
+        if n > grid_density * istate[I_OCC] and ncells_now * GRID_REFINE**3 <= grid_max_cells:
             return NEED_GRID, pos
         t = istate[I_T] + 1
         insert_now = t % lam == 0
         if insert_now and n >= cap:
             return NEED_NODES, pos
         x = points[order[pos]]
-        s1, s2, d1 = nearest_two(x, w, n, glo, gh, gdim, head, nxt)
+        s1, s2, d1 = nearest_two(x, w, glo, gh, inv_h, gdim, head)
         j12 = _row_find(nbr, deg, s1, s2)
         if j12 < 0 and (deg[s1] >= width or deg[s2] >= width):
             return NEED_WIDTH, pos
-        # Step 3: age the winner's edges (both halves).
-        for j in range(deg[s1]):
-            nage[s1, j] += 1
-            o = nbr[s1, j]
-            nage[o, _row_find(nbr, deg, o, s1)] += 1
+        # Step 3: age the winner's edges. An edge ages whenever either end wins, so its age is
+        # wins[u] + wins[v] - stamp, where stamp is that sum when the edge was (re)set to 0.
+        wins[s1] += 1
         # Step 4: the squared distance, stored at the current global scale.
         s = fstate[F_S]
         es[s1] += d1 / s
@@ -353,23 +392,29 @@ def run_gng(  # type: ignore[no-untyped-def]
         # Step 5: move the winner and its topological neighbours.
         for a in range(3):
             w[s1, a] += eps_b * (x[a] - w[s1, a])
-        _grid_move(w, s1, glo, gh, gdim, head, nxt, prv, ncell, ccount, istate)
+        # Cell checks are inlined here: the call with all grid arrays costs more than the check.
+        cell = _cell_of(w, s1, glo, inv_h, gdim)
+        if cell != ncell[s1]:
+            _grid_move(w, s1, cell, head, nxt, prv, ncell, istate)
         for j in range(deg[s1]):
             o = nbr[s1, j]
             for a in range(3):
                 w[o, a] += eps_n * (x[a] - w[o, a])
-            _grid_move(w, o, glo, gh, gdim, head, nxt, prv, ncell, ccount, istate)
+            cell = _cell_of(w, o, glo, inv_h, gdim)
+            if cell != ncell[o]:
+                _grid_move(w, o, cell, head, nxt, prv, ncell, istate)
         # Step 6: refresh or create the winner/second edge.
+        stamp = wins[s1] + wins[s2]
         if j12 >= 0:
-            nage[s1, j12] = 0
-            nage[s2, _row_find(nbr, deg, s2, s1)] = 0
+            nage[s1, j12] = stamp
+            nage[s2, _row_find(nbr, deg, s2, s1)] = stamp
         else:
-            _edge_add(nbr, nage, deg, s1, s2)
+            _edge_add(nbr, nage, deg, s1, s2, stamp)
         # Step 7: only the winner's edges aged, so only they can exceed a_max.
         nrem = 0
         for j in range(deg[s1] - 1, -1, -1):
-            if nage[s1, j] > a_max:
-                o = nbr[s1, j]
+            o = nbr[s1, j]
+            if wins[s1] + wins[o] - nage[s1, j] > a_max:
                 _edge_remove(nbr, nage, deg, s1, o)
                 if deg[o] == 0:
                     removed[nrem] = o
@@ -379,8 +424,8 @@ def run_gng(  # type: ignore[no-untyped-def]
             removed[:nrem].sort()
             for i in range(nrem - 1, -1, -1):
                 _node_remove(
-                    removed[i], w, es, nbr, nage, deg, heap, hpos,
-                    head, nxt, prv, ncell, ccount, istate,
+                    removed[i], w, es, wins, nbr, nage, deg, heap, hpos,
+                    head, nxt, prv, ncell, istate,
                 )  # fmt: skip
         # Step 8: insertion every lam signals.
         hit_max = False
@@ -397,8 +442,9 @@ def run_gng(  # type: ignore[no-untyped-def]
                 for a in range(3):
                     w[r, a] = 0.5 * (w[q, a] + w[f, a])
                 _edge_remove(nbr, nage, deg, q, f)
-                _edge_add(nbr, nage, deg, q, r)
-                _edge_add(nbr, nage, deg, r, f)
+                wins[r] = 0
+                _edge_add(nbr, nage, deg, q, r, wins[q])
+                _edge_add(nbr, nage, deg, r, f, wins[f])
                 # Fix the heap after each change: a sift assumes the rest is a valid heap.
                 es[q] *= alpha
                 heap_sift_down(heap, hpos, es, hpos[q], n)
@@ -412,7 +458,7 @@ def run_gng(  # type: ignore[no-untyped-def]
                 heap[n] = r
                 hpos[r] = n
                 heap_sift_up(heap, hpos, es, n)
-                _grid_link(r, _cell_of(w, r, glo, gh, gdim), head, nxt, prv, ncell, ccount, istate)
+                _grid_link(r, _cell_of(w, r, glo, inv_h, gdim), head, nxt, prv, ncell, istate)
                 hit_max = max_nodes > 0 and n + 1 >= max_nodes
         # Step 9: decay every error by d, as one factor.
         s *= decay

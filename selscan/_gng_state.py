@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 I32 = np.int32
-INITIAL_WIDTH = 24
+INITIAL_WIDTH = 16
 MIN_CELLS = 4096
 
 
@@ -30,14 +30,16 @@ class GNGState:
 
     def __init__(self, pts: FloatArray, params: GNGParams, capacity: int) -> None:
         self.params = params
-        self.w = np.zeros((capacity, 3), np.float64)
+        # Column 3 holds each node's next-in-cell link, so a grid walk touches one cache line.
+        self.w = np.zeros((capacity, 4), np.float64)
+        self.w[:, 3] = -1.0
         self.es = np.zeros(capacity, np.float64)
+        self.wins = np.zeros(capacity, np.int64)
         self.nbr = np.zeros((capacity, INITIAL_WIDTH), I32)
         self.nage = np.zeros((capacity, INITIAL_WIDTH), np.int64)
         self.deg = np.zeros(capacity, I32)
         self.heap = np.zeros(capacity, I32)
         self.hpos = np.zeros(capacity, I32)
-        self.nxt = np.full(capacity, -1, I32)
         self.prv = np.full(capacity, -1, I32)
         self.ncell = np.zeros(capacity, I32)
         self.istate = np.zeros(3, np.int64)
@@ -58,8 +60,8 @@ class GNGState:
             bound = min(bound, params.max_nodes)
         capacity = max(4, min(bound, max(1024, 2 * pts.shape[0])))
         state = cls(pts, params, capacity)
-        state.w[0] = pts[start[0]]
-        state.w[1] = pts[start[1]]
+        state.w[0, :3] = pts[start[0]]
+        state.w[1, :3] = pts[start[1]]
         state.istate[k.I_N] = 2
         k.heap_rebuild(state.heap, state.hpos, state.es, 2)
         state._fill_grid()
@@ -74,27 +76,26 @@ class GNGState:
         self.gdim = np.maximum(1, np.ceil(self.extent / self.gh - 1e-9)).astype(np.int64)
         cells = int(np.prod(self.gdim))
         self.head = np.full(cells, -1, I32)
-        self.ccount = np.zeros(cells, I32)
 
     def _fill_grid(self) -> None:
         k.grid_fill(
             self.w, self.n, self.glo, self.gh, self.gdim, self.head,
-            self.nxt, self.prv, self.ncell, self.ccount, self.istate,
+            self.w[:, 3], self.prv, self.ncell, self.istate,
         )  # fmt: skip
 
     @property
     def max_cells(self) -> int:
         """Grid size cap: memory stays O(capacity)."""
-        return max(MIN_CELLS, 16 * self.w.shape[0])
+        return max(MIN_CELLS, 32 * self.w.shape[0])
 
     def run(self, pts: FloatArray, order: IntArray, pos: int, end: int) -> tuple[int, int]:
         """Feed points[order[pos:end]] to the kernel; (status, next position)."""
         p = self.params
         status, new_pos = k.run_gng(
             pts, order, pos, end,
-            self.w, self.es, self.nbr, self.nage, self.deg, self.heap, self.hpos,
-            self.glo, self.gh, self.gdim, self.head, self.nxt, self.prv, self.ncell,
-            self.ccount, self.max_cells, self.istate, self.fstate,
+            self.w, self.es, self.wins, self.nbr, self.nage, self.deg, self.heap, self.hpos,
+            self.glo, self.gh, self.gdim, self.head, self.w[:, 3], self.prv, self.ncell,
+            self.max_cells, k.GRID_DENSITY, self.istate, self.fstate,
             p.eps_b, p.eps_n, p.alpha, p.d, p.lam, p.a_max,
             0 if p.max_nodes is None else p.max_nodes, p.insertion == "tutorial1997",
         )  # fmt: skip
@@ -105,12 +106,16 @@ class GNGState:
         new = 2 * self.w.shape[0]
         if self.params.max_nodes is not None:
             new = min(new, self.params.max_nodes + 1)
-        for name in ("w", "es", "nbr", "nage", "deg", "heap", "hpos", "ncell"):
+        for name in ("es", "wins", "nbr", "nage", "deg", "heap", "hpos", "ncell"):
             old = getattr(self, name)
             grown = np.zeros((new, *old.shape[1:]), old.dtype)
             grown[: old.shape[0]] = old
             setattr(self, name, grown)
-        for name in ("nxt", "prv"):
+        w = np.zeros((new, 4), np.float64)
+        w[:, 3] = -1.0
+        w[: self.w.shape[0]] = self.w
+        self.w = w
+        for name in ("prv",):
             old = getattr(self, name)
             grown = np.full(new, -1, old.dtype)
             grown[: old.shape[0]] = old
@@ -133,7 +138,7 @@ class GNGState:
 
     def nodes(self) -> FloatArray:
         """Copy of the live node positions, (n, 3)."""
-        return self.w[: self.n].copy()
+        return self.w[: self.n, :3].copy()
 
     def edges(self) -> tuple[IntArray, IntArray]:
         """Edges (e, 2) with i < j sorted, and their ages (e,)."""
@@ -142,7 +147,8 @@ class GNGState:
         slots = np.arange(self.nbr.shape[1]) < deg[:, None]
         src = np.broadcast_to(np.arange(n)[:, None], slots.shape)[slots]
         dst = self.nbr[:n][slots].astype(np.int64)
-        age = self.nage[:n][slots]
+        wins = self.wins[:n]
+        age = wins[src] + wins[dst] - self.nage[:n][slots]
         keep = src < dst
         src, dst, age = src[keep], dst[keep], age[keep]
         idx = np.lexsort((dst, src))
