@@ -9,7 +9,7 @@
    emulator ray-casts a row before pacing it out, so at high rates it, not the link or the
    driver, sets the pace.
 
-    .venv/bin/python benchmarks/bench_wire.py [--rows 200] [--skip-link]
+    .venv/bin/python benchmarks/bench_wire.py [--rows 200] [--repeat 5] [--skip-link]
 """
 
 from __future__ import annotations
@@ -67,16 +67,18 @@ def _reference_decode(data: bytes) -> int:
     return points
 
 
-def bench_codec(rows: int) -> None:
+def bench_codec(rows: int, repeat: int) -> None:
     """Print decode rates of both decoders."""
     data = _stream(rows, p.MAX_SAMPLES_PER_FRAME, np.random.default_rng(0))
     n = rows * p.MAX_SAMPLES_PER_FRAME
-    t0 = time.perf_counter()
-    frames = p.FrameDecoder().decode(data)
-    ours = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    counted = _reference_decode(data)
-    ref = time.perf_counter() - t0
+    ours = ref = float("inf")
+    for _ in range(repeat):  # best of several: the machine is shared
+        t0 = time.perf_counter()
+        frames = p.FrameDecoder().decode(data)
+        ours = min(ours, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        counted = _reference_decode(data)
+        ref = min(ref, time.perf_counter() - t0)
     got = sum(f.count for f in frames if isinstance(f, p.SampleFrame))
     if got != n or counted != n:
         raise SystemExit(f"decoders disagree: {got} / {counted} of {n}")
@@ -118,9 +120,10 @@ def main() -> None:
     """Run the benchmarks."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=200)
+    parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--skip-link", action="store_true")
     args = parser.parse_args()
-    bench_codec(args.rows)
+    bench_codec(args.rows, args.repeat)
     if not args.skip_link:
         bench_link()
 
