@@ -7,7 +7,8 @@ part casts a 0.1 degree raster over each built-in scene, three ways side by side
 - ``open3d``: raw ``RaycastingScene.cast_rays`` on a ready float32 (n, 6) tensor, the floor;
 - ``MeshScene.cast``: our batch wrapper (packing, normalising, float64 ranges);
 - ``Rangefinder.measure``: the device's whole shot model from integer positions (directions,
-  ray casting, counter-based noise, strength and flags);
+  ray casting, counter-based noise, strength and flags), in one batch and in rows of 61 rays
+  (one row of a 61 x 61 raster per call, as the device shoots them);
 
 and, as the simple reference, one ``MeshScene.cast`` call per ray on a small sample.
 End-to-end points/s over a pty and TCP are added by :func:`transport_figures` (the device
@@ -95,6 +96,10 @@ def _scene_figures(name: str, repeats: int, reference_rays: int) -> list[RayFigu
     n = len(pan)
     sample = directions[:: max(1, n // reference_rays)][:reference_rays]
 
+    def rows_of_61() -> None:
+        for start in range(0, n, 61):
+            rf.measure(pan[start : start + 61], tilt[start : start + 61], res, res)
+
     def one_by_one() -> None:
         for d in sample:
             scene.cast(origins, d[None, :])
@@ -110,6 +115,7 @@ def _scene_figures(name: str, repeats: int, reference_rays: int) -> list[RayFigu
             n,
             _best_of(repeats, lambda: rf.measure(pan, tilt, res, res)),
         ),
+        RayFigure(name, "measure, 61-ray rows", n, _best_of(1, rows_of_61)),
         RayFigure(name, "one ray per call", len(sample), _best_of(1, one_by_one)),
     ]
 

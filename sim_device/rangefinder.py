@@ -247,7 +247,7 @@ def standard_normals(
     shape = np.broadcast_shapes(
         np.shape(np.atleast_1d(pan_pos)), np.shape(np.atleast_1d(tilt_pos)), np.shape(shot)
     )
-    key = _splitmix64(np.full(shape, np.uint64(int(seed) % (1 << 64)), dtype=np.uint64))
+    key = _splitmix64(np.array([int(seed) % (1 << 64)], dtype=np.uint64))
     for part in (pan_pos, tilt_pos, shot):
         key = _splitmix64(key ^ _as_u64(part, shape))
     u1 = _unit_open(_splitmix64(key ^ np.uint64(1)))
