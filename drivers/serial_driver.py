@@ -179,7 +179,15 @@ class SerialScannerDriver:
         link.exchange(p.Command("FT"))
         if self.link_baud is not None:
             self._switch_baud(self.link_baud)
-        identity = p.Identity.parse(link.exchange(p.Command("$ID")))
+        try:
+            identity = p.Identity.parse(link.exchange(p.Command("$ID")))
+        except DeviceFault as err:
+            if err.code != p.ErrorCode.UNKNOWN_COMMAND:
+                raise
+            raise ProtocolError(
+                "the device answers the PTU dialect but not the selscan extensions ($ID): it "
+                "is a plain pan-tilt; use the 'composite' driver with a separate rangefinder"
+            ) from err
         if identity.protocol_version.split(".")[0] != p.PROTOCOL_VERSION.split(".")[0]:
             raise ProtocolError(
                 f"the head speaks protocol {identity.protocol_version}, this driver "

@@ -73,6 +73,7 @@ class Timeouts:
     drain_max_s: float = 3.0
     write_s: float = 2.0
     poll_s: float = 0.02
+    busy_poll_s: float = 0.25
 
 
 def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
@@ -114,7 +115,7 @@ class SerialLink:
         self._buffer = bytearray()
         self.dropped_bytes = 0
         try:
-            if port.timeout is None or port.timeout > self.timeouts.poll_s:
+            if port.timeout != self.timeouts.poll_s:  # None would block, 0 would spin
                 port.timeout = self.timeouts.poll_s
         except (serial.SerialException, OSError, ValueError) as err:
             raise DeviceConnectionError(f"cannot configure the port: {err}") from err
@@ -255,7 +256,9 @@ class SerialLink:
     ) -> str:
         """Send ``command``, return the value of its ``*`` reply.
 
-        Idempotent commands are retried up to :attr:`retries` times after a timeout.
+        Idempotent commands are retried up to :attr:`retries` times after a timeout, and
+        while the head answers ``E101`` (busy homing, e.g. after power-up) for up to
+        ``timeouts.reset_s``.
 
         Raises
         ------
@@ -269,22 +272,28 @@ class SerialLink:
             retry = isinstance(command, p.Command) and command.op in IDEMPOTENT_OPS
         attempts = 1 + (self.retries if retry else 0)
         timeout = self.timeouts.query_s if timeout_s is None else timeout_s
-        for attempt in range(attempts):
+        busy_until = self.clock() + self.timeouts.reset_s
+        failed = 0
+        while True:
             self._discard_stale()
             self.write(data)
             try:
                 reply = self.read_reply(data, timeout, keep_events=keep_events)
             except DeviceTimeoutError:
-                if attempt + 1 == attempts:
+                failed += 1
+                if failed >= attempts:
                     raise
-                log.warning("no reply to %r, retrying (%d/%d)", data, attempt + 1, self.retries)
+                log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
                 continue
-            if isinstance(reply, p.ErrorReply):
-                raise DeviceFault(
-                    f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
-                )
-            return reply.value
-        raise DeviceTimeoutError(f"no reply to {data!r}")  # unreachable: the loop raises
+            if isinstance(reply, p.OkReply):
+                return reply.value
+            if reply.code == p.ErrorCode.BUSY_HOMING and retry and self.clock() < busy_until:
+                log.info("the head is homing; asking again in %.2g s", self.timeouts.busy_poll_s)
+                time.sleep(self.timeouts.busy_poll_s)
+                continue
+            raise DeviceFault(
+                f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
+            )
 
     def query_int(self, op: str) -> int:
         """An integer query (``PP``, ``PN``, ...)."""

@@ -8,7 +8,14 @@ from scripted_port import ScriptedPort
 from drivers.serial_driver import SerialScannerDriver
 from drivers.serial_link import Timeouts
 
-FAST = Timeouts(query_s=0.2, drain_quiet_s=0.01, drain_max_s=0.2, frame_margin_s=0.3, poll_s=0.002)
+FAST = Timeouts(
+    query_s=0.2,
+    drain_quiet_s=0.01,
+    drain_max_s=0.2,
+    frame_margin_s=0.3,
+    poll_s=0.002,
+    busy_poll_s=0.01,
+)
 
 
 def golden(name: str) -> tuple[bytes, bytes]:

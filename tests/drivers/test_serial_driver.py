@@ -385,3 +385,23 @@ def test_link_baud_switch_changes_the_port_rate() -> None:
     with expected_protocol([*script, SAFE_STOP]) as port:
         with open_driver(port, link_baud=460800):
             assert port.baudrate == 460800
+
+
+def test_busy_homing_is_waited_out() -> None:
+    script = [(b"PP ", b"! E101 Busy homing\r\n"), (b"PP ", b"! E101 Busy homing\r\n")]
+    with expected_protocol([*script, (b"PP ", b"* 5\r\n")]) as port:
+        assert SerialLink(port, FAST).query_int("PP") == 5
+
+
+def test_busy_homing_is_not_waited_out_for_a_relative_move() -> None:
+    with expected_protocol([(b"PO5 ", b"! E101 Busy homing\r\n")]) as port:
+        with pytest.raises(DeviceFault) as caught:
+            SerialLink(port, FAST).exchange(p.Command("PO", 5))
+    assert caught.value.code == 101
+
+
+def test_a_plain_ptu_is_told_to_use_the_composite_driver() -> None:
+    script = [*connect_script()[:3], (b"$ID ", b"! E001 Unknown command '$ID'\r\n")]
+    with expected_protocol(script) as port:
+        with pytest.raises(ProtocolError, match="composite"):
+            open_driver(port)
