@@ -66,9 +66,13 @@ def emulator(
     faults: FaultConfig | None = None,
     name: str = "",
 ) -> Iterator[Emulator]:
-    """An emulated head on ``transport`` ("scansim", "tcp" or "pty")."""
+    """An emulated head on ``transport`` ("scansim", "tcp" or "pty").
+
+    One seed drives noise and faults, as ``--seed`` does: it is ``faults.seed`` (default 0).
+    """
+    faults = faults or FaultConfig()
     options = EmulatorOptions(
-        scene=scene, seed=1, noise=noise or NoiseModel(0, 0), faults=faults or FaultConfig()
+        scene=scene, seed=faults.seed, noise=noise or NoiseModel(0, 0), faults=faults
     )
     if transport == "scansim":
         register_url_handler()
