@@ -18,17 +18,26 @@ side's benchmark) when it exists.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
+from drivers.protocol import RasterMode, points_per_second
+from drivers.serial_driver import SerialScannerDriver
 from selscan.geometry import beam_directions, polar_from_points
 from selscan.o3d import open3d
-from sim_device.rangefinder import Rangefinder, RangefinderConfig
+from selscan.windows import ScanWindow
+from sim_device.link import DeviceLink
+from sim_device.options import EmulatorOptions, build_scanner
+from sim_device.rangefinder import NoiseModel, Rangefinder, RangefinderConfig
 from sim_device.scene import MeshScene
 from sim_device.scenes import SCENES, build_scene
+from sim_device.transports import PtyServer, TcpServer
+from sim_device.urlhandler import register_url_handler
 
 
 @dataclass(frozen=True)
@@ -133,6 +142,86 @@ def print_ray_casting(figures: list[RayFigure]) -> None:
             print(f"{f.scene:<10} {f.method:<22} {f.rays:>9} {rate:>9.2f} {ratio:>10.0f}")
 
 
+# --- end-to-end points/s through the driver (the device side's part) -------------------------
+
+SCENE_E2E = "figurine"
+RES_DEG = 185.1428 / 3600
+
+
+@contextlib.contextmanager
+def _serving(kind: str, realtime: bool = False) -> Iterator[str]:
+    """A URL for an emulated head on ``kind`` ("pty", "tcp" or "scansim")."""
+    if kind == "scansim":
+        register_url_handler()
+        yield f"scansim://?scene={SCENE_E2E}&noise=0" + ("&realtime=1" if realtime else "")
+        return
+    device = build_scanner(EmulatorOptions(scene=SCENE_E2E, noise=NoiseModel(0, 0)))
+    link = DeviceLink(device, device.faults, realtime=realtime)
+    server: PtyServer | TcpServer = PtyServer(link) if kind == "pty" else TcpServer(link)
+    stop = threading.Event()
+    thread = threading.Thread(target=server.serve_forever, args=(stop,), daemon=True)
+    thread.start()
+    try:
+        yield server.url
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        server.close()
+
+
+def _timed_raster(url: str, window: ScanWindow, mode: RasterMode) -> tuple[int, float, float]:
+    """(points, wall seconds from the raster call to its last row, device seconds)."""
+    with SerialScannerDriver.from_url(url, mode=mode) as driver:
+        driver.move_to(window.pan_min_deg, window.tilt_min_deg)
+        start_clock = driver.device_seconds()
+        start = time.perf_counter()
+        points = sum(len(block) for block in driver.raster(window))
+        elapsed = time.perf_counter() - start
+        device_s = driver.device_seconds() - start_clock
+    return points, elapsed, device_s
+
+
+def transport_figures(quick: bool) -> None:
+    """End-to-end points/s through the driver over pty, TCP and in-process, throttled and not.
+
+    Unthrottled: a 61 x 61 stop-and-shoot raster as fast as the emulator goes; the in-process
+    ``scansim://`` handler (no OS transport) is the reference. Throttled (``realtime``): a
+    continuous sweep paced to 115200 baud and the head's motion timing; the wall time should be
+    the larger of what the head needs (its device clock) and what the link needs.
+    """
+    window = ScanWindow.square((-3.0, 3.0), (-3.0, 3.0), 0.1)
+    repeats = 1 if quick else 3
+    print(f"end-to-end, unthrottled: {window.n_cols} x {window.n_rows} raster, best of {repeats}")
+    rates: dict[str, float] = {}
+    for kind in ("scansim", "pty", "tcp"):
+        with _serving(kind) as url:
+            runs = [_timed_raster(url, window, RasterMode.STOP_AND_SHOOT) for _ in range(repeats)]
+        points, elapsed, device_s = min(runs, key=lambda r: r[1])
+        rates[kind] = points / elapsed
+        print(
+            f"  {kind:8s} {points:5d} points in {elapsed:6.3f} s = {points / elapsed:8.0f} "
+            f"points/s ({rates[kind] / rates['scansim']:.2f} x in-process; device clock "
+            f"{device_s:.1f} s)"
+        )
+    cols = 241 if quick else 601
+    step = RES_DEG  # one position per shot: the sweep runs at the rangefinder's 1 kHz
+    sweep = ScanWindow(-(cols // 2) * step, (cols // 2) * step, 0.0, 2 * step, step, step)
+    link_limit = points_per_second(115200, min(cols, 250))
+    print(
+        f"end-to-end, throttled (realtime, 115200 baud): continuous {sweep.n_cols} x "
+        f"{sweep.n_rows} raster; link limit {link_limit:.0f} points/s"
+    )
+    for kind in ("scansim", "pty", "tcp"):
+        with _serving(kind, realtime=True) as url:
+            points, elapsed, device_s = _timed_raster(url, sweep, RasterMode.CONTINUOUS)
+        wire_s = points / link_limit
+        print(
+            f"  {kind:8s} {points:5d} points in {elapsed:6.3f} s = {points / elapsed:6.0f} "
+            f"points/s; head {device_s:.3f} s, link {wire_s:.3f} s: wall / max of these = "
+            f"{elapsed / max(device_s, wire_s):.2f}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one repeat, door only")
@@ -140,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     scenes = args.scene or (["door"] if args.quick else None)
     print_ray_casting(ray_casting_figures(scenes, repeats=1 if args.quick else 3))
+    transport_figures(args.quick)
     return 0
 
 
