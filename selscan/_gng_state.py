@@ -23,6 +23,7 @@ IntArray = npt.NDArray[np.int64]
 I32 = np.int32
 INITIAL_WIDTH = 16
 MIN_CELLS = 4096
+MIN_CAPACITY = 1024
 
 
 class GNGState:
@@ -58,7 +59,7 @@ class GNGState:
         bound = 2 + budget // params.lam
         if params.max_nodes is not None:
             bound = min(bound, params.max_nodes)
-        capacity = max(4, min(bound, max(1024, 2 * pts.shape[0])))
+        capacity = max(4, min(bound, max(MIN_CAPACITY, 2 * pts.shape[0])))
         state = cls(pts, params, capacity)
         state.w[0, :3] = pts[start[0]]
         state.w[1, :3] = pts[start[1]]

@@ -1,0 +1,149 @@
+"""Property tests of the GNG invariants and of the kernel's data structures (hypothesis)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from selscan import _gng_kernel, _gng_state
+from selscan.gng import GNGParams, train_gng
+from selscan.quantization import quantization_error
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from reference_gng import reference_train_gng
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def _blob(seed: int, n: int = 300) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 3)) * np.array([1.0, 0.6, 0.1])
+    return np.ascontiguousarray(pts)
+
+
+def _assert_valid(m, params: GNGParams) -> None:  # type: ignore[no-untyped-def]
+    n = m.size
+    assert m.nodes.shape == (n, 3)
+    assert np.isfinite(m.nodes).all()
+    assert np.isfinite(m.errors).all()
+    assert (m.errors >= 0).all()
+    e = m.edges
+    assert e.dtype == np.int64
+    assert ((e >= 0) & (e < n)).all(), "edges point at live nodes"
+    assert (e[:, 0] < e[:, 1]).all()
+    assert len({tuple(x) for x in e.tolist()}) == e.shape[0], "no duplicate edges"
+    assert (np.diff(e[:, 0] * n + e[:, 1]) > 0).all(), "edges sorted"
+    assert ((m.edge_ages >= 0) & (m.edge_ages <= params.a_max)).all()
+    if m.signals > 0:
+        assert np.unique(e).size == n, "no isolated node survives a step"
+    if params.max_nodes is not None:
+        assert n <= params.max_nodes
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seeds,
+    st.integers(1, 1500),
+    st.integers(1, 12),
+    st.integers(0, 8),
+    st.sampled_from(["nips1995", "tutorial1997"]),
+)
+def test_invariants_hold_after_any_number_of_signals(
+    seed: int, signals: int, lam: int, a_max: int, insertion: str
+) -> None:
+    params = GNGParams(
+        lam=lam,
+        a_max=a_max,
+        max_signals=signals,
+        max_nodes=60,
+        insertion=insertion,  # type: ignore[arg-type]
+    )
+    m = train_gng(_blob(seed), params, np.random.default_rng(seed))
+    _assert_valid(m, params)
+    assert m.signals <= signals
+
+
+@settings(max_examples=15, deadline=None)
+@given(seeds, st.integers(1, 6), st.integers(0, 6))
+def test_compiled_equals_reference_graph(seed: int, lam: int, a_max: int) -> None:
+    params = GNGParams(lam=lam, a_max=a_max, max_signals=700, eps_b=0.3, eps_n=0.02)
+    pts = _blob(seed, 150)
+    a = train_gng(pts, params, np.random.default_rng(seed))
+    b = reference_train_gng(pts, params, np.random.default_rng(seed))
+    assert a.size == b.size
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    np.testing.assert_array_equal(a.edge_ages, b.edge_ages)
+
+
+def test_growing_storage_changes_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    pts = _blob(9, 60)
+    params = GNGParams(lam=2, a_max=30, max_signals=3000)
+    monkeypatch.setattr(_gng_state, "INITIAL_WIDTH", 2)
+    monkeypatch.setattr(_gng_state, "MIN_CAPACITY", 4)
+    monkeypatch.setattr(_gng_state, "MIN_CELLS", 1)
+    a = train_gng(pts, params, np.random.default_rng(1))
+    b = reference_train_gng(pts, params, np.random.default_rng(1))
+    assert a.size > 2 * pts.shape[0]  # capacity 2N was outgrown
+    assert np.bincount(a.edges.ravel()).max() > 2  # rows of width 2 were widened
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(a.edges, b.edges)
+
+
+@settings(max_examples=10, deadline=None)
+@given(seeds)
+def test_error_falls_as_the_map_grows(seed: int) -> None:
+    pts = _blob(seed, 600)
+    errors = [
+        quantization_error(
+            pts, train_gng(pts, GNGParams(lam=20, max_nodes=m), np.random.default_rng(seed)).nodes
+        )
+        for m in (10, 40, 160)
+    ]
+    assert errors[0] > errors[1] > errors[2]
+
+
+@settings(max_examples=10, deadline=None)
+@given(seeds, st.integers(3, 200))
+def test_max_nodes_is_never_exceeded_and_stops_training(seed: int, max_nodes: int) -> None:
+    params = GNGParams(lam=2, max_nodes=max_nodes, max_signals=5000)
+    m = train_gng(_blob(seed), params, np.random.default_rng(seed))
+    assert m.size <= max_nodes
+    if m.stop_reason == "max_nodes":
+        assert m.size == max_nodes
+
+
+coords = st.sampled_from([0.0, 0.25, 0.5, 1.0, -0.75, 2.0])  # few values: many exact ties
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    arrays(np.float64, st.tuples(st.integers(2, 40), st.just(3)), elements=coords),
+    arrays(np.float64, (3,), elements=st.floats(-1.0, 2.0)),
+    st.integers(0, 6),
+)
+def test_grid_search_equals_linear_scan_with_ties(
+    nodes: np.ndarray, x: np.ndarray, refinements: int
+) -> None:
+    pts = np.vstack([nodes, [[-1.0, -1.0, -1.0], [2.0, 2.0, 2.0]]])
+    params = GNGParams()
+    state = _gng_state.GNGState(pts, params, nodes.shape[0])
+    state.w[:, :3] = nodes
+    state.istate[_gng_kernel.I_N] = nodes.shape[0]
+    for _ in range(refinements):
+        state.gh /= _gng_kernel.GRID_REFINE
+        state._allocate_grid()
+    state._fill_grid()
+    s1, s2, d1 = _gng_kernel.nearest_two(
+        x, state.w, state.glo, state.gh, 1.0 / state.gh, state.gdim, state.head
+    )
+    d = ((nodes - x) ** 2).sum(axis=1)
+    order = np.lexsort((np.arange(d.size), d))
+    assert (s1, s2) == (order[0], order[1])
+    assert d1 == d[order[0]]
