@@ -42,10 +42,11 @@ if TYPE_CHECKING:
     from selscan.roi import RoiDetection
 
 # Options that only one algorithm reads: passing them to the other one is an error, not a no-op.
-_GNG_ONLY = ("lam", "eps_b", "eps_n", "alpha", "decay", "max_nodes", "target_error")
+_GNG_ONLY = ("lam", "a_max", "eps_b", "eps_n", "alpha", "decay", "max_nodes", "target_error")
 _NG_ONLY = ("nodes",)
 _FLAG_OF = {
     "lam": "--lambda",
+    "a_max": "--a-max",
     "eps_b": "--eps-b",
     "eps_n": "--eps-n",
     "alpha": "--alpha",
@@ -226,7 +227,7 @@ def training_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
         raise CliError(f"{', '.join(wrong)} do(es) not apply to --algo {args.algo}")
     if args.algo == "ng" and "nodes" not in given:
         raise CliError("--algo ng needs --nodes N, the map size")
-    keys = (*_GNG_ONLY, *_NG_ONLY, "a_max", "max_signals", "max_epochs")
+    keys = (*_GNG_ONLY, *_NG_ONLY, "max_signals", "max_epochs")
     return args.algo, {k: given[k] for k in keys if k in given}
 
 
@@ -263,12 +264,15 @@ def run_model(
     normalized = normalization.apply(points)
     params = _make_params(algo, options, normalization)
     rng = np.random.default_rng(seed)
-    if algo == "gng":
-        from selscan.gng import train_gng
+    try:
+        if algo == "gng":
+            from selscan.gng import train_gng
 
-        neural_map = train_gng(normalized, params, rng)
-    else:
-        neural_map = _neural_gas().train_ng(normalized, params, rng)
+            neural_map = train_gng(normalized, params, rng)
+        else:
+            neural_map = _neural_gas().train_ng(normalized, params, rng)
+    except ValueError as err:  # parameters that do not fit this cloud (e.g. NG nodes > points)
+        raise CliError(f"cannot train {algo} on {cloud}: {err}") from err
     winners = nearest_nodes(normalized, neural_map.nodes)
     metrics = map_metrics(neural_map, points, normalization, winners=winners)
     try:

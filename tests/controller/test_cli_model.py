@@ -230,6 +230,7 @@ def test_bad_clouds(
         (["--nodes", "50"], "--nodes do(es) not apply to --algo gng"),
         (["--algo", "ng"], "--algo ng needs --nodes N"),
         (["--algo", "ng", "--nodes", "20", "--lambda", "5"], "--lambda do(es) not apply"),
+        (["--algo", "ng", "--nodes", "20", "--a-max", "5"], "--a-max do(es) not apply"),
         (["--roi-factor", "0"], "factor must be positive"),
         (["--min-roi-nodes", "1"], "min_nodes must be an integer >= 2"),
     ],
