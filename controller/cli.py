@@ -23,6 +23,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.model",
     "controller.commands.evaluate",
     "controller.commands.raster",
+    "controller.commands.run",
+    "controller.commands.resume",
+    "controller.commands.status",
+    "controller.commands.diagram",
+    "controller.commands.config",
 )
 
 

@@ -333,9 +333,7 @@ class ScanJob:
         blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
         try:
             for block in blocks:
-                now = self.driver.device_seconds()
-                self.store.write_chunk(key, block, now - before)
-                before = now
+                self.store.write_chunk(key, block)
                 self._progress = int(block.row.max()) + 1
                 self.emit("block", key=key, rays=len(block), next_row=self._progress)
                 if self._pause_requested or self._abort_requested:
@@ -345,6 +343,7 @@ class ScanJob:
             close = getattr(blocks, "close", None)
             if close is not None:
                 close()
+        self.store.write_segment_time(key, start_row, self.driver.device_seconds() - before)
 
     def _cloud(self, data: Sequence[RasterData], step: float) -> ScanCloud:
         pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)

@@ -262,17 +262,26 @@ class SessionStore:
             return
         write_json_atomic(path, window_to_dict(window))
 
-    def write_chunk(self, key: str, block: SampleBlock, device_seconds: float) -> Path:
+    def write_chunk(self, key: str, block: SampleBlock) -> Path:
         """Store a block of whole rows as one complete file."""
         if len(block) == 0:
             raise ValueError("an empty block has no rows to store")
         first, last = int(block.row.min()), int(block.row.max())
         path = self.raster_dir(key) / f"rows-{first:05d}-{last:05d}.npz"
         arrays: dict[str, Any] = {name: np.asarray(getattr(block, name)) for name in _BLOCK_FIELDS}
-        arrays["device_seconds"] = np.float64(device_seconds)
         with atomic_file(path) as f:
             np.savez(f, **arrays)
         return path
+
+    def write_segment_time(self, key: str, first_row: int, device_seconds: float) -> None:
+        """Record the device time of one raster call that started at ``first_row``.
+
+        The device cannot be asked for its clock while it streams, so the time of a stream is
+        known only when it ends; a stream cut by a crash leaves no time record.
+        """
+        n = len(list(self.raster_dir(key).glob("time-*.json")))
+        path = self.raster_dir(key) / f"time-{first_row:05d}-{n:03d}.json"
+        write_json_atomic(path, {"first_row": first_row, "device_seconds": device_seconds})
 
     def read_raster(self, key: str) -> RasterData:
         """Every complete chunk of a raster, in row order, and where to continue.
@@ -283,17 +292,21 @@ class SessionStore:
             When the window is missing or chunks are unreadable or overlap.
         """
         folder = self.raster_dir(key)
+        seconds = 0.0
         try:
             window = window_from_dict(json.loads((folder / "window.json").read_text()))
         except (OSError, ValueError, TypeError) as err:
             raise SessionStorageError(f"{folder}: raster without a readable window.json") from err
+        for segment in folder.glob("time-*.json"):
+            with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+                seconds += float(json.loads(segment.read_text())["device_seconds"])
         chunks = sorted(
             (int(m.group(1)), int(m.group(2)), p)
             for p in folder.iterdir()
             if (m := _CHUNK.match(p.name))
         )
         parts: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in _BLOCK_FIELDS}
-        next_row, seconds = 0, 0.0
+        next_row = 0
         for first, last, path in chunks:
             if first != next_row:
                 raise SessionStorageError(
@@ -304,7 +317,6 @@ class SessionStore:
                 with np.load(path) as data:
                     for name in _BLOCK_FIELDS:
                         parts[name].append(data[name])
-                    seconds += float(data["device_seconds"])
             except (OSError, ValueError, KeyError) as err:
                 raise SessionStorageError(f"{path}: unreadable measurement chunk: {err}") from err
             next_row = last + 1

@@ -1,0 +1,121 @@
+"""What ``run``, ``resume`` and ``demo`` share: Ctrl-C handling, progress, the final report."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from types import FrameType
+from typing import Any
+
+from controller.errors import ConfigError, SessionStorageError
+from controller.exit_codes import ExitCode
+from controller.job import JobListener, ScanJob
+from controller.session import SessionOutcome, empty_result, exit_code_for
+
+Starter = Callable[..., SessionOutcome]
+
+
+class OperatorInterrupts:
+    """Ctrl-C once: pause at the next safe point and prompt; twice: abort at once."""
+
+    def __init__(self) -> None:
+        self.job: ScanJob | None = None
+        self.count = 0
+
+    def attach(self, job: ScanJob) -> None:
+        """Remember the job the signals are for."""
+        self.job = job
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.count += 1
+        if self.job is None:
+            raise KeyboardInterrupt
+        if self.count == 1:
+            self.job.request_pause()
+            print(
+                "\nselscan: pausing at the next safe point (Ctrl-C again aborts)",
+                file=sys.stderr,
+                flush=True,
+            )
+            return
+        self.job.request_abort()
+        raise KeyboardInterrupt
+
+    def prompt(self) -> bool:
+        """Ask the operator; True resumes. End of input or 'a' aborts."""
+        print(
+            "selscan: paused; the head is halted and the laser off. Press Enter to resume, "
+            "or type 'a' and Enter to abort.",
+            file=sys.stderr,
+            flush=True,
+        )
+        line = sys.stdin.readline()
+        self.count = 0
+        return bool(line) and line.strip().lower() not in ("a", "abort", "q", "quit")
+
+
+@contextlib.contextmanager
+def sigint_handler(handler: OperatorInterrupts) -> Iterator[None]:
+    """Install ``handler`` for SIGINT for the duration of the block."""
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _human_report(result: dict[str, Any]) -> None:
+    print(f"session     {result['session_dir']}")
+    print(f"state       {result['state']}")
+    print(
+        f"points      {result['points_coarse']} coarse + {result['points_fine']} fine = "
+        f"{result['points_total']} ({result['rois']} ROIs, {result['levels']} level(s))"
+    )
+    print(
+        f"time        {result['device_seconds']:.1f} s on the device, "
+        f"{result['wall_seconds']:.1f} s wall"
+    )
+    if result["merged"]:
+        print(f"merged      {result['merged']}")
+
+
+def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) -> int:
+    """Run a session through ``starter`` with operator controls, then report it."""
+    interrupts = OperatorInterrupts()
+    listeners: list[JobListener] = []
+    reporter = None
+    if not json_output and sys.stdout.isatty():
+        from controller.progress import ProgressReporter
+
+        reporter = ProgressReporter()
+        listeners.append(reporter)
+    try:
+        with sigint_handler(interrupts), reporter or contextlib.nullcontext():
+            outcome = starter(
+                listeners=listeners,
+                pause_prompt=interrupts.prompt,
+                on_job=interrupts.attach,
+                **kwargs,
+            )
+    except (ConfigError, SessionStorageError) as err:
+        if json_output:
+            print(json.dumps(empty_result()))
+        print(f"selscan {command}: error: {err}", file=sys.stderr)
+        return int(exit_code_for(err))
+    if json_output:
+        print(json.dumps(outcome.result))
+    else:
+        _human_report(outcome.result)
+    if outcome.error is not None:
+        where = outcome.result["session_dir"]
+        print(f"selscan {command}: {outcome.state}: {outcome.error}", file=sys.stderr)
+        if outcome.exit_code != ExitCode.USAGE:
+            print(
+                f"selscan {command}: everything acquired is kept in {where}; continue with "
+                f"`selscan resume {where}`",
+                file=sys.stderr,
+            )
+    return int(outcome.exit_code)

@@ -1,0 +1,49 @@
+"""``selscan diagram``: the session state machine as mermaid text (and an image via graphviz)."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``diagram`` subcommand."""
+    p = subparsers.add_parser(
+        "diagram",
+        help="print the session state machine (mermaid); write an image if graphviz is there",
+        description=(
+            "Print the state machine as mermaid stateDiagram text. With --image FILE (.png or "
+            ".svg) also render it through graphviz's `dot`, when it is installed."
+        ),
+    )
+    p.add_argument("--image", type=Path, metavar="FILE", help="also write a PNG/SVG image")
+    p.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Print the mermaid text; render the image when asked and possible."""
+    from controller.cli import CliError
+    from controller.exit_codes import ExitCode
+    from controller.machine import mermaid_diagram
+
+    print(mermaid_diagram())
+    if args.image is None:
+        return int(ExitCode.OK)
+    if shutil.which("dot") is None:
+        raise CliError(
+            "graphviz is not installed (no `dot` on PATH): install it (apt-get install "
+            "graphviz) for an image, or paste the mermaid text above into a mermaid viewer",
+            ExitCode.USAGE,
+        )
+    from statemachine.contrib.diagram import DotGraphMachine
+
+    from controller.machine import ScanMachine
+
+    graph = DotGraphMachine(ScanMachine)()  # type: ignore[no-untyped-call]
+    fmt = args.image.suffix.lstrip(".").lower() or "png"
+    try:
+        args.image.write_bytes(graph.create(format=fmt))
+    except OSError as err:
+        raise CliError(f"cannot write {args.image}: {err.strerror}", ExitCode.STORAGE) from err
+    return int(ExitCode.OK)

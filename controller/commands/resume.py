@@ -1,0 +1,36 @@
+"""``selscan resume DIR``: continue an interrupted, aborted or failed session."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``resume`` subcommand."""
+    p = subparsers.add_parser(
+        "resume",
+        help="continue a session from its last completed row or ROI",
+        description=(
+            "Continue the session in DIR with its stored configuration: completed stages are "
+            "loaded, a raster continues from its first missing row. The result equals an "
+            "uninterrupted run's (same seed, same noise)."
+        ),
+        epilog="exit codes: 0 done, 2 usage/config, 4 device, 5 aborted, 6 storage, 1 bug",
+    )
+    p.add_argument("session_dir", type=Path, metavar="DIR", help="the session directory")
+    p.add_argument("--device", metavar="URL", help="the device's URL now, if it changed")
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    p.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Resume the session."""
+    from controller.commands._session_cli import execute
+    from controller.session import SessionOutcome, resume_session
+
+    def starter(**kwargs: Any) -> SessionOutcome:
+        return resume_session(args.session_dir, device_url=args.device, **kwargs)
+
+    return execute("resume", starter, args.json)

@@ -1,0 +1,73 @@
+"""``selscan run``: a complete selective scanning session from a config file and flags."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def _range(text: str) -> tuple[float, float]:
+    lo, sep, hi = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(lo), float(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected MIN:MAX in degrees, e.g. -20:20; got {text!r}"
+        ) from None
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``run`` subcommand."""
+    p = subparsers.add_parser(
+        "run",
+        help="run a selective scanning session (coarse scan, GNG, ROIs, fine scans, merge)",
+        description=(
+            "Run a complete session and write it to its own directory. Flags override the "
+            "config file. Ctrl-C once pauses at the next safe point, twice aborts; an aborted "
+            "or failed session continues with `selscan resume DIR`."
+        ),
+        epilog="exit codes: 0 done, 2 usage/config, 4 device, 5 aborted, 6 storage, 1 bug",
+    )
+    p.add_argument("--config", type=Path, metavar="FILE", help="session TOML file")
+    p.add_argument("--driver", metavar="NAME", help="driver name (default: serial)")
+    p.add_argument("--device", metavar="URL", help="device path or pyserial URL")
+    p.add_argument("--pan", type=_range, metavar="MIN:MAX", help="coarse pan window, degrees")
+    p.add_argument("--tilt", type=_range, metavar="MIN:MAX", help="coarse tilt window, degrees")
+    p.add_argument("--coarse-step", type=float, metavar="DEG", help="coarse raster step")
+    p.add_argument("--fine-step", type=float, metavar="DEG", help="first fine level's step")
+    p.add_argument("--levels", type=int, metavar="N", help="fine levels (default 1)")
+    p.add_argument("--seed", type=int, metavar="S", help="seed of the GNG training")
+    p.add_argument("--out", metavar="DIR", help="session directory (must not exist yet)")
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    p.set_defaults(handler=handle)
+
+
+def overrides_from(args: argparse.Namespace) -> dict[str, object]:
+    """The dotted config keys the flags set."""
+    return {
+        "driver.name": args.driver,
+        "driver.url": args.device,
+        "coarse.pan_deg": list(args.pan) if args.pan else None,
+        "coarse.tilt_deg": list(args.tilt) if args.tilt else None,
+        "coarse.step_deg": args.coarse_step,
+        "fine.step_deg": args.fine_step,
+        "levels": args.levels,
+        "seed": args.seed,
+        "output.dir": args.out,
+    }
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Load the config, then run the session."""
+    from controller.commands._session_cli import execute
+    from controller.config import load_config
+    from controller.session import SessionOutcome, start_session
+
+    def starter(**kwargs: Any) -> SessionOutcome:
+        config = load_config(args.config, overrides_from(args))
+        return start_session(config, **kwargs)
+
+    return execute("run", starter, args.json)

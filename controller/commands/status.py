@@ -1,0 +1,80 @@
+"""``selscan status DIR``: what a session directory holds and where it stands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``status`` subcommand."""
+    p = subparsers.add_parser(
+        "status",
+        help="show a session's state, progress and files",
+        description="Read DIR's manifest and rasters (nothing is changed) and report them.",
+    )
+    p.add_argument("session_dir", type=Path, metavar="DIR", help="the session directory")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(handler=handle)
+
+
+def collect(session_dir: Path) -> dict[str, object]:
+    """The status of a session: result keys plus the run history and raster progress."""
+    from controller.session import result_from_manifest
+    from controller.store import SessionStore
+
+    store = SessionStore(session_dir)
+    if not (session_dir / "manifest.json").exists():
+        store = SessionStore.open(session_dir)  # raises the "not a session" error
+    manifest = store.read_manifest()
+    rasters = {}
+    folder = session_dir / "rasters"
+    if folder.is_dir():
+        for sub in sorted(folder.iterdir()):
+            data = store.read_raster(sub.name)
+            rasters[sub.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
+    last_run = manifest.get("runs", [{}])[-1]
+    return {
+        **result_from_manifest(store),
+        "runs": len(manifest.get("runs", [])),
+        "last_error": last_run.get("error"),
+        "device": manifest.get("device", {}).get("model"),
+        "rasters_complete": sum(r["rows_done"] >= r["rows"] for r in rasters.values()),
+        "rasters": rasters,
+        "resumable": manifest.get("state") not in ("done",),
+    }
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Print the status."""
+    from controller.cli import CliError
+    from controller.errors import SessionStorageError
+    from controller.exit_codes import ExitCode
+
+    try:
+        status = collect(args.session_dir)
+    except SessionStorageError as err:
+        raise CliError(str(err), ExitCode.INPUT) from err
+    if args.json:
+        print(json.dumps(status))
+        return int(ExitCode.OK)
+    rasters: dict[str, dict[str, int]] = status["rasters"]  # type: ignore[assignment]
+    partial = [k for k, r in rasters.items() if r["rows_done"] < r["rows"]]
+    print(f"session     {status['session_dir']}")
+    print(f"state       {status['state']} after {status['runs']} run(s)")
+    if status["last_error"]:
+        print(f"last error  {status['last_error']}")
+    print(f"device      {status['device'] or '(not connected yet)'}")
+    print(
+        f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "
+        f"{status['rois']} ROIs"
+    )
+    print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
+    for key in partial:
+        print(f"  partial   {key}: {rasters[key]['rows_done']} of {rasters[key]['rows']} rows")
+    if status["merged"]:
+        print(f"merged      {status['merged']}")
+    elif status["resumable"]:
+        print(f"next        selscan resume {status['session_dir']}")
+    return int(ExitCode.OK)

@@ -1,0 +1,227 @@
+"""Wiring a session together: config -> store -> recorder -> driver -> job, and its result.
+
+The CLI commands ``run``, ``resume`` and ``demo`` and the tests all start sessions through
+:func:`start_session` and :func:`resume_session`, so there is one way a session is put together.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from controller.config import SessionConfig, validate_config
+from controller.errors import ConfigError, SessionAborted, SessionStorageError
+from controller.exit_codes import ExitCode
+from controller.job import JobListener, ScanJob
+from controller.recorder import SessionRecorder, now_iso
+from controller.store import SessionStore
+from drivers.errors import ScannerError
+from drivers.interface import ScannerDriver
+from drivers.registry import create_driver
+
+RESULT_KEYS = (
+    "session_dir",
+    "state",
+    "points_coarse",
+    "points_fine",
+    "points_total",
+    "rois",
+    "levels",
+    "device_seconds",
+    "wall_seconds",
+    "merged",
+)
+DriverFactory = Callable[[SessionConfig], ScannerDriver]
+
+
+def default_session_dir() -> Path:
+    """``selscan-<date>-<time>`` in the working directory."""
+    return Path(f"selscan-{datetime.now():%Y%m%d-%H%M%S}")
+
+
+def driver_from_config(config: SessionConfig) -> ScannerDriver:
+    """Build the configured driver (not opened).
+
+    Raises
+    ------
+    ConfigError
+        When no URL is set, the driver is unknown or rejects its options.
+    """
+    if not config.driver.url:
+        raise ConfigError(
+            "driver.url is not set: give the device with --device URL or [driver] url = ..."
+        )
+    try:
+        return create_driver(config.driver.name, config.driver.url, dict(config.driver.options))
+    except ValueError as err:
+        raise ConfigError(f"driver: {err}") from err
+
+
+@dataclass
+class SessionOutcome:
+    """How a run ended: the final state, the ``--json`` result and the error, if any."""
+
+    state: str
+    result: dict[str, Any]
+    error: BaseException | None
+    store: SessionStore
+
+    @property
+    def exit_code(self) -> ExitCode:
+        """The documented exit code of this outcome."""
+        return exit_code_for(self.error)
+
+
+def exit_code_for(error: BaseException | None) -> ExitCode:
+    """Map an error to its documented exit code (0 for none)."""
+    if error is None:
+        return ExitCode.OK
+    if isinstance(error, SessionAborted | KeyboardInterrupt):
+        return ExitCode.ABORTED
+    if isinstance(error, ConfigError):
+        return ExitCode.USAGE
+    if isinstance(error, ScannerError):
+        return ExitCode.DEVICE
+    if isinstance(error, SessionStorageError | OSError):
+        return ExitCode.STORAGE
+    return ExitCode.INTERNAL
+
+
+def empty_result(state: str = "not_started") -> dict[str, Any]:
+    """The ``--json`` object of a session that never started."""
+    return {
+        "session_dir": None,
+        "state": state,
+        "points_coarse": 0,
+        "points_fine": 0,
+        "points_total": 0,
+        "rois": 0,
+        "levels": 0,
+        "device_seconds": 0.0,
+        "wall_seconds": 0.0,
+        "merged": None,
+    }
+
+
+def result_from_manifest(store: SessionStore) -> dict[str, Any]:
+    """The ``--json`` object, from what the manifest holds."""
+    m = store.read_manifest()
+    coarse, fine = int(m.get("points_coarse", 0)), int(m.get("points_fine", 0))
+    merged = m.get("merged")
+    return {
+        "session_dir": str(store.root),
+        "state": m.get("state", "idle"),
+        "points_coarse": coarse,
+        "points_fine": fine,
+        "points_total": coarse + fine,
+        "rois": int(m.get("rois", 0)),
+        "levels": int(m.get("config", {}).get("levels", 1)),
+        "device_seconds": float(m.get("device_seconds", 0.0)),
+        "wall_seconds": float(m.get("wall_seconds", 0.0)),
+        "merged": str(store.root / merged) if merged else None,
+    }
+
+
+def _execute(
+    config: SessionConfig,
+    store: SessionStore,
+    driver: ScannerDriver,
+    *,
+    listeners: Sequence[JobListener],
+    pause_prompt: Callable[[], bool] | None,
+    on_job: Callable[[ScanJob], None] | None,
+) -> SessionOutcome:
+    recorder = SessionRecorder(store, device_url=config.driver.url)
+    job = ScanJob(
+        config,
+        store,
+        driver,
+        machine_listeners=[recorder],
+        listeners=[recorder, *listeners],
+        pause_prompt=pause_prompt,
+    )
+    if on_job is not None:
+        on_job(job)
+    error: BaseException | None = None
+    try:
+        job.run()
+    except (Exception, KeyboardInterrupt) as err:
+        error = err
+    t = job.totals
+    totals = {
+        "points_coarse": t.points_coarse,
+        "points_fine": t.points_fine,
+        "points_merged": t.merged_points,
+        "rays": t.rays,
+        "rois": t.rois,
+        "device_seconds": round(t.device_seconds, 6),
+        "per_level": {str(k): v for k, v in t.per_level.items()},
+    }
+    if job.state == "done":
+        totals["merged"] = "merged.ply"
+    recorder.finish(job.state, totals, error)
+    return SessionOutcome(job.state, result_from_manifest(store), error, store)
+
+
+def start_session(
+    config: SessionConfig,
+    *,
+    session_dir: Path | None = None,
+    driver_factory: DriverFactory = driver_from_config,
+    listeners: Sequence[JobListener] = (),
+    pause_prompt: Callable[[], bool] | None = None,
+    on_job: Callable[[ScanJob], None] | None = None,
+) -> SessionOutcome:
+    """Create a session directory and run the session in it.
+
+    Raises
+    ------
+    ConfigError, SessionStorageError
+        Before anything is written or moved (bad driver settings, unusable directory).
+    """
+    root = session_dir or (Path(config.output.dir) if config.output.dir else default_session_dir())
+    driver = driver_factory(config)
+    store = SessionStore.create(
+        root, {"created": now_iso(), "state": "idle", "config": config.model_dump(mode="json")}
+    )
+    return _execute(
+        config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
+    )
+
+
+def resume_session(
+    session_dir: Path,
+    *,
+    device_url: str | None = None,
+    driver_factory: DriverFactory = driver_from_config,
+    listeners: Sequence[JobListener] = (),
+    pause_prompt: Callable[[], bool] | None = None,
+    on_job: Callable[[ScanJob], None] | None = None,
+) -> SessionOutcome:
+    """Continue a session from what its directory holds (optionally at a new device URL).
+
+    Raises
+    ------
+    SessionStorageError
+        When the directory is not a session; ConfigError when its config no longer validates.
+    """
+    store = SessionStore.open(session_dir)
+    manifest = store.read_manifest()
+    if "config" not in manifest:
+        raise SessionStorageError(f"{store.root}: the manifest holds no configuration")
+    data = dict(manifest["config"])
+    if device_url:
+        data["driver"] = {**data.get("driver", {}), "url": device_url}
+    config = validate_config(data, f"{store.root}/manifest.json")
+    if manifest.get("state") == "done":
+        return SessionOutcome("done", result_from_manifest(store), None, store)
+    driver = driver_factory(config)
+    if device_url:
+        manifest["config"] = config.model_dump(mode="json")
+        store.write_manifest(manifest)
+    return _execute(
+        config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
+    )
