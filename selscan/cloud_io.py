@@ -13,8 +13,12 @@ may hold ``inf`` for "no return".
 Writing is atomic: the file is written beside its target and moved in place with
 :func:`os.replace`, so a reader never sees half a cloud and an old file survives a failed write.
 
-PCD ``ascii`` and ``binary`` are parsed here; ``binary_compressed`` (LZF) is read through Open3D
-and yields coordinates only. Open3D is imported only for that case, to keep the CLI start fast.
+PCD ``ascii`` and ``binary`` are parsed here; ``binary_compressed`` (LZF) is read through
+Open3D's tensor reader, which keeps the scalar fields. Open3D is imported only for that case, to
+keep the CLI start fast. Coordinates are written as 8-byte floats so a round trip is exact; PCL
+and ``open3d.t.io`` read such binary PCD files, but Open3D's legacy ``open3d.io.read_point_cloud``
+returns zeros for 8-byte binary PCD fields (measured with Open3D 0.20): give that reader PLY or
+ascii PCD.
 """
 
 from __future__ import annotations
