@@ -180,11 +180,22 @@ class Rangefinder:
         -------
         Shots
             Ranges (NaN for no return), strengths and flags.
+
+        Raises
+        ------
+        ValueError
+            A position or shot counter is not a whole number, or the resolutions are not
+            positive.
         """
+        if not (pan_res_arcsec > 0 and tilt_res_arcsec > 0):
+            raise ValueError(
+                f"axis resolutions must be positive arc-seconds per position, "
+                f"got {pan_res_arcsec}, {tilt_res_arcsec}"
+            )
         pan, tilt, shots = np.broadcast_arrays(
-            np.atleast_1d(np.asarray(pan_pos, dtype=np.int64)),
-            np.atleast_1d(np.asarray(tilt_pos, dtype=np.int64)),
-            np.asarray(shot, dtype=np.int64),
+            np.atleast_1d(_integers(pan_pos, "pan_pos")),
+            np.atleast_1d(_integers(tilt_pos, "tilt_pos")),
+            _integers(shot, "shot"),
         )
         pan_deg = pan * (float(pan_res_arcsec) / 3600.0)
         tilt_deg = tilt * (float(tilt_res_arcsec) / 3600.0)
@@ -221,6 +232,17 @@ class Rangefinder:
         flags |= np.where(returned & (raw >= STRENGTH_FULL_SCALE), int(SampleFlags.SATURATED), 0)
         flags |= np.where(returned & (raw < cfg.strength.weak_threshold), int(SampleFlags.WEAK), 0)
         return Shots(range_m, strength.astype(np.uint16), flags.astype(np.uint16))
+
+
+def _integers(values: npt.ArrayLike, label: str) -> npt.NDArray[np.int64]:
+    """Whole numbers as int64; fractional or non-finite values are an error, not truncated."""
+    array = np.asarray(values)
+    if array.dtype.kind in "iub":
+        return array.astype(np.int64)
+    as_float = array.astype(np.float64)
+    if not (np.isfinite(as_float).all() and (as_float == np.round(as_float)).all()):
+        raise ValueError(f"{label} must be whole axis positions (device steps), got {values!r}")
+    return as_float.astype(np.int64)
 
 
 def _splitmix64(x: npt.NDArray[np.uint64]) -> npt.NDArray[np.uint64]:

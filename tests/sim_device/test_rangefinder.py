@@ -212,3 +212,53 @@ def test_bad_noise_option_is_rejected(text: str) -> None:
 def test_config_rejects_inverted_range_limits() -> None:
     with pytest.raises(ValueError, match="min_range_m < max_range_m"):
         RangefinderConfig(min_range_m=5.0, max_range_m=1.0)
+
+
+def _splitmix64_reference(x: int) -> int:
+    """splitmix64 as published (Steele, Lea, Flood 2014), in plain Python integers."""
+    mask = (1 << 64) - 1
+    z = (x + 0x9E3779B97F4A7C15) & mask
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+    return z ^ (z >> 31)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.integers(0, 2**64 - 1),
+    st.integers(-(2**31), 2**31),
+    st.integers(-(2**31), 2**31),
+    st.integers(0, 2**20),
+)
+def test_noise_stream_matches_a_plain_python_reference(
+    seed: int, pan: int, tilt: int, shot: int
+) -> None:
+    # The documented stream, re-derived independently: a recorded session stays reproducible.
+    mask = (1 << 64) - 1
+    key = _splitmix64_reference(seed)
+    for part in (pan, tilt, shot):
+        key = _splitmix64_reference(key ^ (part & mask))
+    u1 = ((_splitmix64_reference(key ^ 1) >> 11) + 0.5) / 2**53
+    u2 = ((_splitmix64_reference(key ^ 2) >> 11) + 0.5) / 2**53
+    expected = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+    assert standard_normals(seed, [pan], [tilt], [shot])[0] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("pan", "tilt", "message"),
+    [([0.5], [0], "pan_pos must be whole"), ([0], [np.nan], "tilt_pos must be whole")],
+)
+def test_fractional_positions_are_rejected(
+    box: MeshScene, pan: list[float], tilt: list[float], message: str
+) -> None:
+    with pytest.raises(ValueError, match=message):
+        Rangefinder(box).measure(pan, tilt, PAN_RES, TILT_RES)
+
+
+def test_whole_float_positions_and_bad_resolutions(box: MeshScene) -> None:
+    rf = Rangefinder(box, _noise_free())
+    as_float = rf.measure([10.0, -20.0], [0.0, 5.0], PAN_RES, TILT_RES)
+    as_int = rf.measure([10, -20], [0, 5], PAN_RES, TILT_RES)
+    np.testing.assert_array_equal(as_float.range_m, as_int.range_m)
+    with pytest.raises(ValueError, match="resolutions must be positive"):
+        rf.measure([0], [0], 0.0, TILT_RES)
