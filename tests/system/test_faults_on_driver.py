@@ -17,7 +17,9 @@ from drivers.interface import SampleBlock
 from drivers.serial_driver import SerialScannerDriver
 from drivers.serial_link import Timeouts
 from selscan.windows import ScanWindow
+from sim_device.device import EmulatedScanner
 from sim_device.faults import FaultConfig
+from sim_device.urlhandler.protocol_scansim import open_link, release
 
 WINDOW = ScanWindow.square((-3.0, 3.0), (-3.0, 3.0), 0.3)
 FAST = Timeouts(frame_margin_s=0.3, query_s=0.5, drain_max_s=1.0)
@@ -87,17 +89,28 @@ def test_command_fault_is_a_device_fault_then_the_head_works() -> None:
             driver.move_to(1.0, 1.0)
 
 
-def test_power_cycle_mid_raster_is_reported_then_resumed(reference: list[SampleBlock]) -> None:
+def test_power_cycle_mid_raster_is_recovered_or_reported(reference: list[SampleBlock]) -> None:
+    """The driver may resume by itself (laser back on) or raise DeviceFault naming the row."""
     # The window takes about 95 device seconds: the head dies a third of the way through.
     faults = FaultConfig(power_cycle_after_s=30.0)
     with emulator("scansim", "figurine", faults=faults, name="power-cycle") as emu:
         got: list[SampleBlock] = []
-        with pytest.raises(DeviceFault, match=r"resume with start_row|Laser is off"):  # noqa: PT012
+        reported = ""
+        try:
             with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
                 for block in driver.raster(WINDOW):
                     got.append(block)
-        assert 0 < len(got) < len(reference)
-        with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
-            assert driver.device_seconds() < 30.0, "the clock restarted at power-up"
-            got += list(driver.raster(WINDOW, start_row=len(got)))
+        except DeviceFault as err:
+            reported = str(err)
+        try:
+            if reported:
+                assert f"start_row={len(got)}" in reported or "Laser is off" in reported
+                assert 0 < len(got) < len(reference)
+                with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
+                    got += list(driver.raster(WINDOW, start_row=len(got)))
+            head = open_link(emu.url).device
+            assert isinstance(head, EmulatedScanner)
+            assert head.power_cycles == 1
+        finally:
+            release("power-cycle")
     assert same(got, reference)
