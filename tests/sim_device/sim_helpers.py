@@ -7,7 +7,7 @@ import tomllib
 from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -100,3 +100,106 @@ def golden_vectors() -> dict[str, list[dict[str, Any]]]:
 def unhex(text: str) -> bytes:
     """Bytes from the document's spaced hex."""
     return bytes.fromhex(" ".join(text.split()))
+
+
+class Wire(Protocol):
+    """The host's end of a link to the head, for replaying golden vectors."""
+
+    def send(self, data: bytes) -> None: ...
+
+    def read_exact(self, n: int) -> bytes: ...
+
+    def read_line(self) -> bytes: ...
+
+    def set_baud(self, baud: int) -> None: ...
+
+
+class DirectWire:
+    """A wire straight into an :class:`EmulatedScanner` (no transport)."""
+
+    def __init__(self, device: EmulatedScanner) -> None:
+        self.device = device
+        self.buffer = bytearray()
+
+    def send(self, data: bytes) -> None:
+        self.buffer += b"".join(self.device.receive(data))
+        while self.device.streaming:
+            self.buffer += b"".join(self.device.pump())
+
+    def read_exact(self, n: int) -> bytes:
+        data = bytes(self.buffer[:n])
+        del self.buffer[:n]
+        return data
+
+    def read_line(self) -> bytes:
+        end = self.buffer.find(b"\n") + 1
+        return self.read_exact(end if end else len(self.buffer))
+
+    def set_baud(self, baud: int) -> None:
+        """Nothing to do: no UART in between."""
+
+
+def golden_shots() -> ScriptedShots:
+    """A laser scripted with the records of the 5 x 3 golden stream."""
+    shots = ScriptedShots()
+    frames = {v["name"]: v for v in golden_vectors()["frame"]}
+    for name in (
+        "SAMPLES, row 0 of the raster above, left to right",
+        "SAMPLES, row 1 run right to left (serpentine)",
+        "SAMPLES, row 2",
+    ):
+        f = frames[name]
+        for i, record in enumerate(zip(f["range_units"], f["strength"], f["flags"], strict=True)):
+            shots.by_pose[(f["pan_start"] + i * f["pan_step"], f["tilt_pos"])] = record
+    return shots
+
+
+def _prepare(wire: Wire, shots: ScriptedShots, name: str) -> None:
+    """Put the device in the state the vector's reply presumes."""
+    if name == "measure: 1.5234 m, strength 187, valid":
+        shots.queue.append((15234, 187, 1))
+    elif name == "measure: no return":
+        shots.queue.append((0, 0, 2))
+    elif name in ("measure with the laser off", "laser state query"):
+        wire.send(b"$LF " if name == "measure with the laser off" else b"$LO ")
+        assert wire.read_line() == b"*\r\n"
+
+
+def golden_walk(wire: Wire, shots: ScriptedShots) -> int:
+    """Replay every exchange vector of docs/protocol.md in order; returns how many passed.
+
+    The 5 x 3 raster's frames are checked byte for byte too, and the progress vector right
+    after that raster (the state it describes). The clock's value depends on the motion so
+    far: only its format is checked.
+    """
+    vectors = golden_vectors()
+    exchanges = {v["name"]: v for v in vectors["exchange"]}
+    stream = [unhex(f["hex"]) for f in vectors["frame"][:4]]
+    checked = 0
+    for vector in vectors["exchange"]:
+        name = vector["name"]
+        if name == "progress after a complete raster":
+            continue
+        _prepare(wire, shots, name)
+        wire.send(unhex(vector["send_hex"]))
+        if name == "device clock":
+            assert re.fullmatch(rb"\* \d+\.\d{6}\r\n", wire.read_line())
+        else:
+            expected = unhex(vector["reply_hex"])
+            assert wire.read_exact(len(expected)) == expected, name
+        if "baud" in vector:
+            wire.set_baud(vector["baud"]["baud"])
+        checked += 1
+        if name == "raster 5 x 3, serpentine":
+            for frame in stream:
+                assert wire.read_exact(len(frame)) == frame, name
+            progress = exchanges["progress after a complete raster"]
+            wire.send(unhex(progress["send_hex"]))
+            expected = unhex(progress["reply_hex"])
+            assert wire.read_exact(len(expected)) == expected
+            checked += 1
+        elif name == "resume a raster from row 2":
+            row2, end = stream[2], stream[3]
+            # The resumed stream: scan 2's row 2 and its END (5 samples, next row 3).
+            assert len(wire.read_exact(len(row2) + len(end))) == len(row2) + len(end)
+    return checked
