@@ -270,7 +270,9 @@ def run_model(
 
             neural_map = train_gng(normalized, params, rng)
         else:
-            neural_map = _neural_gas().train_ng(normalized, params, rng)
+            from selscan.neural_gas import train_ng
+
+            neural_map = train_ng(normalized, params, rng)
     except ValueError as err:  # parameters that do not fit this cloud (e.g. NG nodes > points)
         raise CliError(f"cannot train {algo} on {cloud}: {err}") from err
     winners = nearest_nodes(normalized, neural_map.nodes)
@@ -317,17 +319,12 @@ def _make_params(algo: str, options: dict[str, Any], normalization: Normalizatio
                     raise ValueError(f"target_error must be a positive number; got {target!r}")
                 opts["target_error"] = float(normalization.unscale_length(target))
             return GNGParams(**opts)
+        from selscan.neural_gas import NGParams
+
         opts["n_nodes"] = opts.pop("nodes")
-        return _neural_gas().NGParams(**opts)
+        return NGParams(**opts)
     except (TypeError, ValueError) as err:
         raise CliError(f"invalid {algo} parameter: {err}") from err
-
-
-def _neural_gas() -> Any:
-    # Imported by name: the NG module is being written in parallel with this command.
-    import importlib
-
-    return importlib.import_module("selscan.neural_gas")
 
 
 def _jsonable(params: dict[str, Any]) -> dict[str, Any]:

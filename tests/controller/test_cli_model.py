@@ -296,3 +296,28 @@ def test_help_shows_the_real_gng_defaults() -> None:
 
     defaults = asdict(GNGParams())
     assert {k: defaults[k] for k in GNG_DEFAULTS} == GNG_DEFAULTS
+
+
+def test_ng_baseline(capsys: pytest.CaptureFixture[str], cloud_path: Path) -> None:
+    summary = run_json(capsys, str(cloud_path), "--algo", "ng", "--nodes", "80")
+    assert list(summary) == SUMMARY_KEYS
+    assert summary["algo"] == "ng"
+    assert summary["map_size"] == 80
+    assert summary["signals"] == 1500  # one pass by default
+    assert summary["edges"] > 0
+    assert summary["rois"]
+    gng = run_json(capsys, str(cloud_path), "--max-nodes", "80", "--lambda", "100")
+    # Same map size, both errors in the same (cloud) units and of the same order.
+    assert 0.3 < summary["quantization_error"] / gng["quantization_error"] < 3.0
+    two = run_json(capsys, str(cloud_path), "--algo", "ng", "--nodes", "80", "--max-epochs", "2")
+    assert two["signals"] == 3000
+    fixed = run_json(
+        capsys, str(cloud_path), "--algo", "ng", "--nodes", "80", "--max-signals", "700"
+    )
+    assert fixed["signals"] == 700
+
+
+def test_ng_more_nodes_than_points(capsys: pytest.CaptureFixture[str], cloud_path: Path) -> None:
+    code, err = run_error(capsys, str(cloud_path), "--algo", "ng", "--nodes", "2000")
+    assert code == ExitCode.USAGE
+    assert "exceeds the 1500 points" in err
