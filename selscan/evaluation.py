@@ -47,6 +47,8 @@ FEATURE_TOP_FRACTION = 0.10
 #: subsample (the probes) because a neighbourhood holds hundreds of dense samples, far more than
 #: a stable covariance needs; every location takes the label of its nearest probe.
 PROBES_PER_NEIGHBOURHOOD = 50
+#: Cap on the probe count: beyond it the neighbourhoods just hold fewer probes.
+MAX_PROBES = 500_000
 #: Occlusion test tolerance, as a fraction of ``D``: a first hit on another triangle this much
 #: nearer than the sample still counts as the sample itself (float32 ray casting, samples on a
 #: shared edge). About ten times the float32 rounding of coordinates near 1 m for D = 0.5 m.
@@ -208,7 +210,8 @@ class GroundTruth:
     Raises
     ------
     ValueError
-        The mesh is empty, has NaN vertices, bad indices or zero area.
+        The mesh is empty, has NaN vertices, bad indices or zero area, or none of it is
+        visible from ``origin``.
     """
 
     def __init__(
@@ -238,9 +241,14 @@ class GroundTruth:
         self.samples, faces = sample_surface(verts, tris, count, rng)
         self.sample_spacing = math.sqrt(self.area / count)
         self.visible = self._visibility(self.samples, faces, face_normals[faces])
+        if not self.visible.any():
+            raise ValueError(
+                f"no part of the mesh is visible from the scanner origin {tuple(self.origin)}: "
+                "is the mesh in the scanner frame (metres, +Z ahead), as given to sim-device?"
+            )
         radius = FEATURE_RADIUS_FRACTION * self.diagonal
         probes = math.ceil(PROBES_PER_NEIGHBOURHOOD * self.area / (math.pi * radius**2))
-        self.probe_count = max(1, min(probes, count))
+        self.probe_count = max(1, min(probes, count, MAX_PROBES))
         self.probe_variation = surface_variation(self.samples[: self.probe_count], radius)
         self.probe_feature = _top_share(self.probe_variation, FEATURE_TOP_FRACTION, FLAT_VARIATION)
         self._probe_tree = cKDTree(self.samples[: self.probe_count])
@@ -305,16 +313,21 @@ class TauScores:
     fscore: float
     feature_completeness: float
 
-    def to_dict(self) -> dict[str, float]:
-        """JSON-ready figures."""
+    def to_dict(self) -> dict[str, float | None]:
+        """JSON-ready figures (``None`` for a share of nothing, e.g. no visible features)."""
         return {
             "tau_fraction": self.tau_fraction,
             "tau_m": self.tau_m,
-            "completeness": self.completeness,
-            "precision": self.precision,
-            "fscore": self.fscore,
-            "feature_completeness": self.feature_completeness,
+            "completeness": _finite_or_none(self.completeness),
+            "precision": _finite_or_none(self.precision),
+            "fscore": _finite_or_none(self.fscore),
+            "feature_completeness": _finite_or_none(self.feature_completeness),
         }
+
+
+def _finite_or_none(value: float) -> float | None:
+    """JSON has no NaN: an undefined figure is ``null``."""
+    return value if math.isfinite(value) else None
 
 
 def tau_key(tau_fraction: float) -> str:
@@ -371,7 +384,7 @@ class Evaluation:
                 "p95_rel": self.accuracy_p95_rel,
             },
             "tau": {tau_key(s.tau_fraction): s.to_dict() for s in self.taus},
-            "feature_density_ratio": self.feature_density_ratio,
+            "feature_density_ratio": _finite_or_none(self.feature_density_ratio),
             "ground_truth": {
                 "samples": self.samples,
                 "visible_samples": self.visible_samples,
@@ -433,7 +446,7 @@ def evaluate_cloud(
         completeness = _share(covered)
         precision = _share(to_mesh <= tau)
         denom = completeness + precision
-        fscore = 2 * completeness * precision / denom if denom > 0 else 0.0
+        fscore = 2 * completeness * precision / denom if denom > 0 else denom
         scores.append(
             TauScores(
                 tau_fraction=float(frac),

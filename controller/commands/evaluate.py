@@ -334,7 +334,9 @@ def print_table(result: Evaluation, cloud: Path, mesh: Path) -> None:
             + "  ".join(f"{_pct(c):>14}" for c in cells)
         )
     print()
-    print(f"feature density ratio: {result.feature_density_ratio:.3f} (1 for uniform sampling)")
+    ratio = result.feature_density_ratio
+    shown = "- (no visible features)" if math.isnan(ratio) else f"{ratio:.3f}"
+    print(f"feature density ratio: {shown} (1 for uniform sampling)")
     rays = "-" if cost.rays_fired is None else f"{cost.rays_fired:,}"
     secs = "-" if cost.device_seconds is None else f"{cost.device_seconds:.1f}"
     print(f"cost: {cost.points_acquired:,} points acquired, {rays} rays fired, {secs} device s")

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from selscan.evaluation import (
     FEATURE_RADIUS_FRACTION,
@@ -348,3 +350,51 @@ def test_bad_clouds_are_refused(box_truth: GroundTruth, cloud: object, match: st
 def test_bad_meshes_are_refused(verts: object, tris: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         GroundTruth(verts, tris)  # type: ignore[arg-type]
+
+
+def test_a_mesh_without_features_reports_none_for_them() -> None:
+    square = np.array([[-0.2, -0.2, 1.0], [0.2, -0.2, 1.0], [0.2, 0.2, 1.0], [-0.2, 0.2, 1.0]])
+    truth = GroundTruth(square, np.array([[0, 1, 2], [0, 2, 3]]), max_samples=20_000)
+    assert not truth.probe_feature.any()  # a plane is flat everywhere
+    cloud, _ = sample_surface(
+        square, np.array([[0, 1, 2], [0, 2, 3]]), 100_000, np.random.default_rng(1)
+    )
+    result = evaluate_cloud(cloud, truth)
+    d = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    assert d["tau"]["1%"]["completeness"] > 0.99
+    assert d["tau"]["1%"]["feature_completeness"] is None
+    assert d["feature_density_ratio"] is None
+
+
+def test_a_mesh_the_scanner_cannot_see_is_refused() -> None:
+    # A square in the plane y = 0, edge-on to the scanner: seen at 90 degrees everywhere.
+    edge_on = np.array([[-0.2, 0.0, 1.0], [0.2, 0.0, 1.0], [0.2, 0.0, 1.4], [-0.2, 0.0, 1.4]])
+    with pytest.raises(ValueError, match="no part of the mesh is visible"):
+        GroundTruth(edge_on, np.array([[0, 1, 2], [0, 2, 3]]), max_samples=5_000)
+
+
+@settings(max_examples=5, deadline=None)
+@given(
+    scale=st.floats(0.05, 20.0),
+    shift=st.tuples(*(st.floats(-5.0, 5.0) for _ in range(3))),
+)
+def test_figures_relative_to_d_do_not_depend_on_size_or_place(
+    scale: float, shift: tuple[float, float, float]
+) -> None:
+    verts, tris = box_mesh(x0=0.2)
+    rng = np.random.default_rng(4)
+    points, _ = sample_surface(verts, tris, 20_000, rng)
+    cloud = points[(points[:, 2] < 1.0 + 1e-9) | (points[:, 1] > 0.0)]  # front face, top half
+    cloud = cloud + rng.normal(0.0, 5e-4, cloud.shape)
+    t = np.asarray(shift)
+    base = evaluate_cloud(cloud, GroundTruth(verts, tris, max_samples=20_000))
+    moved_truth = GroundTruth(scale * verts + t, tris, origin=t, max_samples=20_000)
+    moved = evaluate_cloud(scale * cloud + t, moved_truth)
+    assert moved.diagonal_m == pytest.approx(scale * base.diagonal_m)
+    assert moved.accuracy_mean_rel == pytest.approx(base.accuracy_mean_rel, rel=1e-3)
+    assert moved.visible_samples == pytest.approx(base.visible_samples, abs=5)
+    for a, b in zip(base.taus, moved.taus, strict=True):
+        assert b.completeness == pytest.approx(a.completeness, abs=2e-3)
+        assert b.precision == pytest.approx(a.precision, abs=2e-3)
+        assert b.feature_completeness == pytest.approx(a.feature_completeness, abs=5e-3)
+    assert moved.feature_density_ratio == pytest.approx(base.feature_density_ratio, rel=1e-2)
