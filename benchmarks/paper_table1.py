@@ -1,0 +1,159 @@
+"""The paper's Table 1 on generated scenes: GNG map size vs the NG map size for a similar error.
+
+For clouds of 2,445, 3,065, 4,075, 6,113 and 16,384 points of each generated scene (figurine,
+cushion, panel with handle; stand-ins for the paper's triceratops, foam chair and car door),
+normalised to unit variance:
+  - GNG with the paper's lambda=3, a_max=20 and the default stopping rule (one pass over the
+    data): its map size as a percentage of N, its mean quantisation error and training time;
+  - NG trained on the same number of signals (one pass): the smallest map size whose error is at
+    most the GNG's (bisection on the size), its error and training time.
+
+    .venv/bin/python benchmarks/paper_table1.py              # prints the table
+    .venv/bin/python benchmarks/paper_table1.py --write      # also updates docs/results.md
+
+The paper (Table 1) reports GNG maps of 16-49 % of N and NG maps of 10-100 % of N, with a lower
+error and a shorter training for GNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from selscan.gng import GNGParams, train_gng
+from selscan.neural_gas import NGParams, train_ng
+from selscan.normalize import fit_normalization
+from selscan.quantization import quantization_error
+from selscan.synthetic import SCENES
+
+SIZES = (2445, 3065, 4075, 6113, 16384)
+HEADING = "## Table 1: GNG vs NG map size"
+RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results.md"
+
+
+@dataclass
+class Row:
+    """One scene at one cloud size."""
+
+    scene: str
+    n: int
+    gng_nodes: int
+    gng_qe_mm: float
+    gng_ms: float
+    ng_nodes: int
+    ng_qe_mm: float
+    ng_ms: float
+    ng_reached: bool
+
+
+def smallest_ng(pts_n: np.ndarray, target: float, seed: int) -> tuple[int, float, float, bool]:
+    """Smallest NG size (bisection) whose QE is at most target: (size, qe, seconds, reached)."""
+    n = pts_n.shape[0]
+    cache: dict[int, tuple[float, float]] = {}
+
+    def qe_of(size: int) -> tuple[float, float]:
+        if size not in cache:
+            m = train_ng(pts_n, NGParams(n_nodes=size), np.random.default_rng(seed))
+            cache[size] = (quantization_error(pts_n, m.nodes), m.train_seconds)
+        return cache[size]
+
+    lo, hi = 2, n
+    if qe_of(hi)[0] > target:
+        return hi, *qe_of(hi), False
+    while hi - lo > max(1, n // 200):  # 0.5 % of N resolution
+        mid = (lo + hi) // 2
+        if qe_of(mid)[0] <= target:
+            hi = mid
+        else:
+            lo = mid
+    return hi, *qe_of(hi), True
+
+
+def measure(scene: str, n: int, seed: int) -> Row:
+    """GNG and the matching NG for one scene and size."""
+    pts = SCENES[scene](n, np.random.default_rng(seed))
+    norm = fit_normalization(pts)
+    pts_n = norm.apply(pts)
+    gng = train_gng(pts_n, GNGParams(lam=3, a_max=20), np.random.default_rng(seed))
+    qe = quantization_error(pts_n, gng.nodes)
+    size, ng_qe, ng_s, reached = smallest_ng(pts_n, qe, seed)
+    mm = float(norm.scale_length(1.0)) * 1000.0
+    return Row(
+        scene, n, gng.size, qe * mm, gng.train_seconds * 1e3, size, ng_qe * mm, ng_s * 1e3, reached
+    )
+
+
+def table(rows: list[Row]) -> str:
+    """Markdown table, one row per scene and size, then a per-size summary."""
+    out = [
+        "| N | scene | GNG nodes | GNG % of N | GNG QE (mm) | GNG train (ms) "
+        "| NG nodes for QE <= GNG's | NG % of N | NG QE (mm) | NG train (ms) |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        flag = "" if r.ng_reached else " (not reached at N)"
+        out.append(
+            f"| {r.n} | {r.scene} | {r.gng_nodes} | {100 * r.gng_nodes / r.n:.1f} "
+            f"| {r.gng_qe_mm:.3f} | {r.gng_ms:.1f} | {r.ng_nodes}{flag} "
+            f"| {100 * r.ng_nodes / r.n:.1f} | {r.ng_qe_mm:.3f} | {r.ng_ms:.1f} |"
+        )
+    out.append("")
+    out.append("| N | GNG % of N (range over scenes) | NG % of N for the same error (range) |")
+    out.append("|---:|---|---|")
+    for n in sorted({r.n for r in rows}):
+        g = [100 * r.gng_nodes / r.n for r in rows if r.n == n]
+        s = [100 * r.ng_nodes / r.n for r in rows if r.n == n]
+        out.append(f"| {n} | {min(g):.0f}-{max(g):.0f} % | {min(s):.0f}-{max(s):.0f} % |")
+    return "\n".join(out)
+
+
+def write_section(body: str) -> None:
+    """Replace (or append) this script's section of docs/results.md, leaving the rest alone."""
+    text = RESULTS.read_text() if RESULTS.exists() else "# Results\n"
+    section = f"{HEADING}\n\n{body.strip()}\n"
+    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: section + "\n", text, count=1)
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    RESULTS.write_text(text.rstrip("\n") + "\n")
+
+
+def main() -> None:
+    """Measure every scene and size, print the table, optionally write it to the docs."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", action="store_true", help="update docs/results.md")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--scenes", default=",".join(SCENES), help="comma-separated scene names")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    rows = [
+        measure(scene, n, args.seed + i)
+        for n in SIZES
+        for i, scene in enumerate(args.scenes.split(","))
+    ]
+    body = table(rows)
+    elapsed = time.perf_counter() - t0
+    print(body)
+    print(f"\n({elapsed:.0f} s)", file=sys.stderr)
+    if args.write:
+        command = "`.venv/bin/python benchmarks/paper_table1.py --write`"
+        write_section(
+            f"Made by {command} on {time.strftime('%Y-%m-%d')} ({elapsed:.0f} s on the shared "
+            "2-core machine). GNG: lambda=3, a_max=20, eps_b=0.2, eps_n=0.006, alpha=0.5, "
+            "d=0.995, default stopping rule (one pass). NG: eps 0.5->0.005, lambda 10->0.01, "
+            "T 20->200, one pass (the same number of signals); its size is the smallest (to "
+            "0.5 % of N, by bisection) whose mean quantisation error is at most the GNG's. "
+            "Errors are the mean distance from each point to its nearest node, in mm; clouds are "
+            "normalised to unit variance (isotropic) before training.\n\n" + body + "\n"
+        )
+
+
+if __name__ == "__main__":
+    main()
