@@ -46,7 +46,12 @@ def _centred(mesh: Mesh, yaw_deg: float, centre: tuple[float, float, float]) -> 
 
 # --- the car door ----------------------------------------------------------------------------
 
-DOOR_GRID_M = 0.002
+DOOR_GRID_M = 0.002  # where the relief has features
+DOOR_COARSE_EVERY = 4  # every 4th line elsewhere (8 mm): the smooth crown needs no more
+# Bands (metres) across which the relief or the outline changes: the grid stays fine there.
+DOOR_FINE_U = ((-0.39, -0.27), (-0.47, -0.41), (0.12, 0.47))
+DOOR_FINE_V = ((-0.345, -0.32), (-0.31, -0.29), (-0.13, -0.11), (-0.09, 0.085), (0.10, 0.32))
+DOOR_FINE_V += ((0.40, 0.45),)
 
 
 def _ramp(x: FloatArray, width: float) -> FloatArray:
@@ -91,10 +96,24 @@ def _sail(u: FloatArray, v: FloatArray, inset: float) -> BoolArray:
     return (v >= 0.15 + inset) & (u <= 0.46 - inset) & (v - 0.15 <= (u - 0.30) - inset * 2.4)
 
 
+def _graded_axis(lo: float, hi: float, fine_bands: tuple[tuple[float, float], ...]) -> FloatArray:
+    """Grid lines every DOOR_GRID_M inside the bands and every few lines outside them.
+
+    All lines lie on the one fine lattice, so features and the outline fall on grid lines
+    exactly as on a uniform grid, with under half the triangles.
+    """
+    lines = lo + DOOR_GRID_M * np.arange(round((hi - lo) / DOOR_GRID_M) + 1)
+    keep = np.arange(len(lines)) % DOOR_COARSE_EVERY == 0
+    keep[[0, -1]] = True
+    for a, b in fine_bands:
+        keep |= (lines >= a - 1e-9) & (lines <= b + 1e-9)
+    return lines[keep]
+
+
 def build_door() -> Mesh:
     """A mock-up car door panel with handle recess, mirror mount, window frame, ribs, creases."""
-    u = np.arange(-0.5, 0.5 + 1e-9, DOOR_GRID_M)
-    v = np.arange(-0.45, 0.45 + 1e-9, DOOR_GRID_M)
+    u = _graded_axis(-0.5, 0.5, DOOR_FINE_U)
+    v = _graded_axis(-0.45, 0.45, DOOR_FINE_V)
     gu, gv = np.meshgrid(u, v)
     height = _door_relief(gu, gv)
     cu, cv = (gu[:-1, :-1] + gu[1:, 1:]) / 2, (gv[:-1, :-1] + gv[1:, 1:]) / 2
