@@ -49,9 +49,16 @@ def _centred(mesh: Mesh, yaw_deg: float, centre: tuple[float, float, float]) -> 
 DOOR_GRID_M = 0.002  # where the relief has features
 DOOR_COARSE_EVERY = 4  # every 4th line elsewhere (8 mm): the smooth crown needs no more
 # Bands (metres) across which the relief or the outline changes: the grid stays fine there.
-DOOR_FINE_U = ((-0.39, -0.27), (-0.47, -0.41), (0.12, 0.47))
-DOOR_FINE_V = ((-0.345, -0.32), (-0.31, -0.29), (-0.13, -0.11), (-0.09, 0.085), (0.10, 0.32))
-DOOR_FINE_V += ((0.40, 0.45),)
+Bands = tuple[tuple[float, float], ...]
+DOOR_FINE_U: Bands = ((-0.39, -0.27), (-0.47, -0.41), (0.12, 0.47))
+DOOR_FINE_V: Bands = (
+    (-0.345, -0.32),
+    (-0.31, -0.29),
+    (-0.13, -0.11),
+    (-0.09, 0.085),
+    (0.10, 0.32),
+    (0.40, 0.45),
+)
 
 
 def _ramp(x: FloatArray, width: float) -> FloatArray:
@@ -96,7 +103,7 @@ def _sail(u: FloatArray, v: FloatArray, inset: float) -> BoolArray:
     return (v >= 0.15 + inset) & (u <= 0.46 - inset) & (v - 0.15 <= (u - 0.30) - inset * 2.4)
 
 
-def _graded_axis(lo: float, hi: float, fine_bands: tuple[tuple[float, float], ...]) -> FloatArray:
+def _graded_axis(lo: float, hi: float, fine_bands: Bands) -> FloatArray:
     """Grid lines every DOOR_GRID_M inside the bands and every few lines outside them.
 
     All lines lie on the one fine lattice, so features and the outline fall on grid lines
@@ -107,7 +114,8 @@ def _graded_axis(lo: float, hi: float, fine_bands: tuple[tuple[float, float], ..
     keep[[0, -1]] = True
     for a, b in fine_bands:
         keep |= (lines >= a - 1e-9) & (lines <= b + 1e-9)
-    return lines[keep]
+    graded: FloatArray = lines[keep]
+    return graded
 
 
 def build_door() -> Mesh:
