@@ -11,6 +11,7 @@ total can be traced to imports, compilation or work.
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -30,6 +31,14 @@ def _wall(argv: list[str]) -> float:
     t0 = time.perf_counter()
     subprocess.run(argv, check=True, capture_output=True)
     return time.perf_counter() - t0
+
+
+def _cpu(argv: list[str]) -> float:
+    """CPU seconds (user + system) of one child run: less sensitive to a busy machine."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    subprocess.run(argv, check=True, capture_output=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def _stages(cloud: Path, out: Path) -> dict[str, float]:
@@ -80,6 +89,7 @@ def main() -> None:
         first = _wall(cmd)
         model = [_wall(cmd) for _ in range(args.repeat)]
         with_out = [_wall([*cmd, "--out", str(Path(tmp) / "o")]) for _ in range(args.repeat)]
+        model_cpu = [_cpu(cmd) for _ in range(args.repeat)]
         bare = [_wall([sys.executable, "-c", "import numpy"]) for _ in range(args.repeat)]
         help_only = [_wall([str(BIN / "selscan"), "--help"]) for _ in range(args.repeat)]
         stages = _stages(cloud, Path(tmp) / "stages")
@@ -87,6 +97,7 @@ def main() -> None:
     print(f"  first run (may compile)        {first:7.3f}")
     print(f"  model --json                   {statistics.median(model):7.3f}   target < 3")
     print(f"  model --json --out DIR         {statistics.median(with_out):7.3f}")
+    print(f"  model --json, CPU (user+sys)   {statistics.median(model_cpu):7.3f}")
     print(f"  reference: python -c 'import numpy'  {statistics.median(bare):7.3f}")
     print(f"  reference: selscan --help      {statistics.median(help_only):7.3f}")
     print(
