@@ -60,12 +60,15 @@ X0, W, H, Z0, T, G, GD = 0.1, 0.3, 0.3, 1.0, 0.15, 0.06, 0.05
 GROOVE_LEFT = X0 + W / 2 - G / 2  # the rim nearer the scanner's axis
 
 
+PROFILE = [
+    (X0, Z0), (GROOVE_LEFT, Z0), (GROOVE_LEFT, Z0 + GD), (GROOVE_LEFT + G, Z0 + GD),
+    (GROOVE_LEFT + G, Z0), (X0 + W, Z0), (X0 + W, Z0 + T), (X0, Z0 + T),
+]  # fmt: skip
+
+
 def grooved_block() -> tuple[np.ndarray, np.ndarray]:
     """The U-profile in the xz plane, extruded along y; caps made of three rectangles."""
-    profile = [
-        (X0, Z0), (GROOVE_LEFT, Z0), (GROOVE_LEFT, Z0 + GD), (GROOVE_LEFT + G, Z0 + GD),
-        (GROOVE_LEFT + G, Z0), (X0 + W, Z0), (X0 + W, Z0 + T), (X0, Z0 + T),
-    ]  # fmt: skip
+    profile = PROFILE
     verts: list[list[float]] = []
     tris: list[list[int]] = []
     lo, hi = -H / 2, H / 2
@@ -164,8 +167,13 @@ def test_sphere_visible_cap_follows_incidence_and_occlusion() -> None:
     assert not truth.visible[far].any()
 
 
-def test_groove_floor_is_shadowed_by_its_near_rim() -> None:
-    truth = GroundTruth(*grooved_block(), max_samples=SAMPLES)
+@pytest.fixture(scope="module")
+def groove_truth() -> GroundTruth:
+    return GroundTruth(*grooved_block(), max_samples=SAMPLES)
+
+
+def test_groove_floor_is_shadowed_by_its_near_rim(groove_truth: GroundTruth) -> None:
+    truth = groove_truth
     s = truth.samples
     floor = on_plane(s[:, 2], Z0 + GD) & (s[:, 0] > GROOVE_LEFT) & (s[:, 0] < GROOVE_LEFT + G)
     x_at_rim = s[floor, 0] * Z0 / s[floor, 2]  # where the ray to the sample crosses z = Z0
@@ -272,6 +280,26 @@ def test_feature_samples_lie_on_the_box_edges_and_corners(box_truth: GroundTruth
     rim = 0.15 - np.abs(front[:, :2]).max(axis=1)
     assert box_truth.visible_feature[rim < radius / 2].all()
     assert not box_truth.visible_feature[rim > 1.25 * radius].any()  # a probe spacing beyond
+
+
+def test_groove_rims_and_creases_are_features(groove_truth: GroundTruth) -> None:
+    probes, feature = groove_truth.samples[: groove_truth.probe_count], groove_truth.probe_feature
+    radius = FEATURE_RADIUS_FRACTION * groove_truth.diagonal
+    # Distance (in xz) to the nearest of the 8 lines the profile's corners sweep along y:
+    # four convex (outer corners, groove rims) and two concave (the groove floor's creases).
+    corners = np.asarray(PROFILE)
+    to_line = np.min(
+        np.hypot(probes[:, 0, None] - corners[:, 0], probes[:, 2, None] - corners[:, 1]), axis=1
+    )
+    away_from_caps = np.abs(probes[:, 1]) < H / 2 - 2 * radius
+    creases = [(GROOVE_LEFT, Z0 + GD), (GROOVE_LEFT + G, Z0 + GD)]
+    for x, z in [*creases, (GROOVE_LEFT, Z0), (X0, Z0)]:
+        on_line = away_from_caps & (np.hypot(probes[:, 0] - x, probes[:, 2] - z) < radius / 2)
+        assert on_line.sum() > 10
+        assert feature[on_line].mean() > 0.97  # edges fill more than 10 %: the cut bites
+    flat = away_from_caps & (to_line > 2 * radius)
+    assert flat.sum() > 1000
+    assert not feature[flat].any()
 
 
 def test_feature_density_ratio_is_one_for_uniform_sampling(
