@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass
 from types import TracebackType
@@ -102,6 +103,8 @@ class SerialScannerDriver:
         Per-class timeouts, and how often idempotent commands are retried after a timeout.
     max_resumes
         Resumes in a row without progress before a raster gives up with a ProtocolError.
+    max_reconnects
+        Reopenings of a lost link (URL ports only) during one raster before it gives up.
     """
 
     def __init__(
@@ -115,6 +118,7 @@ class SerialScannerDriver:
         timeouts: Timeouts | None = None,
         retries: int = 2,
         max_resumes: int = 5,
+        max_reconnects: int = 3,
     ) -> None:
         self._port_arg = port
         self.baudrate = baudrate
@@ -124,6 +128,8 @@ class SerialScannerDriver:
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
         self.max_resumes = max_resumes
+        self.max_reconnects = max_reconnects
+        self.reconnects = 0
         self._link: SerialLink | None = None
         self._info: DeviceInfo | None = None
         self._pan: AxisUnits | None = None
@@ -335,14 +341,30 @@ class SerialScannerDriver:
         if not self._laser_on:
             self.set_laser(True)
         next_row = command.start_row
-        stalled = 0
+        stalled = reconnects = 0
+        resumes_before = self.resumes
         while next_row < command.rows:
-            stream = self._start(command, next_row)
+            stream: _Stream | None = None
             try:
+                if self.resumes > resumes_before:
+                    self._refresh_state()
+                stream = self._start(command, next_row)
                 yield from self._receive(stream)
-            finally:
                 if stream.active:
                     self._stop(stream)
+            except GeneratorExit:
+                self._stop_quietly(stream)
+                raise
+            except DeviceConnectionError as err:
+                next_row = stream.rows.next_row if stream is not None else next_row
+                if reconnects >= self.max_reconnects or not isinstance(self._port_arg, str):
+                    raise
+                reconnects += 1
+                self._reconnect(err)
+                continue
+            except BaseException:
+                self._stop_quietly(stream)
+                raise
             progressed = stream.rows.next_row > next_row
             next_row = stream.rows.next_row
             if self._abort.is_set():
@@ -360,6 +382,64 @@ class SerialScannerDriver:
                 )
             self.resumes += 1
             log.warning("resuming the raster at row %d: %s", next_row, stream.broken)
+
+    def _stop_quietly(self, stream: _Stream | None) -> None:
+        """End a stream on the way out of an error; the original error wins."""
+        if stream is None or not stream.active or self._link is None:
+            return
+        try:
+            self._stop(stream)
+        except ScannerError as err:
+            log.warning("could not end the raster stream cleanly: %s", err)
+
+    def _refresh_state(self) -> None:
+        """Re-read laser and axes before resuming: the head may have been reset meanwhile."""
+        link = self._require_link()
+        if link.exchange(p.Command("$LQ")) != "1":
+            log.warning("the laser was off when resuming (the head was reset?); switching it on")
+            self.set_laser(True)
+        else:
+            self._laser_on = True
+        self._pos = (link.query_int("PP"), link.query_int("TP"))
+
+    def _reconnect(self, cause: ScannerError) -> None:
+        """Reopen a lost link (same URL) and bring the head back to terse, echo-off, laser on.
+
+        Tries the rate the link last ran at, then the power-up rate (switching to
+        ``link_baud`` again), until ``timeouts.reconnect_s`` has passed.
+        """
+        url = str(self._port_arg)
+        old = self._require_link()
+        events, rates = old.events, [int(old.port.baudrate or self.baudrate), self.baudrate]
+        old.close()
+        self._link = None
+        log.warning("link to %s lost during a raster (%s); reconnecting", url, cause)
+        deadline = time.monotonic() + self.timeouts.reconnect_s
+        last: ScannerError = cause
+        while time.monotonic() < deadline:
+            for baud in dict.fromkeys(rates):
+                try:
+                    self._link = SerialLink(open_port(url, baud, self.timeouts), self.timeouts)
+                    self._link.retries, self._link.events = self.retries, events
+                    self._link.write(p.encode_command(p.Command("$RX")))
+                    self._link.drain()
+                    self._link.exchange(p.Command("ED"))
+                    self._link.exchange(p.Command("FT"))
+                    if self.link_baud is not None and baud != self.link_baud:
+                        self._switch_baud(self.link_baud)
+                    self._refresh_state()
+                    self.reconnects += 1
+                    return
+                except ScannerError as err:
+                    last = err
+                    if self._link is not None:
+                        self._link.close()
+                        self._link = None
+            time.sleep(self.timeouts.busy_poll_s)
+        raise DeviceConnectionError(
+            f"lost the link to {url} during a raster and could not reconnect within "
+            f"{self.timeouts.reconnect_s:.3g} s ({last}); check the cable and the head's power"
+        ) from cause
 
     def _check_end(self, stream: _Stream, next_row: int) -> None:
         end = stream.end
@@ -479,9 +559,9 @@ class SerialScannerDriver:
         link.drain()
         try:
             progress = p.Progress.parse(link.exchange(p.Command("$RQ")))
-        except ScannerError as err:
-            raise DeviceTimeoutError(
-                f"the head did not end the raster stream after $RX: {err}"
+        except (DeviceTimeoutError, ProtocolError) as err:
+            raise DeviceConnectionError(
+                f"the head stopped answering during a raster (no END after $RX, no $RQ): {err}"
             ) from err
         if progress.state == "RUNNING":
             raise ProtocolError("the head still reports a running raster after $RX")

@@ -74,6 +74,7 @@ class Timeouts:
     write_s: float = 2.0
     poll_s: float = 0.02
     busy_poll_s: float = 0.25
+    reconnect_s: float = 10.0
 
 
 def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:

@@ -65,10 +65,14 @@ def test_device_fault_keeps_the_rows_already_received(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "partial.ply"
-    device = f"{SCENE}&power_cycle_after_s=30"
-    argv = ["raster", "--device", device, "--pan=-4:4", "--tilt=-3:3", "--step", "0.5"]
-    code = main([*argv, "--out", str(out)])
+    device = f"{SCENE}&link_drop_after_bytes=3000"
+    argv = ["raster", "--device", device, "--pan=-4:4", "--tilt=-3:3", "--step", "0.25"]
+    code = main([*argv, "--out", str(out), "--option", "max_reconnects=0"])
     err = capsys.readouterr().err
     assert code == ExitCode.DEVICE, err
     assert "--start-row" in err
-    assert out.exists()
+    from selscan.cloud_io import read_cloud
+
+    saved = read_cloud(out)
+    assert 0 < len(saved) < 33 * 25
+    assert saved.attributes["tilt"].min() == pytest.approx(-3.0, abs=0.03)

@@ -26,6 +26,8 @@ from drivers.serial_link import SerialLink
 from selscan.windows import ScanWindow
 
 GOLDEN_WINDOW = ScanWindow.square((-10.0, 10.0), (-5.0, 5.0), 5.0)
+# Before a resume the driver re-reads laser and axes: the head may have been reset meanwhile.
+RESUME_REFRESH = [(b"$LQ ", b"* 1\r\n"), (b"PP ", b"* 0\r\n"), (b"TP ", b"* 0\r\n")]
 
 
 def test_driver_satisfies_the_interface() -> None:
@@ -177,6 +179,7 @@ def test_corrupt_frame_triggers_abort_and_resume_from_the_missing_row() -> None:
         *connect_script(laser_on=True),
         (request, ack + stream),
         (b"$RX ", b"*\r\n"),
+        *RESUME_REFRESH,
         (resume_request, resumed),
         SAFE_STOP,
     ]
@@ -336,6 +339,7 @@ def test_a_silent_stream_times_out_aborts_and_resumes() -> None:
         *connect_script(laser_on=True, fast=True),
         (request, ack + frame_bytes(0)),  # then the link goes quiet
         (b"$RX ", abort_reply),
+        *RESUME_REFRESH,
         (RESUME_FROM_1, _resumed_rows_1_2()),
         SAFE_STOP,
     ]
