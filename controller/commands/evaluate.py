@@ -82,6 +82,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         metavar="N",
         help="cap on the dense surface sample (default 3,000,000; lower is faster, coarser)",
     )
+    p.add_argument(
+        "--drop-nonfinite",
+        action="store_true",
+        help="drop cloud rows with NaN or inf coordinates instead of refusing the cloud",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(handler=handle)
 
@@ -253,12 +258,12 @@ def _cloud_and_cost(args: argparse.Namespace) -> tuple[Path, AcquisitionCost | N
     return session.merged, cost
 
 
-def _read_points(path: Path) -> npt.NDArray[np.float64]:
+def _read_points(path: Path, drop_nonfinite: bool) -> npt.NDArray[np.float64]:
     from controller.cli import CliError
     from selscan.cloud_io import CloudFormatError, read_points
 
     try:
-        return read_points(path)
+        return read_points(path, drop_nonfinite=drop_nonfinite)
     except CloudFormatError as err:
         raise CliError(str(err), ExitCode.INPUT) from err
 
@@ -275,7 +280,7 @@ def handle(args: argparse.Namespace) -> int:
         raise CliError("--max-samples must be at least 1000")
     cloud_path, cost = _cloud_and_cost(args)
     verts, tris = load_mesh(Path(args.mesh))
-    points = _read_points(cloud_path)
+    points = _read_points(cloud_path, args.drop_nonfinite)
     try:
         truth = GroundTruth(
             verts,

@@ -187,6 +187,21 @@ def test_bad_input_names_the_problem(
     assert err.startswith("selscan evaluate: error: ")
 
 
+def test_drop_nonfinite_drops_nan_rows(
+    files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cloud = tmp_path / "with_nan.xyz"
+    rows = [[0.0, 0.0, 1.0], [0.1, 0.0, 1.0], [0.0, 0.1, 1.0], [np.nan, 0.0, 1.0]]
+    cloud.write_text("\n".join(" ".join(str(v) for v in r) for r in rows) + "\n")
+    argv = ["--cloud", str(cloud), "--mesh", str(files["mesh"]), "--json", *FAST]
+    code, _, err = run(argv, capsys)
+    assert code == ExitCode.INPUT
+    assert "NaN" in err
+    code, out, err = run([*argv, "--drop-nonfinite"], capsys)
+    assert code == ExitCode.OK, err
+    assert json.loads(out)["cloud_points"] == 3
+
+
 @pytest.mark.parametrize(
     "argv",
     [
