@@ -177,8 +177,8 @@ class GroundTruth:
     Holds an open3d ray-casting scene of the mesh (exact point-to-mesh distances, occlusion),
     and a dense, seeded, area-uniform surface sample labelled visible / feature.
 
-    The sample count is ``ceil(area / (SAMPLE_SPACING_FRACTION * D) ** 2)`` (at most
-    ``max_samples``): for a cube about 1.3 million samples, independent of its size.
+    The sample count is ``ceil(area / (SAMPLE_SPACING_FRACTION * D) ** 2)`` (at least 1000, at
+    most ``max_samples``): for a cube about 1.3 million samples, independent of its size.
 
     Visibility: a sample is visible when the ray from ``origin`` to it first hits the sample's own
     triangle, or no nearer than the sample (within ``VISIBILITY_TOLERANCE_FRACTION * D``, for
@@ -206,6 +206,23 @@ class GroundTruth:
         Seed of the surface sample; the same seed gives the same figures.
     max_samples : int
         Cap on the dense sample count.
+
+    Attributes
+    ----------
+    diagonal, area : float
+        ``D`` (metres) and the surface area (square metres).
+    samples : (n, 3) float
+        The dense sample, in random order.
+    sample_spacing : float
+        ``sqrt(area / n)``, metres.
+    visible : (n,) bool
+        Which samples the scanner can see.
+    probe_count : int
+        The first ``probe_count`` samples are the probes.
+    probe_variation, probe_feature : (probe_count,) float, bool
+        Surface variation and feature label of each probe.
+    visible_feature : (visible.sum(),) bool
+        Feature labels of the visible samples, in order.
 
     Raises
     ------
