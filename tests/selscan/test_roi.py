@@ -258,8 +258,12 @@ def test_random_maps_match_the_rule(
 #   factor 0.9:            inside min 99.7 %; outside mean 6.7 %, max 10.4 %.
 # The outside points are background fringes: roughly half the background edges are shorter
 # than the mean edge, enough for clusters of the plane to stay attached to the patch (they
-# reach 2-7 cm out from a 6 cm patch). With the paper's lambda=3 and one pass the map is too
-# under-trained for the rule (its ~80 regions hardly overlap the patch); see the report.
+# reach 2-7 cm out from a 6 cm patch). With the paper's lambda=3, a_max=20 and one pass the
+# rule fails on this cloud: each node sees ~3 signals, so nodes sit where insertion put them
+# (driven by squared error, large where the cloud is sparse), not where the data is dense. The
+# patch holds 29 % of the points but 5.6 % of the 908 nodes (10 % at lambda=100), its edges
+# are barely shorter than the background's (8.4 vs 9.0 mm), and its nodes split over 5 of ~80
+# regions; the largest region misses the patch in most seeds.
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -284,3 +288,20 @@ def test_planted_patch_lies_in_the_largest_region(
     assert largest.bbox_min[0] <= 0.02
     assert largest.bbox_max[0] >= 0.08
     assert largest.centroid[2] == pytest.approx(1.2, abs=1e-3)
+
+
+# The NG baseline's map, same rule (seeds 0-9, 600 nodes, one pass, factor 1.0): patch points
+# inside min 99.6 %; outside the patch mean 10.5 %, max 13.3 %.
+@pytest.mark.parametrize("seed", [0, 1])
+def test_planted_patch_on_the_neural_gas_map(seed: int) -> None:
+    from selscan.neural_gas import NGParams, train_ng
+    from selscan.synthetic import planted_patch
+
+    points, in_patch = planted_patch(2000, 10.0, np.random.default_rng(seed))
+    norm = fit_normalization(points)
+    neural_map = train_ng(norm.apply(points), NGParams(n_nodes=600), np.random.default_rng(seed))
+    largest = detect_regions(neural_map, points, normalization=norm).regions[0]
+    in_largest = np.zeros(points.shape[0], dtype=bool)
+    in_largest[largest.point_ids] = True
+    assert in_largest[in_patch].mean() >= 0.95
+    assert (~in_patch[in_largest]).mean() <= 0.20
