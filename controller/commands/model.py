@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -182,10 +183,15 @@ class ModelRun:
             },
             "roi_factor": self.roi_factor,
             "min_roi_nodes": self.min_roi_nodes,
-            "roi_threshold": self.rois.threshold * scale,
-            "mean_edge_length": self.rois.mean_edge_length * scale,
+            "roi_threshold": _finite_or_none(self.rois.threshold * scale),
+            "mean_edge_length": _finite_or_none(self.rois.mean_edge_length * scale),
             "small_regions_dropped": self.rois.small_regions,
         }
+
+
+def _finite_or_none(value: float) -> float | None:
+    """JSON has no NaN: a map without edges has no mean edge length."""
+    return value if math.isfinite(value) else None
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -194,6 +200,7 @@ def handle(args: argparse.Namespace) -> int:
     from selscan.cloud_io import CloudFormatError, read_cloud
 
     algo, options = training_options(args)
+    _check_run_options(args)
     try:
         cloud = read_cloud(args.cloud, drop_nonfinite=args.drop_nonfinite)
     except CloudFormatError as err:
@@ -214,6 +221,18 @@ def handle(args: argparse.Namespace) -> int:
     else:
         print_summary(run, written)
     return int(ExitCode.OK)
+
+
+def _check_run_options(args: argparse.Namespace) -> None:
+    """Refuse bad seed and ROI options before the cloud is read and trained on."""
+    from controller.cli import CliError
+
+    if args.seed < 0:
+        raise CliError(f"--seed must be a non-negative integer; got {args.seed}")
+    if not args.roi_factor > 0.0:
+        raise CliError(f"--roi-factor must be positive; got {args.roi_factor}")
+    if args.min_roi_nodes < 2:
+        raise CliError(f"--min-roi-nodes must be at least 2; got {args.min_roi_nodes}")
 
 
 def training_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -352,7 +371,7 @@ def write_outputs(run: ModelRun, out_dir: Path) -> list[Path]:
         "units": "cloud",
         "roi_factor": run.roi_factor,
         "min_roi_nodes": run.min_roi_nodes,
-        "threshold": run.rois.threshold * float(run.normalization.scale[0]),
+        "threshold": _finite_or_none(run.rois.threshold * float(run.normalization.scale[0])),
         "regions": [{**r.to_dict(), "node_ids": r.node_ids.tolist()} for r in run.rois.regions],
     }
     try:

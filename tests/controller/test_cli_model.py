@@ -231,8 +231,10 @@ def test_bad_clouds(
         (["--algo", "ng"], "--algo ng needs --nodes N"),
         (["--algo", "ng", "--nodes", "20", "--lambda", "5"], "--lambda do(es) not apply"),
         (["--algo", "ng", "--nodes", "20", "--a-max", "5"], "--a-max do(es) not apply"),
-        (["--roi-factor", "0"], "factor must be positive"),
-        (["--min-roi-nodes", "1"], "min_nodes must be an integer >= 2"),
+        (["--roi-factor", "0"], "--roi-factor must be positive"),
+        (["--roi-factor", "nan"], "--roi-factor must be positive"),
+        (["--min-roi-nodes", "1"], "--min-roi-nodes must be at least 2"),
+        (["--seed", "-1"], "--seed must be a non-negative integer"),
     ],
 )
 def test_bad_options(
