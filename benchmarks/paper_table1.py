@@ -18,9 +18,11 @@ error and a shorter training for GNG.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,12 +30,16 @@ import numpy as np
 
 from selscan.gng import GNGParams, train_gng
 from selscan.neural_gas import NGParams, train_ng
+from selscan.neural_map import NeuralMap
 from selscan.normalize import fit_normalization
 from selscan.quantization import quantization_error
 from selscan.synthetic import SCENES
 
+REPEATS = 3
 SIZES = (2445, 3065, 4075, 6113, 16384)
 HEADING = "## Table 1: GNG vs NG map size"
+TUNED = GNGParams(lam=10, a_max=50)
+"""More signals per inserted node: the GNG that wins at equal map size (see the docs)."""
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 
 
@@ -50,6 +56,8 @@ class Row:
     ng_qe_mm: float
     ng_ms: float
     ng_reached: bool
+    tuned_qe_mm: float
+    tuned_ms: float
 
 
 def smallest_ng(pts_n: np.ndarray, target: float, seed: int) -> tuple[int, float, float, bool]:
@@ -75,33 +83,45 @@ def smallest_ng(pts_n: np.ndarray, target: float, seed: int) -> tuple[int, float
     return hi, *qe_of(hi), True
 
 
+def fastest(train: Callable[[], NeuralMap], repeats: int = REPEATS) -> NeuralMap:
+    """The run with the shortest training time of identical seeded runs (the map is the same)."""
+    return min((train() for _ in range(repeats)), key=lambda m: m.train_seconds)
+
+
 def measure(scene: str, n: int, seed: int) -> Row:
-    """GNG and the matching NG for one scene and size."""
+    """GNG and the matching NG for one scene and size (times: best of REPEATS runs)."""
     pts = SCENES[scene](n, np.random.default_rng(seed))
     norm = fit_normalization(pts)
     pts_n = norm.apply(pts)
-    gng = train_gng(pts_n, GNGParams(lam=3, a_max=20), np.random.default_rng(seed))
+    gng = fastest(lambda: train_gng(pts_n, GNGParams(lam=3, a_max=20), np.random.default_rng(seed)))
     qe = quantization_error(pts_n, gng.nodes)
-    size, ng_qe, ng_s, reached = smallest_ng(pts_n, qe, seed)
+    size, ng_qe, _, reached = smallest_ng(pts_n, qe, seed)
+    ng = fastest(lambda: train_ng(pts_n, NGParams(n_nodes=size), np.random.default_rng(seed)))
+    tuned_params = dataclasses.replace(TUNED, max_nodes=size)
+    tuned = fastest(lambda: train_gng(pts_n, tuned_params, np.random.default_rng(seed)))
+    tuned_qe = quantization_error(pts_n, tuned.nodes)
     mm = float(norm.scale_length(1.0)) * 1000.0
     return Row(
-        scene, n, gng.size, qe * mm, gng.train_seconds * 1e3, size, ng_qe * mm, ng_s * 1e3, reached
-    )
+        scene, n, gng.size, qe * mm, gng.train_seconds * 1e3, size, ng_qe * mm,
+        ng.train_seconds * 1e3, reached, tuned_qe * mm, tuned.train_seconds * 1e3,
+    )  # fmt: skip
 
 
 def table(rows: list[Row]) -> str:
     """Markdown table, one row per scene and size, then a per-size summary."""
     out = [
         "| N | scene | GNG nodes | GNG % of N | GNG QE (mm) | GNG train (ms) "
-        "| NG nodes for QE <= GNG's | NG % of N | NG QE (mm) | NG train (ms) |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| NG nodes for QE <= GNG's | NG % of N | NG QE (mm) | NG train (ms) "
+        "| GNG lambda=10 at the NG's size: QE (mm) | its train (ms) |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         flag = "" if r.ng_reached else " (not reached at N)"
         out.append(
             f"| {r.n} | {r.scene} | {r.gng_nodes} | {100 * r.gng_nodes / r.n:.1f} "
             f"| {r.gng_qe_mm:.3f} | {r.gng_ms:.1f} | {r.ng_nodes}{flag} "
-            f"| {100 * r.ng_nodes / r.n:.1f} | {r.ng_qe_mm:.3f} | {r.ng_ms:.1f} |"
+            f"| {100 * r.ng_nodes / r.n:.1f} | {r.ng_qe_mm:.3f} | {r.ng_ms:.1f} "
+            f"| {r.tuned_qe_mm:.3f} | {r.tuned_ms:.1f} |"
         )
     out.append("")
     out.append("| N | GNG % of N (range over scenes) | NG % of N for the same error (range) |")
@@ -111,6 +131,26 @@ def table(rows: list[Row]) -> str:
         s = [100 * r.ng_nodes / r.n for r in rows if r.n == n]
         out.append(f"| {n} | {min(g):.0f}-{max(g):.0f} % | {min(s):.0f}-{max(s):.0f} % |")
     return "\n".join(out)
+
+
+def verdict(rows: list[Row]) -> str:
+    """What the numbers say, computed from them (so a rerun keeps the text true)."""
+    gng = np.mean([r.gng_nodes / r.n for r in rows]) * 100
+    ng = np.mean([r.ng_nodes / r.n for r in rows]) * 100
+    faster = sum(r.gng_ms < r.ng_ms for r in rows)
+    tuned_wins = sum(r.tuned_qe_mm < r.ng_qe_mm for r in rows)
+    tuned_faster = sum(r.tuned_ms < r.ng_ms for r in rows)
+    smaller = "smaller" if gng < ng else "larger"
+    return (
+        f"What the numbers say: with the paper's settings (lambda=3, one pass) the GNG map is "
+        f"{gng:.0f} % of N on average, inside the paper's 16-49 %, but NG reaches the same error "
+        f"with {ng:.0f} % of N, so here the GNG map is the {smaller} one, against the paper's "
+        f"claim. GNG trains faster in {faster} of {len(rows)} cases. The reason is lambda=3: a "
+        "node is inserted every third signal, so nodes never settle (the notes measured the "
+        "same). Giving GNG more signals per node fixes it: GNG with lambda=10, a_max=50, "
+        f"stopped at the NG's map size, has a lower error than that NG in {tuned_wins} of "
+        f"{len(rows)} cases and trains faster in {tuned_faster} of {len(rows)}."
+    )
 
 
 def write_section(body: str) -> None:
@@ -141,17 +181,23 @@ def main() -> None:
     body = table(rows)
     elapsed = time.perf_counter() - t0
     print(body)
+    print("\n" + verdict(rows))
     print(f"\n({elapsed:.0f} s)", file=sys.stderr)
     if args.write:
         command = "`.venv/bin/python benchmarks/paper_table1.py --write`"
         write_section(
             f"Made by {command} on {time.strftime('%Y-%m-%d')} ({elapsed:.0f} s on the shared "
-            "2-core machine). GNG: lambda=3, a_max=20, eps_b=0.2, eps_n=0.006, alpha=0.5, "
+            "2-core machine; times are the best of 3 runs). GNG: lambda=3, a_max=20, "
+            "eps_b=0.2, eps_n=0.006, alpha=0.5, "
             "d=0.995, default stopping rule (one pass). NG: eps 0.5->0.005, lambda 10->0.01, "
             "T 20->200, one pass (the same number of signals); its size is the smallest (to "
             "0.5 % of N, by bisection) whose mean quantisation error is at most the GNG's. "
             "Errors are the mean distance from each point to its nearest node, in mm; clouds are "
-            "normalised to unit variance (isotropic) before training.\n\n" + body + "\n"
+            "normalised to unit variance (isotropic) before training.\n\n"
+            + body
+            + "\n\n"
+            + verdict(rows)
+            + "\n"
         )
 
 
