@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import signal
 import sys
 import threading
@@ -19,7 +20,13 @@ from dataclasses import dataclass
 from types import FrameType
 
 from drivers.protocol import BAUD_RATES
-from sim_device.faults import FaultConfig, parse_byte_counts, parse_fail_command
+from sim_device.device import FAULTABLE_COMMANDS
+from sim_device.faults import (
+    FaultConfig,
+    check_command_names,
+    parse_byte_counts,
+    parse_fail_command,
+)
 from sim_device.link import DeviceLink
 from sim_device.rangefinder import NoiseModel
 
@@ -147,13 +154,15 @@ def build_parser() -> argparse.ArgumentParser:
 def fault_config(args: argparse.Namespace) -> FaultConfig:
     """The :class:`FaultConfig` the fault options describe."""
     try:
+        fails = dict(parse_fail_command(s) for s in args.fail_command)
+        check_command_names(fails, FAULTABLE_COMMANDS)
         return FaultConfig(
             seed=args.seed,
             corrupt_p=args.corrupt,
             drop_p=args.drop,
             delay_ms=args.delay_ms,
             link_drop_after_bytes=parse_byte_counts(args.link_drop_after_bytes),
-            fail_commands=dict(parse_fail_command(s) for s in args.fail_command),
+            fail_commands=fails,
             power_cycle_after_s=args.power_cycle_after_s,
         )
     except ValueError as err:
@@ -263,6 +272,9 @@ def _record_placement(world: object, path: str) -> None:
 
 def _serve(links: list[DeviceLink], listens: list[Listen], check_baud: bool) -> int:
     from sim_device.transports import PtyServer, TcpServer
+
+    # Connections and link cuts go to stderr; stdout carries only the URL lines.
+    logging.basicConfig(level=logging.INFO, format="sim-device: %(message)s", stream=sys.stderr)
 
     stop = threading.Event()
     servers: list[PtyServer | TcpServer] = []

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from drivers.protocol import (
+    ALL_OPS,
     DEFAULTS,
     PROTOCOL_VERSION,
     AnyCommand,
@@ -614,6 +615,10 @@ class EmulatedScanner:
         if job is None:
             return self._progress
         return Progress(job.scan_id, "RUNNING", job.next_row, job.command.rows)
+
+
+FAULTABLE_COMMANDS = frozenset(ALL_OPS | {"$RS", "@"})
+"""Names ``--fail-command`` accepts: every command of the protocol (``@`` is the baud command)."""
 
 
 def _name_of(command: AnyCommand) -> str:

@@ -87,6 +87,25 @@ def parse_fail_command(spec: str) -> tuple[str, float]:
     return name, float(count)
 
 
+def check_command_names(names: Iterable[str], known: Iterable[str]) -> None:
+    """Reject ``--fail-command`` names the head does not know (a typo would never fire).
+
+    Raises
+    ------
+    ValueError
+        Naming the unknown command and, when it differs only by the ``$`` prefix, the fix.
+    """
+    known_set = {k.upper() for k in known}
+    for name in names:
+        if name in known_set:
+            continue
+        hint = f"; did you mean ${name}?" if f"${name}" in known_set else ""
+        raise ValueError(
+            f"--fail-command {name}: not a command of the head{hint} (known: "
+            f"{', '.join(sorted(known_set))})"
+        )
+
+
 def parse_byte_counts(values: Iterable[str]) -> tuple[int, ...]:
     """Repeated or comma-separated ``--link-drop-after-bytes`` values -> byte counts."""
     counts: list[int] = []

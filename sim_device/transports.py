@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import logging
 import os
 import pty
 import select
@@ -32,6 +33,8 @@ from collections import deque
 from collections.abc import Callable
 
 from sim_device.link import DeviceLink, Outgoing
+
+log = logging.getLogger(__name__)
 
 _POLL_S = 0.05
 _HIGH_WATER = 16384
@@ -238,8 +241,10 @@ class TcpServer:
             except OSError:
                 return b""
 
+        log.info("client connected to %s", self.url)
         try:
-            _serve_connection(self.link, client.fileno(), read, client.send, stop)
+            reason = _serve_connection(self.link, client.fileno(), read, client.send, stop)
+            _log_end(self.url, reason)
         finally:
             self.link.disconnect()
             with contextlib.suppress(OSError):
@@ -273,10 +278,12 @@ class PtyServer:
                 if not self._wait_for_client(stop):
                     break
                 self.link.connect()
+                log.info("client opened %s", self.url)
                 reason = _serve_connection(
                     self.link, self._master, self._read, self._write, stop, self._host_baud
                 )
                 self.link.disconnect()
+                _log_end(self.url, reason)
                 if reason == "dropped":
                     self._stay_dark_until_hangup(stop)
         finally:
@@ -330,6 +337,13 @@ class PtyServer:
         except termios.error:
             return None
         return _BAUD_CONSTANTS.get(speed)
+
+
+def _log_end(url: str, reason: str) -> None:
+    if reason == "dropped":
+        log.info("link to %s cut by fault injection; waiting for a reconnect", url)
+    elif reason == "closed":
+        log.info("client left %s; waiting for the next one", url)
 
 
 def _run_dark(link: DeviceLink, budget_s: float = _POLL_S) -> None:

@@ -44,7 +44,13 @@ from typing import Any
 
 from serial.serialutil import PortNotOpenError, SerialBase, SerialException
 
-from sim_device.faults import FaultConfig, parse_byte_counts, parse_fail_command
+from sim_device.device import FAULTABLE_COMMANDS
+from sim_device.faults import (
+    FaultConfig,
+    check_command_names,
+    parse_byte_counts,
+    parse_fail_command,
+)
 from sim_device.link import DeviceLink, Outgoing
 from sim_device.options import EmulatorOptions, build_scanner
 from sim_device.rangefinder import NoiseModel
@@ -98,6 +104,7 @@ def parse_url(url: str) -> ScansimUrl:
 
     seed = int(one("seed") or 0)
     fails = dict(parse_fail_command(v) for v in query.get("fail_command", []))
+    check_command_names(fails, FAULTABLE_COMMANDS)
     cycle = one("power_cycle_after_s")
     faults = FaultConfig(
         seed=seed,

@@ -7,9 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from sim_device.device import FAULTABLE_COMMANDS
 from sim_device.faults import (
     FaultConfig,
     FaultInjector,
+    check_command_names,
     parse_byte_counts,
     parse_fail_command,
 )
@@ -107,3 +109,11 @@ def test_parse_byte_counts() -> None:
 def test_config_rejects_bad_values(kwargs: dict[str, float]) -> None:
     with pytest.raises(ValueError, match="must"):
         FaultConfig(**kwargs)  # type: ignore[arg-type]
+
+
+def test_fail_command_names_are_checked() -> None:
+    check_command_names(["PP", "$LM", "$RS", "@", "A"], FAULTABLE_COMMANDS)
+    with pytest.raises(ValueError, match=r"did you mean \$LM"):
+        check_command_names(["LM"], FAULTABLE_COMMANDS)
+    with pytest.raises(ValueError, match="not a command"):
+        check_command_names(["XYZ"], FAULTABLE_COMMANDS)

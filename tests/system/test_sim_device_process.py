@@ -39,6 +39,7 @@ def test_pty_startup_line_then_a_raster_then_sigterm() -> None:
     with sim_device_process("--scene", "figurine", "--noise", "0") as (proc, lines):
         url = lines[0]
         assert url.startswith("/dev/pts/")
+        before = os.stat(url)
         with SerialScannerDriver.from_url(url) as driver:
             assert driver.identify().model == "SELSCAN-H1"
             blocks = list(driver.raster(SMALL))
@@ -47,7 +48,16 @@ def test_pty_startup_line_then_a_raster_then_sigterm() -> None:
         assert proc.wait(timeout=10) == 0
         assert proc.stderr is not None
         assert "Traceback" not in proc.stderr.read()
-    assert not os.path.exists(url), "the pty is released"
+    assert _released(url, before), "the pty is released"
+
+
+def _released(path: str, before: os.stat_result) -> bool:
+    """The pty is gone (its number may already serve another process: a new node then)."""
+    try:
+        after = os.stat(path)
+    except FileNotFoundError:
+        return True
+    return (after.st_ino, after.st_ctime_ns) != (before.st_ino, before.st_ctime_ns)
 
 
 def test_tcp_startup_line_names_the_real_port_and_sigint_exits_cleanly() -> None:
@@ -66,22 +76,28 @@ def test_tcp_startup_line_names_the_real_port_and_sigint_exits_cleanly() -> None
 
 
 def test_link_drop_and_reconnect_to_the_same_process() -> None:
+    """The driver reconnects by itself, or raises and a new connection resumes: no data lost."""
     args = ("--scene", "figurine", "--noise", "0", "--listen", "tcp://127.0.0.1:0")
     window = ScanWindow.square((-2.0, 2.0), (-2.0, 2.0), 0.25)
     with sim_device_process(*args) as (_, lines):
         with SerialScannerDriver.from_url(lines[0]) as driver:
             reference = list(driver.raster(window))
     with sim_device_process(*args, "--link-drop-after-bytes", "1500") as (proc, lines):
-        first = SerialScannerDriver.from_url(lines[0])
         got = []
-        with pytest.raises((DeviceConnectionError, DeviceTimeoutError)):  # noqa: PT012
-            with first:
+        try:
+            with SerialScannerDriver.from_url(lines[0]) as first:
                 for block in first.raster(window):
                     got.append(block)
-        assert len(got) < len(reference)
-        assert proc.poll() is None, "the emulator keeps running after the link drop"
-        with SerialScannerDriver.from_url(lines[0]) as second:
-            got += list(second.raster(window, start_row=len(got)))
+        except (DeviceConnectionError, DeviceTimeoutError):
+            assert proc.poll() is None, "the emulator keeps running after the link drop"
+            with SerialScannerDriver.from_url(lines[0]) as second:
+                got += list(second.raster(window, start_row=len(got)))
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        assert proc.stderr is not None
+        log = proc.stderr.read()
+    assert "cut by fault injection" in log
+    assert log.count("client connected") >= 2
     assert len(got) == len(reference)
     for a, b in zip(reference, got, strict=True):
         assert np.array_equal(a.range_m, b.range_m, equal_nan=True)
@@ -157,6 +173,7 @@ def test_bad_meshes_are_named(tmp_path: Path, content: bytes | None, message: st
         ("--scene", "door", "--listen", "tcp://0.0.0.0:1"),
         ("--scene", "door", "--corrupt", "2"),
         ("--scene", "door", "--fail-command", "PP:x"),
+        ("--scene", "door", "--fail-command", "LM"),
         ("--scene", "door", "--size", "1"),
         (),
     ],
