@@ -1,69 +1,133 @@
-"""``selscan demo``: model a generated coarse scan end to end, with nothing to set up.
+"""``selscan demo``: a complete selective scanning session on the emulator, nothing to set up.
 
-For now the demo generates the notes' benchmark cloud (a bumpy 200 x 150 mm panel with an
-arched handle, 1.2 m in front of the scanner, 6,000 points, fixed seed), writes it as
-``coarse_cloud.ply`` into the output directory and runs exactly ``selscan model`` on it with
-the default (paper) settings, writing the model's files beside it. The emulator session (coarse
-scan, fine rescans of each ROI, merge) replaces the generated cloud when the controller lands.
+It starts ``sim-device`` with a built-in scene on a pseudo-terminal (a separate process, exactly
+as a test bench would), runs a whole session against it through the serial driver (coarse scan,
+GNG model, ROI selection, fine rescans, merge), stops the emulator and says where everything
+is. The session directory is an ordinary one: ``selscan status`` and ``selscan resume`` work
+on it, and ``selscan evaluate DIR --mesh`` can score it against the scene (exported with
+``sim-device --scene NAME --export FILE.ply``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import subprocess
+import sys
+from collections.abc import Iterator
+from datetime import datetime
 from pathlib import Path
+from typing import Any
 
-from controller.exit_codes import ExitCode
-
-DEMO_POINTS = 6000
+# A window around each built-in scene (degrees, the scene fills most of it), and the steps.
+SCENE_WINDOWS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "door": ((-22.0, 24.0), (-22.0, 22.0)),
+    "chair": ((-18.0, 21.0), (-23.0, 17.0)),
+    "figurine": ((-10.0, 14.0), (-9.0, 9.0)),
+}
+DEMO_COARSE_STEP = 1.0
+DEMO_FINE_STEP = 0.25
 DEMO_SEED = 0
-DEFAULT_OUT = Path("selscan-demo")
+START_TIMEOUT_S = 120.0
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``demo`` subcommand."""
     p = subparsers.add_parser(
         "demo",
-        help="model a generated coarse scan and show its regions of interest",
+        help="run a complete session against the emulator (sim-device on a pty)",
         description=(
-            f"Generate a {DEMO_POINTS}-point coarse scan of a panel with a handle, write it to "
-            "DIR/coarse_cloud.ply and run `selscan model` on it (map and ROIs into DIR)."
+            "Start sim-device with a built-in scene on a pseudo-terminal, run a complete "
+            "selective scanning session against it, stop the emulator and report the files."
         ),
+        epilog="exit codes: 0 done, 2 usage, 4 device, 5 aborted, 6 storage, 1 bug",
+    )
+    p.add_argument(
+        "--scene", default="door", choices=sorted(SCENE_WINDOWS), help="scene (default door)"
     )
     p.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
         metavar="DIR",
-        help=f"output directory (default ./{DEFAULT_OUT})",
+        help="session directory (default selscan-demo/<scene>-<time>)",
     )
-    p.add_argument("--json", action="store_true", help="print the model's JSON object only")
+    p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.set_defaults(handler=handle)
 
 
-def handle(args: argparse.Namespace) -> int:
-    """Generate the cloud, then hand over to ``selscan model``."""
-    import numpy as np
+@contextlib.contextmanager
+def emulator_on_pty(scene: str, seed: int) -> Iterator[str]:
+    """Run ``sim-device`` on a pty and yield the URL it prints; stop it afterwards.
 
+    Raises
+    ------
+    CliError
+        When the emulator does not start (its stderr is quoted).
+    """
     from controller.cli import CliError
-    from controller.commands import model
-    from selscan.cloud_io import write_cloud
-    from selscan.synthetic import panel_with_handle
+    from controller.exit_codes import ExitCode
 
-    out: Path = args.out
-    cloud_path = out / "coarse_cloud.ply"
-    points = panel_with_handle(DEMO_POINTS, np.random.default_rng(DEMO_SEED))
+    cmd = [sys.executable, "-m", "sim_device", "--scene", scene, "--seed", str(seed)]
+    proc = subprocess.Popen(
+        [*cmd, "--listen", "pty"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        write_cloud(cloud_path, points)
-    except OSError as err:
-        raise CliError(
-            f"cannot write to {out}: {err.strerror or err}; choose another --out directory",
-            ExitCode.STORAGE,
-        ) from err
+        url = proc.stdout.readline().strip() if proc.stdout is not None else ""
+        if not url:
+            proc.kill()
+            _, err = proc.communicate(timeout=30)
+            raise CliError(
+                f"the emulator did not start ({' '.join(cmd)}): {err.strip()[-500:]}",
+                ExitCode.DEVICE,
+            )
+        yield url
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=10)
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def demo_config(scene: str, url: str, out: Path) -> dict[str, Any]:
+    """The demo's session configuration (plain data, validated by the session)."""
+    pan, tilt = SCENE_WINDOWS[scene]
+    return {
+        "seed": DEMO_SEED,
+        "driver": {"name": "serial", "url": url},
+        "coarse": {"pan_deg": list(pan), "tilt_deg": list(tilt), "step_deg": DEMO_COARSE_STEP},
+        "fine": {"step_deg": DEMO_FINE_STEP},
+        "output": {"dir": str(out)},
+    }
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Start the emulator, run the session, stop the emulator, report."""
+    from controller.commands._session_cli import execute
+    from controller.config import validate_config
+    from controller.session import SessionOutcome, start_session
+
+    out: Path = args.out or Path("selscan-demo") / f"{args.scene}-{datetime.now():%Y%m%d-%H%M%S}"
     if not args.json:
-        print(f"demo        {DEMO_POINTS}-point coarse scan of a panel with a handle")
-        print(f"            written to {cloud_path}; running `selscan model` on it")
-    parser = argparse.ArgumentParser(prog="selscan")
-    model.register(parser.add_subparsers())
-    argv = ["model", str(cloud_path), "--out", str(out), *(["--json"] if args.json else [])]
-    return model.handle(parser.parse_args(argv))
+        print(f"demo        starting sim-device with the {args.scene!r} scene on a pty")
+    with emulator_on_pty(args.scene, DEMO_SEED) as url:
+        if not args.json:
+            print(f"emulator    {url}")
+
+        def starter(**kwargs: Any) -> SessionOutcome:
+            return start_session(validate_config(demo_config(args.scene, url, out)), **kwargs)
+
+        code = execute("demo", starter, args.json)
+    if not args.json and code == 0:
+        print(f"files       {out}/manifest.json, events.jsonl, clouds/*.ply, merged.ply")
+        print(f"next        selscan status {out}")
+        print(
+            f"            sim-device --scene {args.scene} --export {args.scene}.ply && "
+            f"selscan evaluate {out} --mesh {args.scene}.ply"
+        )
+    return code

@@ -1,4 +1,4 @@
-"""``selscan demo``: a generated cloud through the same path as ``selscan model``."""
+"""``selscan demo``: a whole session against sim-device on a pty, started and stopped by it."""
 
 from __future__ import annotations
 
@@ -10,46 +10,35 @@ import pytest
 
 from controller.cli import main
 from controller.exit_codes import ExitCode
-from selscan.cloud_io import read_points
+from controller.session import RESULT_KEYS
+from selscan.cloud_io import read_cloud
+
+pytestmark = pytest.mark.pty
 
 
-def test_demo_writes_the_cloud_and_the_model(
-    capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
+def test_demo_runs_a_complete_session(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--json"]) == 0
-    stdout, stderr = capsys.readouterr()
-    assert stderr == ""
-    summary = json.loads(stdout)
-    assert summary["points"] == 6000
-    assert summary["algo"] == "gng"
-    assert summary["rois"]
-    cloud = read_points(out / "coarse_cloud.ply")
-    assert cloud.shape == (6000, 3)
-    for name in ("map_nodes.ply", "map_edges.npy", "rois.json", "roi_nodes.ply", "summary.json"):
-        assert (out / name).is_file(), name
-    # The same path as `selscan model` on that cloud gives the same map.
-    assert main(["model", str(out / "coarse_cloud.ply"), "--json"]) == 0
-    again = json.loads(capsys.readouterr()[0])
-    for key in ("map_size", "edges", "quantization_error", "signals", "rois"):
-        assert again[key] == summary[key], key
-    # The generated cloud is the same every run.
-    assert main(["demo", "--out", str(tmp_path / "second"), "--json"]) == 0
-    capsys.readouterr()
-    np.testing.assert_array_equal(read_points(tmp_path / "second" / "coarse_cloud.ply"), cloud)
-
-
-def test_demo_human_summary(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    assert main(["demo", "--out", str(tmp_path / "d")]) == 0
+    assert main(["demo", "--scene", "figurine", "--out", str(out), "--json"]) == 0
     stdout, _ = capsys.readouterr()
-    assert "6000-point coarse scan" in stdout
-    assert "regions" in stdout
-    assert "wrote" in stdout
-
-
-def test_demo_unwritable_out(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    blocker = tmp_path / "file"
-    blocker.write_text("")
-    assert main(["demo", "--out", str(blocker / "x")]) == ExitCode.STORAGE
+    result = json.loads(stdout)
+    assert tuple(result) == RESULT_KEYS
+    assert result["state"] == "done"
+    assert result["rois"] > 0
+    merged = read_cloud(result["merged"])
+    assert set(np.unique(merged.attributes["level"])) == {0, 1}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["config"]["driver"]["url"].startswith("/dev/")
+    assert manifest["device"]["model"]
+    # The emulator is gone: the same session directory cannot be reused, and a status works.
+    assert main(["demo", "--scene", "figurine", "--out", str(out)]) == ExitCode.STORAGE
     _, stderr = capsys.readouterr()
-    assert stderr.startswith("selscan demo: error: cannot write to")
+    assert "already holds a session" in stderr
+    assert main(["status", str(out)]) == 0
+    assert "done" in capsys.readouterr()[0]
+
+
+def test_demo_rejects_an_unknown_scene(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["demo", "--scene", "teapot"])
+    assert info.value.code == 2
+    assert "invalid choice: 'teapot'" in capsys.readouterr()[1]
