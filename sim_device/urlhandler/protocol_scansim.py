@@ -230,12 +230,24 @@ class Serial(SerialBase):  # type: ignore[misc]
         return 0
 
     def read(self, size: int = 1) -> bytes:
-        """Up to ``size`` bytes; waits at most the port timeout (forever if None)."""
+        """Up to ``size`` bytes; waits at most the port timeout (forever if None).
+
+        Raises
+        ------
+        SerialException
+            Once the link has been cut and every byte sent before the cut has been read.
+        """
+        if not self.is_open:
+            raise PortNotOpenError()
         timeout = self._timeout
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             self._service()
             if len(self._rx) >= size or timeout == 0:
+                break
+            if self._dead:
+                if not self._rx:
+                    self._live_link()  # raises: the link is gone
                 break
             now = time.monotonic()
             if deadline is not None and now >= deadline:

@@ -19,6 +19,7 @@ from sim_device.rangefinder import NoiseModel, Rangefinder, RangefinderConfig
 from sim_device.scene import Mesh, MeshScene
 from sim_device.transports import PtyServer, TcpServer
 from sim_device.urlhandler import register_url_handler
+from sim_device.urlhandler.protocol_scansim import release
 
 Server = PtyServer | TcpServer
 
@@ -132,10 +133,8 @@ def test_reconnect_keeps_the_device_state(server: Server) -> None:
         assert exchange(port, "PP") == b"* 321\r\n"
 
 
-@pytest.mark.parametrize("kind", ["pty", "tcp"])
+@pytest.mark.parametrize("kind", [pytest.param("pty", marks=pytest.mark.pty), "tcp"])
 def test_link_drop_then_reconnect(kind: str) -> None:
-    if kind == "pty":
-        pytest.importorskip("termios")
     link = make_link(FaultConfig(link_drop_after_bytes=(300,)))
     for s in serve(KINDS[kind](link)):
         port = _open(s)
@@ -227,3 +226,22 @@ def test_scansim_bad_option_is_named() -> None:
     register_url_handler()
     with pytest.raises(serial.SerialException, match="unknown scansim option"):
         serial.serial_for_url("scansim://?colour=red", baudrate=115200)
+
+
+def test_scansim_link_drop_then_reopen_the_named_head() -> None:
+    register_url_handler()
+    url = "scansim://cut-test?scene=chair&link_drop_after_bytes=20"
+    try:
+        with serial.serial_for_url(url, baudrate=115200, timeout=0.5) as port:
+            assert exchange(port, "PP55") == b"*\r\n"
+            port.write(b"$ID ")
+            head = port.read(100)
+            assert head == b"* SELSCAN-H1,SH1-"[: 20 - 3]
+            with pytest.raises(serial.SerialException, match="link dropped"):
+                port.read(1)
+            with pytest.raises(serial.SerialException, match="link dropped"):
+                port.write(b"PP ")
+        with serial.serial_for_url(url, baudrate=115200, timeout=0.5) as port:
+            assert exchange(port, "PP") == b"* 55\r\n"
+    finally:
+        release("cut-test")
