@@ -75,3 +75,17 @@ FINAL_STATES: tuple[str, ...] = ("done", "failed", "aborted")
 def mermaid_diagram() -> str:
     """The machine as mermaid ``stateDiagram-v2`` text."""
     return f"{ScanMachine():mermaid}"
+
+
+def dot_diagram() -> str:
+    """The machine as graphviz DOT text (rendered by ``dot``; no Python graph package needed)."""
+    lines = ["digraph ScanMachine {", "  rankdir=LR;", "  node [shape=box, style=rounded];"]
+    for state in ScanMachine.states:
+        shape = "doublecircle" if state.final else "box"
+        width = 2 if state.initial else 1
+        lines.append(f"  {state.id} [shape={shape}, penwidth={width}];")
+    for state in ScanMachine.states:
+        for t in state.transitions:
+            lines.append(f'  {t.source.id} -> {t.target.id} [label="{t.event}"];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"

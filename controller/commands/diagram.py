@@ -36,14 +36,19 @@ def handle(args: argparse.Namespace) -> int:
             "graphviz) for an image, or paste the mermaid text above into a mermaid viewer",
             ExitCode.USAGE,
         )
-    from statemachine.contrib.diagram import DotGraphMachine
+    import subprocess
 
-    from controller.machine import ScanMachine
+    from controller.machine import dot_diagram
 
-    graph = DotGraphMachine(ScanMachine)()  # type: ignore[no-untyped-call]
     fmt = args.image.suffix.lstrip(".").lower() or "png"
-    try:
-        args.image.write_bytes(graph.create(format=fmt))
-    except OSError as err:
-        raise CliError(f"cannot write {args.image}: {err.strerror}", ExitCode.STORAGE) from err
+    done = subprocess.run(
+        ["dot", f"-T{fmt}", "-o", str(args.image)],
+        input=dot_diagram(),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        raise CliError(f"graphviz could not write {args.image}: {done.stderr.strip()}")
+    print(f"wrote {args.image}")
     return int(ExitCode.OK)
