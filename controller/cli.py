@@ -26,6 +26,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.run",
     "controller.commands.resume",
     "controller.commands.status",
+    "controller.commands.report",
     "controller.commands.diagram",
     "controller.commands.config",
 )

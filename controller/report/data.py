@@ -1,0 +1,183 @@
+"""What a session report shows, read from a session directory (nothing is changed).
+
+Everything comes from what the store keeps while a session runs (rasters, models, plans), so a
+session that was aborted or failed half way still gets a report of the stages it finished; the
+merged model is shown only once ``merged.ply`` exists.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.errors import SessionStorageError
+from controller.store import SessionStore
+from selscan.geometry import points_from_polar
+from selscan.neural_map import NeuralMap
+from selscan.roi import RoiDetection, detect_regions
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+_FINE_KEY = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
+
+
+class ReportInputError(SessionStorageError):
+    """The directory cannot be reported on: not a session, or no data yet."""
+
+
+@dataclass(frozen=True)
+class MapView:
+    """The coarse scan's map in metres and its high-density part (the paper's rule)."""
+
+    nodes_m: FloatArray
+    edges: IntArray
+    detection: RoiDetection
+    neural_map: NeuralMap
+
+
+@dataclass(frozen=True)
+class FineCloud:
+    """The valid points of one fine-scanned ROI (all its windows)."""
+
+    level: int
+    roi_id: int
+    points: FloatArray
+
+
+@dataclass
+class SessionView:
+    """The session's clouds, map, plans and numbers, ready to draw."""
+
+    root: Path
+    manifest: dict[str, Any]
+    coarse: FloatArray
+    coarse_rays: int
+    map: MapView | None
+    plans: dict[int, dict[str, Any]] = field(default_factory=dict)
+    fine: list[FineCloud] = field(default_factory=list)
+    merged: FloatArray | None = None
+    merged_level: IntArray | None = None
+
+
+def load_session(root: Path) -> SessionView:
+    """Read a session directory for the report.
+
+    Raises
+    ------
+    ReportInputError
+        When ``root`` is not a session directory or holds no coarse scan points yet.
+    SessionStorageError
+        When a stored file is unreadable.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise ReportInputError(f"{root}: no such session directory; give the --out of a session")
+    if not (root / "manifest.json").exists():
+        raise ReportInputError(
+            f"{root}: not a selscan session (no manifest.json); give a directory made by "
+            "`selscan run` or `selscan demo`"
+        )
+    store = SessionStore.open(root)
+    manifest = store.read_manifest()
+    offset = _beam_offset(manifest)
+    if not store.has_raster("coarse"):
+        raise ReportInputError(
+            f"{root}: the session has no data yet (no coarse scan, state "
+            f"{manifest.get('state', 'idle')!r}); run or resume it first: `selscan resume {root}`"
+        )
+    raster = store.read_raster("coarse")
+    coarse = _valid(points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset))
+    if coarse.shape[0] < 3:
+        raise ReportInputError(
+            f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
+            "report on; resume the session or check that the object is in the scan window"
+        )
+    view = SessionView(root, manifest, coarse, len(raster), _map_view(store, manifest, coarse))
+    view.plans = _plans(store)
+    view.fine = _fine_clouds(store, offset)
+    if (root / "merged.ply").exists():
+        from selscan.cloud_io import CloudFormatError, read_cloud
+
+        try:
+            merged = read_cloud(root / "merged.ply", drop_nonfinite=True)
+        except CloudFormatError as err:
+            raise SessionStorageError(str(err)) from err
+        view.merged = merged.points
+        level = merged.attributes.get("level")
+        view.merged_level = (
+            np.asarray(level, dtype=np.int64)
+            if level is not None
+            else np.zeros(len(merged), dtype=np.int64)
+        )
+    return view
+
+
+def _beam_offset(manifest: dict[str, Any]) -> tuple[float, float, float]:
+    """The beam offset the session used to turn polar samples into points (as the job does)."""
+    options = manifest.get("config", {}).get("driver", {}).get("options", {}) or {}
+    offset = options.get("beam_offset_m")
+    if isinstance(offset, list) and len(offset) == 3:
+        return (float(offset[0]), float(offset[1]), float(offset[2]))
+    return (0.0, 0.0, 0.0)
+
+
+def _valid(points: FloatArray) -> FloatArray:
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return pts[np.isfinite(pts).all(axis=1)]
+
+
+def _roi_factor(manifest: dict[str, Any]) -> float:
+    """The paper rule's threshold factor from the config (1.0, the paper's, by default)."""
+    roi = manifest.get("config", {}).get("roi", {}) or {}
+    factor = (
+        (roi.get("options") or {}).get("factor", 1.0) if roi.get("strategy") == "paper" else 1.0
+    )
+    try:
+        return float(factor) if float(factor) > 0 else 1.0
+    except (TypeError, ValueError):
+        return 1.0
+
+
+def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray) -> MapView | None:
+    stored = store.read_model("coarse")
+    if stored is None:
+        return None
+    neural_map, norm, _ = stored
+    detection = detect_regions(neural_map, coarse, factor=_roi_factor(manifest), normalization=norm)
+    return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map)
+
+
+def _plans(store: SessionStore) -> dict[int, dict[str, Any]]:
+    plans: dict[int, dict[str, Any]] = {}
+    for path in sorted((store.root / "plans").glob("level-*.json")):
+        level = path.stem.removeprefix("level-")
+        if level.isdigit():
+            data = store.read_json(f"plans/{path.name}")
+            if isinstance(data, dict):
+                plans[int(level)] = data
+    return plans
+
+
+def _fine_clouds(store: SessionStore, offset: tuple[float, float, float]) -> list[FineCloud]:
+    """Every fine raster's valid points, grouped by (level, ROI)."""
+    folder = store.root / "rasters"
+    groups: dict[tuple[int, int], list[FloatArray]] = {}
+    if folder.is_dir():
+        for sub in sorted(folder.iterdir()):
+            match = _FINE_KEY.match(sub.name)
+            if match is None:
+                continue
+            data = store.read_raster(sub.name)
+            pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
+            key = (int(match.group(1)), int(match.group(2)))
+            groups.setdefault(key, []).append(pts)
+    return [
+        FineCloud(level, roi, np.concatenate(parts))
+        for (level, roi), parts in sorted(groups.items())
+        if sum(p.shape[0] for p in parts)
+    ]
