@@ -258,6 +258,10 @@ class EmulatedScanner:
     def _execute(self, token: bytes | None) -> list[bytes]:
         if token is None:
             return self._error(ErrorCode.LINE_TOO_LONG, "Command too long")
+        if any(b < 0x21 or b > 0x7E for b in token):
+            # Line noise: answered like any unknown command, the bytes shown escaped.
+            shown = "".join(chr(b) if 0x21 <= b <= 0x7E else f"\\x{b:02x}" for b in token)
+            return self._error(ErrorCode.UNKNOWN_COMMAND, f"Unknown command '{shown}'")
         try:
             command = parse_command(token)
         except CommandError as err:
