@@ -5,6 +5,7 @@
     ControllerError(Exception)
     ├── ConfigError(ValueError)          an impossible or unknown configuration value
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
+    │   └── NotASessionError             the directory holds no (readable) session
     └── SessionAborted                   the operator aborted; the session can be resumed
 """
 
@@ -21,6 +22,10 @@ class ConfigError(ControllerError, ValueError):
 
 class SessionStorageError(ControllerError, OSError):
     """The session store failed (not a session, unreadable, disk full, ...)."""
+
+
+class NotASessionError(SessionStorageError):
+    """The directory is missing or holds no selscan session manifest."""
 
 
 class SessionAborted(ControllerError):

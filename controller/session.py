@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.config import SessionConfig, validate_config
-from controller.errors import ConfigError, SessionAborted, SessionStorageError
+from controller.errors import ConfigError, NotASessionError, SessionAborted, SessionStorageError
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
@@ -83,6 +83,8 @@ def exit_code_for(error: BaseException | None) -> ExitCode:
         return ExitCode.ABORTED
     if isinstance(error, ConfigError):
         return ExitCode.USAGE
+    if isinstance(error, NotASessionError):
+        return ExitCode.INPUT
     if isinstance(error, ScannerError):
         return ExitCode.DEVICE
     if isinstance(error, SessionStorageError | OSError):

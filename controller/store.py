@@ -32,7 +32,7 @@ from typing import IO, Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.errors import SessionStorageError
+from controller.errors import NotASessionError, SessionStorageError
 from drivers.interface import SampleBlock
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
@@ -174,11 +174,11 @@ class SessionStore:
         """
         path = Path(root)
         if not path.is_dir():
-            raise SessionStorageError(f"{path}: no such session directory")
+            raise NotASessionError(f"{path}: no such session directory")
         store = cls(path)
         manifest = store.read_manifest()
         if manifest.get("format") != FORMAT:
-            raise SessionStorageError(
+            raise NotASessionError(
                 f"{path / MANIFEST}: not a selscan session manifest (format "
                 f"{manifest.get('format')!r}, expected {FORMAT!r})"
             )
@@ -200,9 +200,7 @@ class SessionStore:
         try:
             data = json.loads(path.read_text())
         except FileNotFoundError as err:
-            raise SessionStorageError(
-                f"{self.root}: not a selscan session (no {MANIFEST})"
-            ) from err
+            raise NotASessionError(f"{self.root}: not a selscan session (no {MANIFEST})") from err
         except (OSError, ValueError) as err:
             raise SessionStorageError(f"{path}: unreadable manifest: {err}") from err
         if not isinstance(data, dict):

@@ -59,7 +59,7 @@ def test_status_of_a_directory_that_is_not_a_session(
 def test_resume_of_a_directory_that_is_not_a_session(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["resume", str(tmp_path / "nothing")]) == ExitCode.STORAGE
+    assert main(["resume", str(tmp_path / "nothing")]) == ExitCode.INPUT
     assert "no such session directory" in capsys.readouterr()[1]
 
 
