@@ -3,8 +3,8 @@
 The first line on stdout is the pyserial URL to open (a pty path, or
 ``socket://127.0.0.1:PORT`` with the real port), flushed at once; with ``--rangefinder-listen``
 the second line is the rangefinder's URL. The process then serves until SIGTERM or SIGINT,
-which end it cleanly (exit 0) and release the pty. Exit codes: 2 for a bad command line, 3 for
-an unusable mesh.
+which end it cleanly (exit 0) and release the pty. Exit codes: 1 if a server failed (a bug: the
+traceback is on stderr), 2 for a bad command line, 3 for an unusable mesh.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from sim_device.faults import (
 from sim_device.link import DeviceLink
 from sim_device.rangefinder import NoiseModel
 
-EXIT_OK, EXIT_USAGE, EXIT_INPUT = 0, 2, 3
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INPUT = 0, 1, 2, 3
 
 
 class UsageError(Exception):
@@ -293,10 +293,17 @@ def _serve(links: list[DeviceLink], listens: list[Listen], check_baud: bool) -> 
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
-    threads = [
-        threading.Thread(target=server.serve_forever, args=(stop,), daemon=True)
-        for server in servers
-    ]
+    failures: list[BaseException] = []
+
+    def guarded(server: PtyServer | TcpServer) -> None:
+        try:
+            server.serve_forever(stop)
+        except BaseException as err:  # reported below: the process must not serve half-dead
+            failures.append(err)
+            logging.getLogger(__name__).exception("the %s server failed", server.url)
+            stop.set()
+
+    threads = [threading.Thread(target=guarded, args=(server,), daemon=True) for server in servers]
     try:
         for server in servers:
             print(server.url, flush=True)
@@ -312,4 +319,4 @@ def _serve(links: list[DeviceLink], listens: list[Listen], check_baud: bool) -> 
             server.close()
         for signum, handler in previous.items():
             signal.signal(signum, handler)
-    return EXIT_OK
+    return EXIT_INTERNAL if failures else EXIT_OK
