@@ -213,3 +213,22 @@ def test_resume_of_a_done_session_changes_nothing(reference: Path):
     outcome = resume_session(reference)
     assert outcome.state == "done"
     assert (reference / "manifest.json").read_text() == before
+
+
+def test_point_budget_is_honoured_most_valuable_first(tmp_path: Path, reference: Path):
+    full = json.loads((reference / "plans" / "level-1.json").read_text())
+    coarse_rays = 25 * 22
+    best = max(full["rois"], key=lambda r: (r["value"], -r["roi_id"]))
+    # Exactly enough for the most valuable ROI: it is planned first, so it is the one scanned.
+    budget = coarse_rays + best["points"]
+    out = tmp_path / "s"
+    outcome = start_session(small_config(out, budget={"points": budget}))
+    assert outcome.state == "done", outcome.error
+    plan = json.loads((out / "plans" / "level-1.json").read_text())
+    assert [r["roi_id"] for r in plan["rois"]] == [best["roi_id"]]
+    assert len(plan["over_budget"]) == len(full["rois"]) - 1
+    values = {r["roi_id"]: r["value"] for r in full["rois"]}
+    ordered = [values[i] for i in plan["order"] if i in values]
+    assert ordered == sorted(ordered, reverse=True)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["rays"] == budget

@@ -1,0 +1,73 @@
+"""The ROI strategy interface, its registry and the paper's rule on a raster-like scan."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from selscan.geometry import points_from_polar
+from selscan.gng import GNGParams, train_gng
+from selscan.merge import inside_windows
+from selscan.normalize import fit_normalization
+from selscan.planning import AngularLimits, GridOrigin
+from selscan.selection import (
+    MapModel,
+    PaperStrategy,
+    ScanCloud,
+    SelectionRequest,
+    available_strategies,
+    make_strategy,
+    register_strategy,
+)
+
+
+def bumpy_raster(step: float = 1.0) -> ScanCloud:
+    pan, tilt = np.meshgrid(np.arange(-15, 15 + 1e-9, step), np.arange(-10, 10 + 1e-9, step))
+    pan, tilt = pan.ravel(), tilt.ravel()
+    # A wall at 1.2 m with a sharp box in front of it on the left.
+    rng = 1.2 / np.cos(np.radians(pan)) / np.cos(np.radians(tilt))
+    box = (pan > -10) & (pan < -4) & (tilt > -3) & (tilt < 3)
+    rng = np.where(box, rng - 0.15, rng)
+    rng[:3] = np.nan  # a few no-returns
+    return ScanCloud(step, pan, tilt, rng, points_from_polar(pan, tilt, rng))
+
+
+def trained(scan: ScanCloud) -> MapModel:
+    valid = np.flatnonzero(scan.valid).astype(np.int64)
+    pts = scan.points[valid]
+    norm = fit_normalization(pts)
+    params = GNGParams(eps_b=0.05, eps_n=0.0006, lam=3, a_max=20, max_nodes=len(pts) // 4)
+    return MapModel(train_gng(norm.apply(pts), params, np.random.default_rng(1)), norm, valid)
+
+
+def test_paper_strategy_regions_are_covered_by_their_windows():
+    scan = bumpy_raster()
+    model = trained(scan)
+    request = SelectionRequest(
+        GridOrigin(-15, -10), AngularLimits(-60, 60, -30, 30), 0.5, first_roi_id=10
+    )
+    selection = make_strategy("paper").select(scan, model, request)
+    assert selection.rois
+    assert {r.roi_id for r in selection.rois} == set(range(10, 10 + len(selection.rois)))
+    assert selection.info["threshold"] == pytest.approx(selection.info["mean_edge_length"])
+    values = [r.value for r in selection.rois]
+    assert values == sorted(values, reverse=True)
+    plan = selection.plan
+    all_windows = [w.window for w in plan.windows]
+    for roi in selection.rois:
+        assert scan.valid[roi.sample_ids].all()
+        inside = inside_windows(scan.pan_deg[roi.sample_ids], scan.tilt_deg[roi.sample_ids],
+                                all_windows)  # fmt: skip
+        if roi.roi_id in plan.roi_points:
+            assert inside.all(), f"ROI {roi.roi_id} has points outside every window"
+
+
+def test_registry_names_and_errors():
+    assert "paper" in available_strategies()
+    assert isinstance(make_strategy("paper", {"factor": 0.8}), PaperStrategy)
+    with pytest.raises(ValueError, match="unknown ROI strategy 'nope'"):
+        make_strategy("nope")
+    with pytest.raises(ValueError, match="bad options"):
+        make_strategy("paper", {"colour": "red"})
+    with pytest.raises(ValueError, match="already registered"):
+        register_strategy("paper", PaperStrategy)
