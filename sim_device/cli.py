@@ -107,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
         + ")",
     )
     link.add_argument(
+        "--home-at-power-up",
+        action="store_true",
+        help="home the axes for about 1 s of wall time after each power-up, answering every "
+        "command with ! E101 Busy homing meanwhile (like a unit with reset on power-up)",
+    )
+    link.add_argument(
         "--realtime",
         action="store_true",
         help="pace bytes to the baud rate and replies to the motion timing "
@@ -252,7 +258,12 @@ def _run(args: argparse.Namespace) -> int:
         print(f"sim-device: wrote {args.export}", file=sys.stderr)
         return EXIT_OK
     links = serve.build_links(
-        world, faults, realtime=args.realtime, two_devices=rf_listen is not None, baud=args.baud
+        world,
+        faults,
+        realtime=args.realtime,
+        two_devices=rf_listen is not None,
+        baud=args.baud,
+        home_at_power_up=args.home_at_power_up,
     )
     return _serve(
         links, [listen] if rf_listen is None else [listen, rf_listen], not args.no_baud_check

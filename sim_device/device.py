@@ -19,6 +19,7 @@ the driver; what the head does with a command is decided here.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -74,6 +75,7 @@ class DeviceConfig:
     measure_s: float = DEFAULTS.measure_s
     homing_s: float = DEFAULTS.homing_s
     scan_extensions: bool = True
+    home_at_power_up: bool = False
     extra_banner: str = field(default="")
 
     @property
@@ -128,6 +130,9 @@ class EmulatedScanner:
         Axes, identity, timing.
     faults : FaultInjector, optional
         Consulted for injected command faults and the power cycle.
+    wall_clock : callable, optional
+        Wall time in seconds (``time.monotonic``); used only by ``home_at_power_up``, whose
+        homing takes ``homing_s`` of real time during which every command gets ``E101``.
     """
 
     def __init__(
@@ -135,10 +140,12 @@ class EmulatedScanner:
         rangefinder: ShotSource | None,
         config: DeviceConfig | None = None,
         faults: FaultInjector | None = None,
+        wall_clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.config = config or DeviceConfig()
         self.rangefinder = rangefinder
         self.faults = faults or FaultInjector()
+        self._wall = wall_clock
         self.pan = Axis(self.config.pan)
         self.tilt = Axis(self.config.tilt)
         self._saved = _Settings.factory(self.config.pan, self.config.tilt)
@@ -218,7 +225,17 @@ class EmulatedScanner:
         self.pan.reset()
         self.tilt.reset()
         self._apply(self._saved)
+        self._homing_until = 0.0
+        if self.config.home_at_power_up:
+            # Homing visits the reference switches; the clock counts it once it is done.
+            self._homing_until = self._wall() + self.config.homing_s
+            self._now = self.config.homing_s
         return [self.config.banner.encode("ascii") + b"\r\n"]
+
+    @property
+    def homing(self) -> bool:
+        """Whether the head is still homing after power-up (commands get ``E101``)."""
+        return self._homing_until > 0.0 and self._wall() < self._homing_until
 
     def _apply(self, settings: _Settings) -> None:
         for axis, values in ((self.pan, settings.pan), (self.tilt, settings.tilt)):
@@ -269,6 +286,8 @@ class EmulatedScanner:
         name = _name_of(command)
         if not self.config.scan_extensions and name.startswith("$"):
             return self._error(ErrorCode.UNKNOWN_COMMAND, f"Unknown command {name!r}")
+        if self.homing:
+            return self._error(ErrorCode.BUSY_HOMING, "Busy homing")
         if self.faults.fails(name):
             return self._injected_fault(name)
         if self._job is not None and name not in ("$RX", "$RQ", "$CK", "H"):

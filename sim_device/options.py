@@ -42,6 +42,7 @@ class EmulatorOptions:
     realtime: bool = False
     check_baud: bool = True
     ptu_only: bool = False
+    home_at_power_up: bool = False
 
     def __post_init__(self) -> None:
         if self.scene is not None and self.mesh is not None:
@@ -83,11 +84,12 @@ def build_scanner(
 ) -> EmulatedScanner:
     """The head: a laser head, or with ``ptu_only`` a plain pan-tilt unit without a laser."""
     injector = FaultInjector(options.faults)
+    home = options.home_at_power_up
     if options.ptu_only:
-        return EmulatedScanner(None, PLAIN_PTU, injector)
+        return EmulatedScanner(None, replace(PLAIN_PTU, home_at_power_up=home), injector)
     if rangefinder is None:
         rangefinder = build_rangefinder(load_mesh(options), options)
-    return EmulatedScanner(rangefinder, DeviceConfig(), injector)
+    return EmulatedScanner(rangefinder, DeviceConfig(home_at_power_up=home), injector)
 
 
 def scene_list() -> list[tuple[str, str]]:
@@ -161,6 +163,7 @@ def build_links(
     realtime: bool,
     two_devices: bool,
     baud: int = PLAIN_PTU.baud,
+    home_at_power_up: bool = False,
 ) -> list[DeviceLink]:
     """The ports to serve: one laser head, or a plain PTU plus an LWNX rangefinder.
 
@@ -169,12 +172,14 @@ def build_links(
     """
     injector = FaultInjector(faults)
     if not two_devices:
-        head = EmulatedScanner(world.rangefinder, DeviceConfig(baud=baud), injector)
+        config = DeviceConfig(baud=baud, home_at_power_up=home_at_power_up)
+        head = EmulatedScanner(world.rangefinder, config, injector)
         return [DeviceLink(head, injector, realtime=realtime)]
     from sim_device.lwnx_device import EmulatedLwnxRangefinder
 
     lock = threading.Lock()
-    ptu = EmulatedScanner(None, replace(PLAIN_PTU, baud=baud), injector)
+    config = replace(PLAIN_PTU, baud=baud, home_at_power_up=home_at_power_up)
+    ptu = EmulatedScanner(None, config, injector)
     laser = EmulatedLwnxRangefinder(world.rangefinder, ptu)
     return [
         DeviceLink(ptu, injector, realtime=realtime, lock=lock),

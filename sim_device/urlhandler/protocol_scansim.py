@@ -25,6 +25,7 @@ Options (as the ``sim-device`` options of the same name):
 ``realtime=1``             hold replies for the device time their command took, pace bytes
 ``baud_check=0``           accept any port baud rate (default: it must match the head's)
 ``ptu=1``                  play a plain PTU without the ``$`` laser extensions
+``home=1``                 home for 1 s of wall time after power-up, answering ``E101``
 =========================  =============================================================
 
 Example: ``serial.serial_for_url("scansim://?scene=door&seed=1&noise=0", baudrate=115200,
@@ -92,7 +93,7 @@ def parse_url(url: str) -> ScansimUrl:
     known = {
         "scene", "mesh", "seed", "noise", "corrupt", "drop", "delay_ms",
         "link_drop_after_bytes", "fail_command", "power_cycle_after_s", "realtime",
-        "baud_check", "ptu",
+        "baud_check", "ptu", "home",
     }  # fmt: skip
     unknown = sorted(set(query) - known)
     if unknown:
@@ -125,6 +126,7 @@ def parse_url(url: str) -> ScansimUrl:
         realtime=_flag(one("realtime"), False),
         check_baud=_flag(one("baud_check"), True),
         ptu_only=_flag(one("ptu"), False),
+        home_at_power_up=_flag(one("home"), False),
     )
     return ScansimUrl(parts.netloc, options)
 

@@ -316,3 +316,15 @@ def test_power_cycle_cuts_a_stream_without_end(wall_laser: Rangefinder) -> None:
     assert all(isinstance(f, SampleFrame) for f in frames)
     assert not device.streaming
     assert ask(device, "$RQ") == b"* 0,IDLE,0,0\r\n"
+
+
+def test_homing_at_power_up_answers_busy(wall_laser: Rangefinder) -> None:
+    now = [100.0]
+    config = DeviceConfig(home_at_power_up=True)
+    device = EmulatedScanner(wall_laser, config, wall_clock=lambda: now[0])
+    assert device.homing
+    assert ask(device, "PP") == b"! E101 Busy homing\r\n"
+    now[0] += config.homing_s
+    assert not device.homing
+    assert ask(device, "PP") == b"* 0\r\n"
+    assert clock(device) == pytest.approx(config.homing_s)

@@ -54,6 +54,8 @@ def _query(options: EmulatorOptions) -> str:
         parts.append(f"fail_command={name}" + ("" if count == float("inf") else f":{int(count)}"))
     if f.power_cycle_after_s is not None:
         parts.append(f"power_cycle_after_s={f.power_cycle_after_s}")
+    if options.home_at_power_up:
+        parts.append("home=1")
     return "&".join(parts).replace("$", "%24")
 
 
@@ -65,6 +67,7 @@ def emulator(
     noise: NoiseModel | None = None,
     faults: FaultConfig | None = None,
     name: str = "",
+    home: bool = False,
 ) -> Iterator[Emulator]:
     """An emulated head on ``transport`` ("scansim", "tcp" or "pty").
 
@@ -72,7 +75,11 @@ def emulator(
     """
     faults = faults or FaultConfig()
     options = EmulatorOptions(
-        scene=scene, seed=faults.seed, noise=noise or NoiseModel(0, 0), faults=faults
+        scene=scene,
+        seed=faults.seed,
+        noise=noise or NoiseModel(0, 0),
+        faults=faults,
+        home_at_power_up=home,
     )
     if transport == "scansim":
         register_url_handler()

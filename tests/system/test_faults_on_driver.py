@@ -7,6 +7,7 @@ return exactly the ranges of an undisturbed one: recovery may cost time, never d
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -114,3 +115,16 @@ def test_power_cycle_mid_raster_is_recovered_or_reported(reference: list[SampleB
         finally:
             release("power-cycle")
     assert same(got, reference)
+
+
+@pytest.mark.parametrize("transport", ["scansim", "tcp"])
+def test_busy_homing_after_power_up_is_waited_out(
+    transport: str, reference: list[SampleBlock]
+) -> None:
+    with emulator(transport, "figurine", home=True) as emu:
+        start = time.monotonic()
+        with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
+            waited = time.monotonic() - start
+            blocks = list(driver.raster(WINDOW))
+    assert waited > 0.5, "the head answered E101 while it homed"
+    assert same(blocks, reference)
