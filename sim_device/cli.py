@@ -225,6 +225,10 @@ def _run(args: argparse.Namespace) -> int:
         return EXIT_OK
     if args.mesh is None and args.scene is None:
         raise UsageError("give --mesh FILE or --scene NAME (see --list-scenes)")
+    if args.place is None and (args.size is not None or args.distance is not None):
+        raise UsageError("--size and --distance only apply with --place auto")
+    if args.place == "auto" and (args.size is None or args.distance is None):
+        raise UsageError("--place auto needs --size M and --distance D")
     try:
         noise = NoiseModel.parse(args.noise)
     except ValueError as err:

@@ -170,11 +170,13 @@ def test_bad_meshes_are_named(tmp_path: Path, content: bytes | None, message: st
     "args",
     [
         ("--scene", "sofa"),
-        ("--scene", "door", "--listen", "tcp://0.0.0.0:1"),
-        ("--scene", "door", "--corrupt", "2"),
-        ("--scene", "door", "--fail-command", "PP:x"),
-        ("--scene", "door", "--fail-command", "LM"),
-        ("--scene", "door", "--size", "1"),
+        ("--scene", "figurine", "--listen", "tcp://0.0.0.0:1"),
+        ("--scene", "figurine", "--corrupt", "2"),
+        ("--scene", "figurine", "--fail-command", "PP:x"),
+        ("--scene", "figurine", "--fail-command", "LM"),
+        ("--scene", "figurine", "--size", "1"),
+        ("--scene", "figurine", "--place", "auto", "--size", "1"),
+        ("--scene", "figurine", "--place", "auto", "--size", "1", "--distance", "0.2"),
         (),
     ],
 )
