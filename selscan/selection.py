@@ -7,7 +7,7 @@ controller: a strategy sees the cloud as scanned (poses, ranges, points), the ma
 and the planning request (grid, limits, steps, margin, budget), and answers with the regions it
 chose and the windows planned for them by :mod:`selscan.planning`.
 
-Shipped strategy:
+Shipped strategies (``docs/architecture.md``, "ROI strategies", states each rule):
 
 ``paper``
     Cretu, Petriu and Payeur (2008), section III.B, through :func:`selscan.roi.detect_regions`:
@@ -15,6 +15,14 @@ Shipped strategy:
     are dropped, each connected component of at least ``min_nodes`` nodes is a region. The
     region's points are the cloud points whose nearest node is in it. A region's value, which
     orders planning, is its node count (density of the map there).
+
+``range_edges``
+    :mod:`selscan.strategies.range_edges`: silhouettes, depth steps and creases of the scan's
+    range image, at cell granularity.
+
+``gng_edges``
+    :mod:`selscan.strategies.gng_edges`: map edges long against their angular separation (and
+    optionally node curvature), joined with the range-image cues.
 """
 
 from __future__ import annotations
@@ -181,7 +189,25 @@ class PaperStrategy:
 
 
 StrategyFactory = Callable[..., SelectionStrategy]
-_REGISTRY: dict[str, StrategyFactory] = {"paper": PaperStrategy}
+
+
+def _range_edges(**options: Any) -> SelectionStrategy:
+    from selscan.strategies.range_edges import RangeEdgesStrategy  # imports this module
+
+    return RangeEdgesStrategy(**options)
+
+
+def _gng_edges(**options: Any) -> SelectionStrategy:
+    from selscan.strategies.gng_edges import GngEdgesStrategy  # imports this module
+
+    return GngEdgesStrategy(**options)
+
+
+_REGISTRY: dict[str, StrategyFactory] = {
+    "paper": PaperStrategy,
+    "range_edges": _range_edges,
+    "gng_edges": _gng_edges,
+}
 
 
 def register_strategy(name: str, factory: StrategyFactory) -> None:

@@ -1,0 +1,152 @@
+"""Discontinuities of a range image: where neighbouring rays disagree, the fine scan is needed.
+
+Three cues, each a boolean grid over the cells of a :class:`RangeImage`, all scale-free (they
+compare a cell with its own neighbours, so an object's size and distance do not matter):
+
+- **silhouette**: a cell with a return next to a measured cell without one (hit/miss border);
+  the object's outline lies between the two rays;
+- **depth step**: a cell with a return whose point lies farther from a neighbour's point than
+  ``jump_factor`` times the spacing of the two rays at that range (``r * step * |offset|``): a
+  step, an occluding edge, or a surface seen so obliquely that the coarse raster undersamples
+  it. Both cells of the pair are flagged;
+- **crease**: a cell whose point bends the line through its two opposite neighbours (along a
+  row, a column or a diagonal) by more than the crease threshold: the angle between
+  ``p - p_prev`` and ``p_next - p``. That is a second difference of the surface made
+  independent of the ray spacing. The threshold is ``max(crease_deg, noise_factor x median
+  bend)``: on a noisy scan the median bend measures the noise, so the threshold rises with it.
+  Triples that span a depth step are left to that cue.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from selscan.strategies.range_image import DIRECTIONS, RangeImage, neighbour
+
+BoolArray = npt.NDArray[np.bool_]
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RangeCueParams:
+    """Thresholds of the range-image cues (see the module docstring).
+
+    Attributes
+    ----------
+    jump_factor : float
+        Neighbour distance over the expected ray spacing above which a pair is a depth step.
+    crease_deg : float
+        Smallest bend angle that is a crease, degrees.
+    noise_factor : float
+        The crease threshold is at least this times the median bend of the scan.
+    silhouettes : bool
+        Flag hit/miss borders.
+    """
+
+    jump_factor: float = 3.0
+    crease_deg: float = 30.0
+    noise_factor: float = 4.0
+    silhouettes: bool = True
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.jump_factor) and self.jump_factor > 1.0):
+            raise ValueError(f"jump_factor must be a number above 1, got {self.jump_factor}")
+        if not (0.0 < self.crease_deg < 180.0):
+            raise ValueError(f"crease_deg must lie in (0, 180) degrees, got {self.crease_deg}")
+        if not (math.isfinite(self.noise_factor) and self.noise_factor >= 0.0):
+            raise ValueError(f"noise_factor must be >= 0, got {self.noise_factor}")
+
+
+@dataclass(frozen=True)
+class RangeCues:
+    """The flagged cells of each cue, and the crease threshold actually used."""
+
+    silhouette: BoolArray
+    depth_step: BoolArray
+    crease: BoolArray
+    crease_threshold_deg: float
+
+    @property
+    def any(self) -> BoolArray:
+        """Cells flagged by at least one cue."""
+        return np.asarray(self.silhouette | self.depth_step | self.crease, dtype=bool)
+
+    def counts(self) -> dict[str, int]:
+        """Flagged cells per cue (for the session log)."""
+        return {
+            "silhouette": int(self.silhouette.sum()),
+            "depth_step": int(self.depth_step.sum()),
+            "crease": int(self.crease.sum()),
+        }
+
+
+def _offsets() -> list[tuple[int, int]]:
+    return [*DIRECTIONS, *((-dr, -dc) for dr, dc in DIRECTIONS)]
+
+
+def silhouette_cells(image: RangeImage) -> BoolArray:
+    """Hit cells with at least one measured miss among their eight neighbours."""
+    hit, measured = image.hit, image.measured
+    miss = measured & ~hit
+    out = np.zeros(image.shape, dtype=bool)
+    for dr, dc in _offsets():
+        out |= hit & neighbour(miss, dr, dc, False)
+    return out
+
+
+def _jumps(image: RangeImage, jump_factor: float) -> dict[tuple[int, int], BoolArray]:
+    """Per offset: the cell and its neighbour both hit, and farther apart than a step allows."""
+    pts, rng = image.points, image.range_m
+    out: dict[tuple[int, int], BoolArray] = {}
+    with np.errstate(invalid="ignore"):
+        for dr, dc in _offsets():
+            other = neighbour(pts, dr, dc, np.nan)
+            gap = np.linalg.norm(pts - other, axis=2)
+            near = np.fmin(rng, np.linalg.norm(other, axis=2))
+            expected = near * image.step_rad * math.hypot(dr, dc)
+            out[(dr, dc)] = np.asarray(gap > jump_factor * expected, dtype=bool)
+    return out
+
+
+def _bends(image: RangeImage, jumps: dict[tuple[int, int], BoolArray]) -> list[FloatArray]:
+    """Bend angle (degrees) at every cell along each direction, NaN where undefined."""
+    pts = image.points
+    bends: list[FloatArray] = []
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for dr, dc in DIRECTIONS:
+            prev = neighbour(pts, -dr, -dc, np.nan)
+            nxt = neighbour(pts, dr, dc, np.nan)
+            u, v = pts - prev, nxt - pts
+            cos = np.einsum("ijk,ijk->ij", u, v) / (
+                np.linalg.norm(u, axis=2) * np.linalg.norm(v, axis=2)
+            )
+            angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+            angle[jumps[(dr, dc)] | jumps[(-dr, -dc)]] = np.nan
+            bends.append(np.asarray(angle, dtype=np.float64))
+    return bends
+
+
+def range_cues(image: RangeImage, params: RangeCueParams | None = None) -> RangeCues:
+    """Silhouettes, depth steps and creases of a range image (see the module docstring)."""
+    p = params or RangeCueParams()
+    shape = image.shape
+    if 0 in shape:
+        none = np.zeros(shape, dtype=bool)
+        return RangeCues(none, none, none, p.crease_deg)
+    silhouette = silhouette_cells(image) if p.silhouettes else np.zeros(shape, dtype=bool)
+    jumps = _jumps(image, p.jump_factor)
+    depth_step = np.zeros(shape, dtype=bool)
+    for flags in jumps.values():
+        depth_step |= flags
+    bends = _bends(image, jumps)
+    stacked = np.stack(bends)
+    finite = stacked[np.isfinite(stacked)]
+    median = float(np.median(finite)) if finite.size else 0.0
+    threshold = max(p.crease_deg, p.noise_factor * median)
+    with np.errstate(invalid="ignore"):
+        crease = np.asarray((stacked > threshold).any(axis=0), dtype=bool)
+    return RangeCues(silhouette, depth_step, crease, threshold)
