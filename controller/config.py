@@ -103,7 +103,7 @@ class GNGConfig(_Section):
 class RoiConfig(_Section):
     """How regions are chosen and how much border their windows get."""
 
-    strategy: str = "paper"
+    strategy: str = "range_edges"
     options: dict[str, OptionValue] = Field(default_factory=dict)
     margin_deg: float = Field(default=0.5, ge=0, allow_inf_nan=False)
     min_window_points: int = Field(default=4, ge=1)
@@ -326,9 +326,10 @@ max_nodes_fraction = 0.25    # stop growing at this share of the coarse points .
 max_epochs = 20              # safety bound on passes over the cloud
 
 [roi]
-strategy = "paper"           # ROI selection rule, by name
-options = { factor = 1.0, min_nodes = 3 }
-margin_deg = 0.5             # border added around every selected cell
+strategy = "range_edges"     # ROI rule: range_edges (default), gng_edges, paper (the paper's)
+options = { jump_factor = 3.0, crease_deg = 30.0 }   # per rule; docs/architecture.md lists them
+# strategy = "paper"; options = { factor = 1.0, min_nodes = 3 }
+margin_deg = 0.5             # border added around every selected cell (half a coarse step)
 min_window_points = 4        # smaller windows are skipped
 
 [fine]
