@@ -186,14 +186,37 @@ def _gap(i: int, c: int, xa: float, lo: float, gh: float, margin: float) -> floa
     return g if g > 0.0 else 0.0
 
 
+@nb.njit(cache=True, inline="always")
+def _box_bound(r, c0, c1, c2, x0, x1, x2, glo, gh, gdim):  # type: ignore[no-untyped-def]
+    """Distance from x to the nearest face of the cell box of Chebyshev radius r around its
+    cell, ignoring faces on the grid's edge (inf when the box covers the whole grid)."""
+    bound = np.inf
+    if c0 - r > 0:
+        bound = min(bound, x0 - (glo[0] + (c0 - r) * gh))
+    if c0 + r < gdim[0] - 1:
+        bound = min(bound, glo[0] + (c0 + r + 1) * gh - x0)
+    if c1 - r > 0:
+        bound = min(bound, x1 - (glo[1] + (c1 - r) * gh))
+    if c1 + r < gdim[1] - 1:
+        bound = min(bound, glo[1] + (c1 + r + 1) * gh - x1)
+    if c2 - r > 0:
+        bound = min(bound, x2 - (glo[2] + (c2 - r) * gh))
+    if c2 + r < gdim[2] - 1:
+        bound = min(bound, glo[2] + (c2 + r + 1) * gh - x2)
+    return bound
+
+
 @nb.njit(cache=True)
-def nearest_two(x, w, glo, gh, inv_h, gdim, head):  # type: ignore[no-untyped-def]
+def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ignore[no-untyped-def]
     """Exact two nearest nodes of x: (s1, s2, squared distance to s1), ties to the lower index.
 
-    Shell r holds the cells at Chebyshev distance r from x's cell. A cell is skipped when its
-    nearest point is farther than the current second best; the search ends when the box searched
-    so far is farther from x than the second best (or covers the grid). A margin far above the
-    rounding of cell indices keeps both tests conservative, hence exact.
+    First the 3 x 3 x 3 block of cells around x's cell: every cell head (and its first node)
+    is loaded up front, so the cache misses overlap, then the non-empty cells are walked nearest
+    first. Then shells of Chebyshev radius r = 2, 3, ... until the box searched so far is
+    farther from x than the second best (or covers the grid). A cell is skipped when its
+    nearest point is farther than the current second best. A margin far above the rounding of
+    cell indices keeps both tests conservative, hence exact. ``sc_node`` (27,) and ``sc_gap``
+    (28,) are scratch space.
     """
     x0 = x[0]
     x1 = x[1]
@@ -208,8 +231,59 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head):  # type: ignore[no-untyped-de
     b2 = -1
     d1 = np.inf
     d2 = np.inf
-    r = 0
+    # Phase 1: gather the non-empty cells of the 3 x 3 x 3 block with their distance bound.
+    m = 0
+    touch = 0.0
+    for i0 in range(max(c0 - 1, 0), min(c0 + 1, gdim[0] - 1) + 1):
+        g0 = _gap(i0, c0, x0, glo[0], gh, margin)
+        for i1 in range(max(c1 - 1, 0), min(c1 + 1, n1 - 1) + 1):
+            g1 = _gap(i1, c1, x1, glo[1], gh, margin)
+            s01 = g0 * g0 + g1 * g1
+            base = (i0 * n1 + i1) * n2
+            for i2 in range(max(c2 - 1, 0), min(c2 + 1, n2 - 1) + 1):
+                node = head[base + i2]
+                if node >= 0:
+                    g2 = _gap(i2, c2, x2, glo[2], gh, margin)
+                    gap = s01 + g2 * g2
+                    # Insertion into the list sorted by gap (at most 27 entries).
+                    j = m
+                    while j > 0 and sc_gap[j - 1] > gap:
+                        sc_gap[j] = sc_gap[j - 1]
+                        sc_node[j] = sc_node[j - 1]
+                        j -= 1
+                    sc_gap[j] = gap
+                    sc_node[j] = node
+                    touch += w[node, 0]
+                    m += 1
+    sc_gap[27] = touch  # a visible store keeps the prefetching loads alive
+    # Phase 2: walk those cells nearest first.
+    for j in range(m):
+        if sc_gap[j] > d2:
+            break
+        node = sc_node[j]
+        while node >= 0:
+            dx = x0 - w[node, 0]
+            dy = x1 - w[node, 1]
+            dz = x2 - w[node, 2]
+            dd = dx * dx + dy * dy + dz * dz
+            if dd < d1 or (dd == d1 and node < b1):
+                d2 = d1
+                b2 = b1
+                d1 = dd
+                b1 = node
+            elif dd < d2 or (dd == d2 and node < b2):
+                d2 = dd
+                b2 = node
+            node = int(w[node, 3])
+    r = 1
     while True:
+        bound = _box_bound(r, c0, c1, c2, x0, x1, x2, glo, gh, gdim)
+        if bound == np.inf:
+            break  # the box covers the whole grid
+        bound -= margin
+        if b2 >= 0 and bound > 0.0 and bound * bound > d2:
+            break
+        r += 1
         lo0 = max(c0 - r, 0)
         hi0 = min(c0 + r, gdim[0] - 1)
         lo1 = max(c1 - r, 0)
@@ -230,7 +304,7 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head):  # type: ignore[no-untyped-de
                 edge = e0 or abs(i1 - c1) == r
                 base = (i0 * n1 + i1) * n2
                 # Off the shell's x-y rim only the two z faces (c2 -/+ r) are new.
-                step = 1 if edge or r == 0 else 2 * r
+                step = 1 if edge else 2 * r
                 i2 = lo2 if edge else c2 - r
                 while i2 <= hi2:
                     if i2 >= 0:
@@ -252,26 +326,6 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head):  # type: ignore[no-untyped-de
                                     b2 = node
                                 node = int(w[node, 3])
                     i2 += step
-        # Distance from x to the nearest face of the searched box that is not the grid's edge.
-        bound = np.inf
-        if c0 - r > 0:
-            bound = min(bound, x0 - (glo[0] + (c0 - r) * gh))
-        if c0 + r < gdim[0] - 1:
-            bound = min(bound, glo[0] + (c0 + r + 1) * gh - x0)
-        if c1 - r > 0:
-            bound = min(bound, x1 - (glo[1] + (c1 - r) * gh))
-        if c1 + r < n1 - 1:
-            bound = min(bound, glo[1] + (c1 + r + 1) * gh - x1)
-        if c2 - r > 0:
-            bound = min(bound, x2 - (glo[2] + (c2 - r) * gh))
-        if c2 + r < n2 - 1:
-            bound = min(bound, glo[2] + (c2 + r + 1) * gh - x2)
-        if bound == np.inf:
-            break  # the box covers the whole grid
-        bound -= margin
-        if b2 >= 0 and bound > 0.0 and bound * bound > d2:
-            break
-        r += 1
     return b1, b2, d1
 
 
@@ -367,6 +421,8 @@ def run_gng(  # type: ignore[no-untyped-def]
     cap = w.shape[0]
     width = nbr.shape[1]
     removed = np.zeros(width, np.int64)
+    sc_node = np.zeros(27, np.int64)
+    sc_gap = np.zeros(28, np.float64)
     ncells_now = gdim[0] * gdim[1] * gdim[2]
     inv_h = 1.0 / gh
     while pos < end:
@@ -378,7 +434,7 @@ def run_gng(  # type: ignore[no-untyped-def]
         if insert_now and n >= cap:
             return NEED_NODES, pos
         x = points[order[pos]]
-        s1, s2, d1 = nearest_two(x, w, glo, gh, inv_h, gdim, head)
+        s1, s2, d1 = nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap)
         j12 = _row_find(nbr, deg, s1, s2)
         if j12 < 0 and (deg[s1] >= width or deg[s2] >= width):
             return NEED_WIDTH, pos

@@ -141,7 +141,15 @@ def test_grid_search_equals_linear_scan_with_ties(
         state._allocate_grid()
     state._fill_grid()
     s1, s2, d1 = _gng_kernel.nearest_two(
-        x, state.w, state.glo, state.gh, 1.0 / state.gh, state.gdim, state.head
+        x,
+        state.w,
+        state.glo,
+        state.gh,
+        1.0 / state.gh,
+        state.gdim,
+        state.head,
+        np.zeros(27, np.int64),
+        np.zeros(28),
     )
     d = ((nodes - x) ** 2).sum(axis=1)
     order = np.lexsort((np.arange(d.size), d))
