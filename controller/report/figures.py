@@ -85,7 +85,7 @@ def map_figure(view: SessionView) -> FigureSpec | None:
         (
             PointLayer(view.coarse, _solid(view.coarse.shape[0], GREY), scale=0.6),
             LineLayer(seg, _solid(seg.shape[0], DARK), width_px=0.8),
-            PointLayer(m.nodes_m, _solid(m.nodes_m.shape[0], NODE), scale=0.5),
+            PointLayer(m.nodes_m, _solid(m.nodes_m.shape[0], NODE), scale=0.5, min_px=3.5),
         ),
         legend=(("coarse points", GREY), ("map edges", DARK), ("map nodes", NODE)),
     )
@@ -109,11 +109,10 @@ def density_figure(view: SessionView) -> FigureSpec | None:
     layers: list[PointLayer | LineLayer] = [
         PointLayer(view.coarse, _solid(view.coarse.shape[0], (0.88, 0.88, 0.88)), scale=0.6),
         LineLayer(seg, edge_rgb, width_px=1.4),
-        PointLayer(m.nodes_m[in_region], colours[labels[in_region]], scale=0.6),
+        PointLayer(m.nodes_m[in_region], colours[labels[in_region]], scale=0.6, min_px=3.5),
     ]
-    legend = tuple(
-        (f"area {r.id}: {r.node_ids.size} nodes", _rgb(colours[r.id]))
-        for r in det.regions[:MAX_LEGEND]
+    legend = _capped(
+        [(f"area {r.id}: {r.node_ids.size} nodes", _rgb(colours[r.id])) for r in det.regions]
     )
     threshold_mm = det.threshold * _scale_m(view) * 1000.0
     return FigureSpec(
@@ -140,6 +139,14 @@ def _scale_m(view: SessionView) -> float:
     return float(np.median(b[ok] / a[ok])) if ok.any() else 1.0
 
 
+def _capped(entries: list[tuple[str, RGB]]) -> tuple[tuple[str, RGB], ...]:
+    """At most MAX_LEGEND entries, the last one saying how many were left out."""
+    if len(entries) <= MAX_LEGEND:
+        return tuple(entries)
+    rest = len(entries) - MAX_LEGEND + 1
+    return (*entries[: MAX_LEGEND - 1], (f"... and {rest} more", (1.0, 1.0, 1.0)))
+
+
 def _rgb(c: FloatArray) -> RGB:
     return (float(c[0]), float(c[1]), float(c[2]))
 
@@ -163,8 +170,7 @@ def roi_figure(view: SessionView) -> FigureSpec | None:
             continue
         scanned += 1
         layers.append(PointLayer(cloud.points, _solid(cloud.points.shape[0], _rgb(colours[i]))))
-        if len(legend) <= MAX_LEGEND:
-            legend.append((f"ROI {rid}: {cloud.points.shape[0]} points", _rgb(colours[i])))
+        legend.append((f"ROI {rid}: {cloud.points.shape[0]} points", _rgb(colours[i])))
     windows = sum(len(r.get("windows", [])) for r in plan.get("rois", []))
     strategy = view.manifest.get("config", {}).get("roi", {}).get("strategy", "?")
     return FigureSpec(
@@ -174,7 +180,7 @@ def roi_figure(view: SessionView) -> FigureSpec | None:
         f"{plan.get('step_deg', '?')} deg; {scanned} scanned so far, each coloured by its "
         "fine points.",
         tuple(layers),
-        legend=tuple(legend),
+        legend=_capped(legend),
     )
 
 

@@ -68,7 +68,7 @@ def _frame(ax: Axes, pts: FloatArray) -> float:
 def _marker_area(layer: PointLayer, px_per_m: float) -> float:
     """Scatter marker area (points^2) so neighbouring markers about touch."""
     diameter_px = marker_spacing(layer.points) * px_per_m * layer.scale
-    diameter_px = float(np.clip(diameter_px, MIN_MARKER_PX, MAX_MARKER_PX))
+    diameter_px = float(np.clip(diameter_px, max(MIN_MARKER_PX, layer.min_px), MAX_MARKER_PX))
     diameter_pt = diameter_px * 72.0 / DPI
     return diameter_pt**2
 

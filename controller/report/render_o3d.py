@@ -93,7 +93,7 @@ def render_image(spec: FigureSpec, width: int, height: int) -> np.ndarray:
             if not layer.points.size:
                 continue
             size = marker_spacing(layer.points) * px_per_m * layer.scale
-            material.point_size = float(np.clip(size, 1.5, 14.0))
+            material.point_size = float(np.clip(size, max(1.5, layer.min_px), 14.0))
         else:
             if not layer.segments.size:
                 continue

@@ -19,7 +19,9 @@ RGB = tuple[float, float, float]
 
 @dataclass(frozen=True)
 class PointLayer:
-    """Points with one colour each; ``scale`` enlarges the auto-sized markers (1 = touching).
+    """Points with one colour each, as markers sized to about touch (``scale`` times that).
+
+    ``min_px`` keeps sparse-looking but important points (map nodes) visible.
 
     Attributes
     ----------
@@ -32,6 +34,7 @@ class PointLayer:
     points: FloatArray
     colors: FloatArray
     scale: float = 1.0
+    min_px: float = 1.2
 
 
 @dataclass(frozen=True)
