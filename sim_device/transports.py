@@ -8,7 +8,8 @@ link is cut by a fault, while the device keeps its state (a head unplugged and p
   works when both ends agree on the baud rate, so the server compares the slave's baud rate
   (set by the client through termios) with the device's: on a mismatch the device hears nothing
   and the client reads garbage, until they agree (``check_baud=False`` turns this off). A link
-  cut makes the device deaf and mute until the client closes the port and opens it again.
+  cut makes the device deaf and mute until the client closes the port and opens it again, or
+  ``outage_s`` (2 s) has passed, whichever comes first.
 - **TCP**: ``socket://127.0.0.1:PORT`` for pyserial; port 0 picks a free port and
   :attr:`TcpServer.url` names the real one. A link cut closes the connection.
 
@@ -260,9 +261,10 @@ class TcpServer:
 class PtyServer:
     """The device on a pseudo-terminal; :attr:`url` is the slave path to open with pyserial."""
 
-    def __init__(self, link: DeviceLink, *, check_baud: bool = True) -> None:
+    def __init__(self, link: DeviceLink, *, check_baud: bool = True, outage_s: float = 2.0) -> None:
         self.link = link
         self.check_baud = check_baud
+        self.outage_s = outage_s
         self._master, slave = pty.openpty()
         tty.setraw(self._master)
         tty.setraw(slave)
@@ -311,8 +313,10 @@ class PtyServer:
         return False
 
     def _stay_dark_until_hangup(self, stop: threading.Event) -> None:
-        """After a link cut: swallow everything until the client closes the port."""
-        while not stop.is_set() and self._client_present():
+        """After a link cut: swallow everything until the client closes the port, or until
+        ``outage_s`` has passed (the cable is back; a quick close-and-reopen may go unseen)."""
+        back_at = time.monotonic() + self.outage_s
+        while not stop.is_set() and self._client_present() and time.monotonic() < back_at:
             with contextlib.suppress(OSError):
                 os.read(self._master, _READ_CHUNK)
             _run_dark(self.link)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from emulator_fixtures import emulator
 
-from drivers.errors import DeviceFault, DeviceTimeoutError, ProtocolError
+from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError, ProtocolError
 from drivers.interface import SampleBlock
 from drivers.serial_driver import SerialScannerDriver
 from drivers.serial_link import Timeouts
@@ -128,3 +128,19 @@ def test_busy_homing_after_power_up_is_waited_out(
             blocks = list(driver.raster(WINDOW))
     assert waited > 0.5, "the head answered E101 while it homed"
     assert same(blocks, reference)
+
+
+@pytest.mark.pty
+def test_link_cut_on_a_pty_is_recovered_or_reported(reference: list[SampleBlock]) -> None:
+    """A cut pty goes silent; the driver reconnects (or raises and a new connection resumes)."""
+    faults = FaultConfig(link_drop_after_bytes=(1200,))
+    with emulator("pty", "figurine", faults=faults) as emu:
+        got: list[SampleBlock] = []
+        try:
+            with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
+                for block in driver.raster(WINDOW):
+                    got.append(block)
+        except (DeviceTimeoutError, DeviceConnectionError):
+            with SerialScannerDriver.from_url(emu.url, timeouts=FAST) as driver:
+                got += list(driver.raster(WINDOW, start_row=len(got)))
+    assert same(got, reference)
