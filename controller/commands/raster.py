@@ -116,7 +116,8 @@ def handle(args: argparse.Namespace) -> int:
         out = _write(args.out, driver, acquired)
         row = acquired.next_row(args.start_row)
         saved = f"; {acquired.rays} rays saved to {out}" if out else ""
-        hint = f"; resume with --start-row {row}" if row < window.n_rows else ""
+        resumable = acquired.blocks and row < window.n_rows
+        hint = f"; resume with --start-row {row}" if resumable else ""
         if isinstance(err, KeyboardInterrupt):
             raise CliError(f"interrupted{saved}{hint}", ExitCode.ABORTED) from None
         raise CliError(f"{args.device}: {err}{saved}{hint}", ExitCode.DEVICE) from err
