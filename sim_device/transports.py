@@ -121,6 +121,11 @@ class _Outbox:
         return min(max(self._slices[0][0] - time.monotonic(), 0.0), _POLL_S)
 
     @property
+    def due(self) -> bool:
+        """Whether a slice may go out now."""
+        return bool(self._slices) and self._slices[0][0] <= time.monotonic()
+
+    @property
     def empty(self) -> bool:
         return not self._slices
 
@@ -143,7 +148,8 @@ def _serve_connection(
     while not stop.is_set():
         if link.streaming and box.size < _HIGH_WATER and not box.drop_after:
             box.add(link.pump())
-        mask = select.POLLIN | (select.POLLOUT if not box.empty else 0)
+        # Ask for POLLOUT only when a slice is due: else a paced stream would spin.
+        mask = select.POLLIN | (select.POLLOUT if box.due else 0)
         poller.register(fd, mask)
         busy = link.streaming and box.size < _HIGH_WATER
         timeout_s = 0.0 if busy else box.wait_s()
