@@ -250,8 +250,8 @@ def test_composite_driver_by_configuration_alone(tmp_path: Path):
         config = tmp_path / "composite.toml"
         config.write_text(
             f'[driver]\nname = "composite"\nurl = "{urls[0]}"\n'
-            f'options = {{ rangefinder = "{urls[1]}" }}\n'
-            "[coarse]\npan_deg = [-6.0, 6.0]\ntilt_deg = [-4.0, 4.0]\nstep_deg = 1.0\n"
+            f'options = {{ rangefinder = "{urls[1]}", settle_s = 0.002 }}\n'
+            "[coarse]\npan_deg = [-5.0, 5.0]\ntilt_deg = [-3.0, 3.0]\nstep_deg = 1.0\n"
             "[fine]\nstep_deg = 0.5\n"
         )
         done = selscan("run", "--config", str(config), "--out", str(out), "--json")
