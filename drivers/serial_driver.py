@@ -515,7 +515,7 @@ class SerialScannerDriver:
             block = self._handle(stream, frame)
             if block is not None:
                 yield block
-            if not stream.active or stream.broken:
+            if not stream.active or stream.broken or self._abort.is_set():
                 return
 
     def _handle(self, stream: _Stream, frame: p.Frame) -> SampleBlock | None:

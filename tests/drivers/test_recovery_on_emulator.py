@@ -73,3 +73,15 @@ def test_reconnecting_gives_up_with_a_clear_message() -> None:
     driver.timeouts = dataclasses.replace(TIMEOUTS, reconnect_s=1.0)
     with driver, pytest.raises(DeviceConnectionError, match="could not reconnect within 1 s"):
         list(driver.raster(WINDOW))
+
+
+def test_abort_mid_stream_leaves_the_head_ready_for_the_next_raster() -> None:
+    with _driver(_url("seed=3")) as driver:
+        rows = []
+        for block in driver.raster(WINDOW):
+            rows.append(int(block.row[0]))
+            driver.abort()  # as a controller thread would; no break
+        assert rows == [0]
+        again = [int(b.row[0]) for b in driver.raster(WINDOW, start_row=1)]
+        assert again == list(range(1, WINDOW.n_rows))
+        assert driver.resumes == 0
