@@ -289,7 +289,8 @@ class EmulatedScanner:
         if self.homing:
             return self._error(ErrorCode.BUSY_HOMING, "Busy homing")
         if self.faults.fails(name):
-            return self._injected_fault(name)
+            persist = isinstance(command, BaudCommand) and command.persist
+            return self._injected_fault(name, persist)
         if self._job is not None and name not in ("$RX", "$RQ", "$CK", "H"):
             return self._error(ErrorCode.SCAN_RUNNING, "Scan running")
         try:
@@ -301,10 +302,10 @@ class EmulatedScanner:
         except CommandError as err:
             return self._line(err.reply())
 
-    def _injected_fault(self, name: str) -> list[bytes]:
+    def _injected_fault(self, name: str, persist: bool = False) -> list[bytes]:
         if name.startswith(("$L", "$R")):  # the rangefinder failed: the laser goes off
             code, what = ErrorCode.LASER_FAULT, "Laser fault"
-        elif name in ("DS", "DR", "DF"):
+        elif name in ("DS", "DR", "DF") or persist:
             code, what = ErrorCode.STORAGE_FAULT, "Settings storage fault"
         else:
             code, what = ErrorCode.AXIS_FAULT, "Axis fault"

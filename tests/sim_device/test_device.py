@@ -328,3 +328,13 @@ def test_homing_at_power_up_answers_busy(wall_laser: Rangefinder) -> None:
     assert not device.homing
     assert ask(device, "PP") == b"* 0\r\n"
     assert clock(device) == pytest.approx(config.homing_s)
+
+
+def test_injected_storage_fault_for_saving_commands(wall_laser: Rangefinder) -> None:
+    faults = FaultInjector(FaultConfig(fail_commands={"DS": 1.0, "@": 2.0}))
+    device = EmulatedScanner(wall_laser, faults=faults)
+    assert ask(device, "DS").startswith(b"! E203")
+    assert ask(device, "@(460800,0,T)").startswith(b"! E203")
+    assert ask(device, "@(460800,0,F)").startswith(b"! E202")
+    assert device.baud == 115200
+    assert ask(device, "DS") == b"*\r\n"
