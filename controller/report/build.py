@@ -16,6 +16,7 @@ from controller.errors import SessionStorageError
 from controller.report.data import load_session
 from controller.report.figures import build_figures, missing_figures
 from controller.report.page import RenderedFigure, render_page
+from controller.report.render_mpl import render_matplotlib
 from controller.report.scene import FigureSpec
 from controller.store import atomic_file
 
@@ -50,8 +51,6 @@ def choose_renderer(name: RendererName) -> tuple[Callable[[FigureSpec], bytes], 
     RendererUnavailable
         When ``open3d`` is asked for and its offscreen renderer does not work here.
     """
-    from controller.report.render_mpl import render_matplotlib
-
     if name == "matplotlib":
         return render_matplotlib, "matplotlib (Agg)"
     from controller.report.render_o3d import probe_open3d, render_open3d
@@ -96,9 +95,20 @@ def write_report(
     """
     view = load_session(session_dir)
     out = Path(out_dir) if out_dir is not None else Path(session_dir) / "report"
-    _make_folder(out)
     draw, note = choose_renderer(renderer)
-    rendered = [RenderedFigure(spec, draw(spec)) for spec in build_figures(view)]
+    _make_folder(out)
+    specs = build_figures(view)
+    try:
+        rendered = [RenderedFigure(spec, draw(spec)) for spec in specs]
+    except RuntimeError as err:  # Open3D passed the probe but failed on a real figure
+        if draw is render_matplotlib:
+            raise
+        if renderer == "open3d":
+            raise RendererUnavailable(
+                f"Open3D's offscreen renderer failed: {err}; use --renderer matplotlib or auto"
+            ) from err
+        note = f"matplotlib (Agg); the Open3D offscreen renderer failed: {err}"
+        rendered = [RenderedFigure(spec, render_matplotlib(spec)) for spec in specs]
     missing = missing_figures(view)
     files = {f"{fig.spec.name}.png": fig.png for fig in rendered}
     files[REPORT_NAME] = render_page(view, rendered, missing, note).encode("utf-8")

@@ -25,6 +25,7 @@ _PROBE = """
 import numpy as np
 from selscan.o3d import open3d
 o3d = open3d()
+o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 r = o3d.visualization.rendering.OffscreenRenderer(64, 48)
 pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.random.default_rng(0).random((50, 3))))
 m = o3d.visualization.rendering.MaterialRecord()
@@ -76,6 +77,7 @@ def render_image(spec: FigureSpec, width: int, height: int) -> np.ndarray:
     from selscan.o3d import open3d
 
     o3d = open3d()
+    o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)  # no headless warnings
     rendering = o3d.visualization.rendering
     renderer = rendering.OffscreenRenderer(width, height)
     renderer.scene.set_background([1.0, 1.0, 1.0, 1.0])

@@ -14,7 +14,7 @@ import pytest
 
 from controller.cli import main
 from controller.exit_codes import ExitCode
-from controller.report import write_report
+from controller.report import RendererUnavailable, write_report
 from controller.report.data import load_session
 from controller.report.render_mpl import HEIGHT_PX, WIDTH_PX
 from controller.report.render_o3d import probe_open3d
@@ -135,6 +135,23 @@ def test_open3d_asked_for_where_it_cannot_run_is_a_usage_error(session: Path, tm
     code = main(["report", str(session), "--out", str(tmp_path), "--renderer", "open3d"])
     assert code == ExitCode.USAGE
     assert "--renderer matplotlib" in capsys.readouterr().err
+
+
+def test_open3d_failing_on_a_figure_falls_back_to_matplotlib(
+    session: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    from controller.report import build
+
+    def broken(spec: object) -> bytes:
+        raise RuntimeError("Filament: out of memory")
+
+    monkeypatch.setattr(build, "choose_renderer", lambda name: (broken, "Open3D"))
+    report = write_report(session, tmp_path, "auto")
+    assert report.renderer.endswith("the Open3D offscreen renderer failed: Filament: out of memory")
+    assert len(report.figures) == len(FIGURES)
+    assert "Filament: out of memory" in report.html.read_text()
+    with pytest.raises(RendererUnavailable, match="out of memory"):
+        write_report(session, tmp_path, "open3d")
 
 
 def test_an_unfinished_session_reports_what_it_has(session: Path, tmp_path: Path, capsys):
