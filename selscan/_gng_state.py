@@ -47,9 +47,11 @@ class GNGState:
         self.fstate = np.ones(1, np.float64)
         lo = pts.min(axis=0)
         hi = pts.max(axis=0)
-        pad = 1e-9 * max(float((hi - lo).max()), 1e-12)
+        # Pad the box so it has a size even for a flat or single-point cloud far from the origin.
+        size = max(float((hi - lo).max()), 1e-9 * max(1.0, float(np.abs(pts).max())))
+        pad = 1e-6 * size
         self.glo = lo - pad
-        self.extent = (hi + pad) - self.glo
+        self.extent = (hi - lo) + 2.0 * pad
         self.gh = float(self.extent.max())
         self._allocate_grid()
 

@@ -110,3 +110,22 @@ def test_bad_parameters_are_refused(kwargs: dict[str, object], message: str) -> 
 def test_bad_clouds_are_refused(points: np.ndarray, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         train_gng(points, GNGParams(), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    "points",
+    [
+        np.ones((40, 3)),  # one point repeated: every distance ties
+        np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]),
+        np.c_[np.linspace(0.0, 1.0, 120), np.zeros(120), np.zeros(120)],  # flat in two axes
+        np.random.default_rng(0).normal(size=(200, 3)) * 1e-3 + 1e6,  # far from the origin
+        np.repeat(np.random.default_rng(1).normal(size=(20, 3)), 8, axis=0),  # duplicates
+    ],
+    ids=["identical", "two-points", "line", "offset", "duplicates"],
+)
+def test_degenerate_clouds_match_the_reference(points: np.ndarray) -> None:
+    params = GNGParams(lam=5, a_max=3, max_epochs=4)
+    a = train_gng(points, params, np.random.default_rng(0))
+    b = reference_train_gng(points, params, np.random.default_rng(0))
+    _same_graph(a, b)
+    assert np.isfinite(a.nodes).all()
