@@ -260,3 +260,22 @@ def test_composite_driver_by_configuration_alone(tmp_path: Path):
     assert result["state"] == "done"
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["driver"]["name"] == "composite"
+
+
+def test_resume_on_a_restarted_emulator_at_a_new_url(reference: Path, tmp_path: Path):
+    out = tmp_path / "s"
+    with sim_device_process("--scene", "door", "--listen", "pty", "--seed", "1") as (_, first):
+        proc = popen(*session_args(first[0], out))
+        try:
+            wait_for(lambda: chunks(out, "L1-") >= 4, proc)
+            proc.send_signal(signal.SIGKILL)
+            proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    with sim_device_process("--scene", "door", "--listen", "pty", "--seed", "1") as (_, second):
+        resumed = selscan("resume", str(out), "--device", second[0], "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert [r["device_url"] for r in manifest["runs"]] == [first[0], second[0]]
+    assert_same_merged(out, reference)
