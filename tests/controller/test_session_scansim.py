@@ -232,3 +232,21 @@ def test_point_budget_is_honoured_most_valuable_first(tmp_path: Path, reference:
     assert ordered == sorted(ordered, reverse=True)
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["rays"] == budget
+
+
+@pytest.mark.parametrize("slack", [1.01, 0.99])
+def test_device_time_budget_admits_an_roi_only_if_it_fits(
+    tmp_path: Path, reference: Path, slack: float
+):
+    ref = json.loads((reference / "manifest.json").read_text())
+    best = json.loads((reference / "plans" / "level-1.json").read_text())["rois"][0]
+    coarse_s = ref["stages"]["coarse"]["device_seconds"]
+    per_ray = coarse_s / (25 * 22)  # the planner's estimate: the coarse scan's time per ray
+    budget_s = coarse_s + per_ray * best["points"] * slack
+    out = tmp_path / "s"
+    outcome = start_session(small_config(out, budget={"device_seconds": budget_s}))
+    assert outcome.state == "done", outcome.error
+    plan = json.loads((out / "plans" / "level-1.json").read_text())
+    scanned = {r["roi_id"] for r in plan["rois"]}
+    assert (best["roi_id"] in scanned) == (slack > 1)
+    assert (best["roi_id"] in plan["over_budget"]) == (slack < 1)
