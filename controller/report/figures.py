@@ -80,7 +80,7 @@ def map_figure(view: SessionView) -> FigureSpec | None:
         "gng_map",
         "GNG map",
         f"{m.nodes_m.shape[0]} nodes and {m.edges.shape[0]} edges, trained on "
-        f"{view.coarse.shape[0]} points ({nm.signals} signals, {nm.train_seconds:.2f} s, "
+        f"{view.coarse.shape[0]} points ({nm.signals} signals, {nm.train_seconds * 1e3:.1f} ms, "
         f"stopped by {nm.stop_reason}).",
         (
             PointLayer(view.coarse, _solid(view.coarse.shape[0], GREY), scale=0.6),
@@ -115,13 +115,15 @@ def density_figure(view: SessionView) -> FigureSpec | None:
         [(f"area {r.id}: {r.node_ids.size} nodes", _rgb(colours[r.id])) for r in det.regions]
     )
     threshold_mm = det.threshold * _scale_m(view) * 1000.0
+    strategy = view.manifest.get("config", {}).get("roi", {}).get("strategy", "paper")
+    chosen = "" if strategy == "paper" else f" This session chose its ROIs by {strategy!r}."
     return FigureSpec(
         "high_density",
         "High-density areas of the map",
-        f"Edges longer than {threshold_mm:.1f} mm (the mean edge length x factor) dropped: "
-        f"{kept.shape[0]} of {m.edges.shape[0]} edges stay, {len(det.regions)} connected "
-        f"areas of at least 3 nodes ({int(in_region.sum())} nodes), {det.small_regions} "
-        "smaller ones left out.",
+        f"The paper's rule: edges longer than {threshold_mm:.1f} mm (the mean edge length x "
+        f"factor) dropped; {kept.shape[0]} of {m.edges.shape[0]} edges stay, "
+        f"{len(det.regions)} connected areas of at least 3 nodes ({int(in_region.sum())} "
+        f"nodes), {det.small_regions} smaller ones left out.{chosen}",
         tuple(layers),
         legend=legend,
     )
