@@ -155,3 +155,54 @@ def test_grid_search_equals_linear_scan_with_ties(
     order = np.lexsort((np.arange(d.size), d))
     assert (s1, s2) == (order[0], order[1])
     assert d1 == d[order[0]]
+
+
+def _run_until(state: _gng_state.GNGState, pts: np.ndarray, order: np.ndarray, end: int) -> None:
+    pos = 0
+    while pos < end:
+        status, pos = state.run(pts, order, pos, end)
+        if status == _gng_kernel.NEED_NODES:
+            state.grow_nodes()
+        elif status == _gng_kernel.NEED_WIDTH:
+            state.widen()
+        elif status == _gng_kernel.NEED_GRID:
+            state.refine_grid()
+        elif status == _gng_kernel.MAX_NODES:
+            return
+
+
+@settings(max_examples=20, deadline=None)
+@given(seeds, st.integers(1, 300), st.integers(1, 8), st.integers(0, 10))
+def test_adjacency_rows_are_symmetric_and_the_grid_holds_every_node(
+    seed: int, signals: int, lam: int, a_max: int
+) -> None:
+    pts = _blob(seed, 300)
+    params = GNGParams(lam=lam, a_max=a_max)
+    state = _gng_state.GNGState.start(pts, np.array([0, 1]), params, 300)
+    order = np.random.default_rng(seed).permutation(300)
+    _run_until(state, pts, order, signals)
+    n = state.n
+    rows = {
+        u: dict(zip(state.nbr[u, : state.deg[u]], state.nage[u, : state.deg[u]], strict=True))
+        for u in range(n)
+    }
+    for u, row in rows.items():
+        for v, stamp in row.items():
+            assert 0 <= v < n
+            assert v != u
+            assert rows[int(v)][u] == stamp, "both halves of an edge agree"
+    # Every live node sits in exactly the cell its position maps to, and in no other.
+    seen = []
+    for cell in np.flatnonzero(state.head >= 0):
+        node = int(state.head[cell])
+        while node >= 0:
+            seen.append(node)
+            assert state.ncell[node] == cell
+            inv_h = 1.0 / state.gh
+            assert _gng_kernel._cell_of(state.w, node, state.glo, inv_h, state.gdim) == cell
+            node = int(state.w[node, 3])
+    assert sorted(seen) == list(range(n))
+    assert state.istate[_gng_kernel.I_OCC] == np.count_nonzero(state.head >= 0)
+    # The heap's top is the max-error node (lowest index on ties).
+    errors = state.es[:n]
+    assert state.heap[0] == int(np.flatnonzero(errors == errors.max())[0])
