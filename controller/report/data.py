@@ -16,7 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.errors import SessionStorageError
-from controller.store import SessionStore
+from controller.store import FORMAT, SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.roi import RoiDetection, detect_regions
@@ -82,8 +82,15 @@ def load_session(root: Path) -> SessionView:
             f"{root}: not a selscan session (no manifest.json); give a directory made by "
             "`selscan run` or `selscan demo`"
         )
-    store = SessionStore.open(root)
+    # not SessionStore.open: it deletes leftover temporary files, which in a session still
+    # running in another process are the files being written
+    store = SessionStore(root)
     manifest = store.read_manifest()
+    if manifest.get("format") != FORMAT:
+        raise ReportInputError(
+            f"{root / 'manifest.json'}: not a selscan session manifest (format "
+            f"{manifest.get('format')!r}, expected {FORMAT!r})"
+        )
     offset = _beam_offset(manifest)
     if not store.has_raster("coarse"):
         raise ReportInputError(

@@ -193,6 +193,21 @@ def test_bad_input_is_named_with_exit_code_input(tmp_path: Path, capsys, make, m
     assert err.count("\n") == 1
 
 
+def test_a_foreign_manifest_is_refused(tmp_path: Path, capsys):
+    (tmp_path / "manifest.json").write_text('{"format": "something-else/2"}')
+    assert main(["report", str(tmp_path), "--renderer", "matplotlib"]) == ExitCode.INPUT
+    assert "not a selscan session manifest" in capsys.readouterr().err
+
+
+def test_a_running_session_keeps_its_files_in_flight(session: Path, tmp_path: Path):
+    live = tmp_path / "live"
+    shutil.copytree(session, live, ignore=shutil.ignore_patterns("report"))
+    in_flight = live / "rasters" / "coarse" / ".rows-00099-00099.npz.abc.tmp"
+    in_flight.write_bytes(b"being written by the session")
+    write_report(live, tmp_path / "out", "matplotlib")
+    assert in_flight.exists()
+
+
 def test_a_coarse_scan_without_returns_is_refused(session: Path, tmp_path: Path, capsys):
     empty = tmp_path / "empty"
     empty.mkdir()
