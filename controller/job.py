@@ -17,6 +17,7 @@ On every failure or abort the head is halted and the laser switched off.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -177,10 +178,17 @@ class ScanJob:
         return str(self.machine.current_state_value)
 
     def emit(self, kind: str, **fields: Any) -> None:
-        """Send an event to every job listener."""
+        """Send an event to every job listener.
+
+        A warning never raises (it is sent while handling another error).
+        """
         event = {"kind": kind, "state": self.state, **fields}
         for listener in self.listeners:
-            listener.on_job_event(event)
+            if kind == "warning":
+                with contextlib.suppress(Exception):
+                    listener.on_job_event(event)
+            else:
+                listener.on_job_event(event)
 
     def _safe_point(self) -> None:
         if self._abort_requested:
@@ -219,7 +227,10 @@ class ScanJob:
         except (SessionAborted, KeyboardInterrupt) as err:
             self._make_safe()
             self.error = err
-            self.machine.send("abort")
+            try:
+                self.machine.send("abort")
+            except Exception as again:  # e.g. a full disk: the abort itself still stands
+                self.emit("warning", message=f"recording the abort failed: {again}")
             if isinstance(err, SessionAborted):
                 raise
             raise SessionAborted("aborted by the operator (Ctrl-C)") from err
@@ -227,7 +238,10 @@ class ScanJob:
             self._make_safe()
             self.error = err
             if self.state not in ("done", "failed", "aborted", "idle"):
-                self.machine.send("fail")
+                try:
+                    self.machine.send("fail")
+                except Exception as again:  # e.g. a full disk: keep the first error
+                    self.emit("warning", message=f"recording the failure failed: {again}")
             raise
         finally:
             self._close()

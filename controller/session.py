@@ -164,7 +164,10 @@ def _execute(
     }
     if job.state == "done":
         totals["merged"] = "merged.ply"
-    recorder.finish(job.state, totals, error)
+    try:
+        recorder.finish(job.state, totals, error)
+    except SessionStorageError as err:  # the disk failed as well: report the first error
+        error = error or err
     return SessionOutcome(job.state, result_from_manifest(store), error, store)
 
 

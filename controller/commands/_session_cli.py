@@ -44,6 +44,12 @@ class OperatorInterrupts:
         self.job.request_abort()
         raise KeyboardInterrupt
 
+    def terminate(self, signum: int, frame: FrameType | None) -> None:
+        """SIGTERM: abort at once, making the head safe."""
+        if self.job is not None:
+            self.job.request_abort()
+        raise KeyboardInterrupt
+
     def prompt(self) -> bool:
         """Ask the operator; True resumes. End of input or 'a' aborts."""
         print(
@@ -59,12 +65,18 @@ class OperatorInterrupts:
 
 @contextlib.contextmanager
 def sigint_handler(handler: OperatorInterrupts) -> Iterator[None]:
-    """Install ``handler`` for SIGINT for the duration of the block."""
+    """Install ``handler`` for SIGINT, and an abort for SIGTERM, for the duration of the block.
+
+    SIGTERM (``kill``, a service manager stopping us) aborts like Ctrl-C twice, so the head is
+    halted and the laser switched off before the process ends.
+    """
     previous = signal.signal(signal.SIGINT, handler)
+    previous_term = signal.signal(signal.SIGTERM, handler.terminate)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
+        signal.signal(signal.SIGTERM, previous_term)
 
 
 def _human_report(result: dict[str, Any]) -> None:

@@ -183,14 +183,17 @@ def test_ctrl_c_pauses_and_enter_resumes(door: str, reference: Path, tmp_path: P
     assert_same_merged(out, reference)
 
 
-def test_ctrl_c_twice_aborts_and_resume_completes(door: str, reference: Path, tmp_path: Path):
+@pytest.mark.parametrize("signals", [(signal.SIGINT, signal.SIGINT), (signal.SIGTERM,)])
+def test_ctrl_c_twice_or_sigterm_aborts_and_resume_completes(
+    door: str, reference: Path, tmp_path: Path, signals: tuple[int, ...]
+):
     out = tmp_path / "s"
     proc = popen(*session_args(door, out), "--json")
     try:
         wait_for(lambda: chunks(out, "L1-") >= 2, proc)
-        proc.send_signal(signal.SIGINT)
-        time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
+        for sig in signals:
+            proc.send_signal(sig)
+            time.sleep(0.05)
         out_text, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -198,6 +201,8 @@ def test_ctrl_c_twice_aborts_and_resume_completes(door: str, reference: Path, tm
     assert proc.returncode == 5, err
     result = json.loads(out_text)
     assert result["state"] == "aborted"
+    kinds = [json.loads(x)["kind"] for x in (out / "events.jsonl").read_text().splitlines()]
+    assert "safe_stop" in kinds
     assert chunks(out, "L1-") >= 2
     resumed = selscan("resume", str(out), "--json")
     assert resumed.returncode == 0, resumed.stderr
