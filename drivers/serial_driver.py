@@ -186,7 +186,7 @@ class SerialScannerDriver:
         if self.link_baud is not None:
             self._switch_baud(self.link_baud)
         try:
-            identity = p.Identity.parse(link.exchange(p.Command("$ID")))
+            identity = link.query(p.Command("$ID"), p.Identity.parse)
         except DeviceFault as err:
             if err.code != p.ErrorCode.UNKNOWN_COMMAND:
                 raise
@@ -290,7 +290,7 @@ class SerialScannerDriver:
         """One measurement at the current pose (switches the laser on if needed)."""
         if not self._laser_on:
             self.set_laser(True)
-        value = p.MeasurementValue.parse(self._require_link().exchange(p.Command("$LM")))
+        value = self._require_link().query(p.Command("$LM"), p.MeasurementValue.parse)
         no_return = value.range_units == 0 or value.flags & int(SampleFlags.NO_RETURN)
         range_m = float("nan") if no_return else value.range_units * p.RANGE_UNIT_M
         return Measurement(range_m, value.strength, value.flags)
@@ -349,7 +349,8 @@ class SerialScannerDriver:
                 if self.resumes > resumes_before:
                     self._refresh_state()
                 stream = self._start(command, next_row)
-                yield from self._receive(stream)
+                if not stream.broken:
+                    yield from self._receive(stream)
                 if stream.active:
                     self._stop(stream)
             except GeneratorExit:
@@ -464,13 +465,22 @@ class SerialScannerDriver:
             command.mode,
             row,
         )
-        ack = p.RasterAck.parse(link.exchange(resumed, retry=False))
-        if (ack.rows, ack.cols) != (command.rows, command.cols):
-            raise ProtocolError(
-                f"the head acknowledged a {ack.rows} x {ack.cols} raster, "
-                f"{command.rows} x {command.cols} was asked"
-            )
         decoder = p.FrameDecoder()
+        try:
+            ack = p.RasterAck.parse(link.exchange(resumed, retry=False))
+            if (ack.rows, ack.cols) != (command.rows, command.cols):
+                raise ProtocolError(
+                    f"the head acknowledged a {ack.rows} x {ack.cols} raster, "
+                    f"{command.rows} x {command.cols} was asked"
+                )
+        except (DeviceTimeoutError, ProtocolError) as err:
+            # The ack was lost or garbled: a stream may be running. End it and try again.
+            link.write(p.encode_command(p.Command("$RX")))
+            link.drain()
+            rows = RowAssembler(command, 0, row, pan, tilt)
+            none = p.RasterAck(0, 0, 0)
+            broken = f"$RS reply unusable: {err}"
+            return _Stream(resumed, none, rows, decoder, active=False, broken=broken)
         decoder.feed(link.take_pending())
         return _Stream(resumed, ack, RowAssembler(command, ack.scan_id, row, pan, tilt), decoder)
 
@@ -558,7 +568,7 @@ class SerialScannerDriver:
         # No END: the stream had already ended (its END was lost) and "*" came in ASCII.
         link.drain()
         try:
-            progress = p.Progress.parse(link.exchange(p.Command("$RQ")))
+            progress = link.query(p.Command("$RQ"), p.Progress.parse)
         except (DeviceTimeoutError, ProtocolError) as err:
             raise DeviceConnectionError(
                 f"the head stopped answering during a raster (no END after $RX, no $RQ): {err}"

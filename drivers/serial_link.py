@@ -15,13 +15,15 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import serial
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError
+from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError, ProtocolError
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 MAX_LINE_BYTES = 4096
 
@@ -296,10 +298,25 @@ class SerialLink:
                 f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
             )
 
+    def query(self, command: p.Command, parse: Callable[[str], T]) -> T:
+        """Send an idempotent ``command`` and parse its value, asking again if it is garbled.
+
+        A reply that arrives but does not parse (a corrupted byte) is retried like a lost one.
+        """
+        for attempt in range(self.retries + 1):
+            value = self.exchange(command)
+            try:
+                return parse(value)
+            except ProtocolError:
+                if attempt == self.retries:
+                    raise
+                log.warning("garbled reply %r to %s, asking again", value, command.op)
+        raise ProtocolError(f"no parsable reply to {command.op}")  # unreachable
+
     def query_int(self, op: str) -> int:
         """An integer query (``PP``, ``PN``, ...)."""
-        return p.parse_int_value(self.exchange(p.Command(op)), op)
+        return self.query(p.Command(op), lambda v: p.parse_int_value(v, op))
 
     def query_float(self, op: str) -> float:
         """A decimal query (``PR``, ``$CK``)."""
-        return p.parse_float_value(self.exchange(p.Command(op)), op)
+        return self.query(p.Command(op), lambda v: p.parse_float_value(v, op))

@@ -85,3 +85,19 @@ def test_abort_mid_stream_leaves_the_head_ready_for_the_next_raster() -> None:
         again = [int(b.row[0]) for b in driver.raster(WINDOW, start_row=1)]
         assert again == list(range(1, WINDOW.n_rows))
         assert driver.resumes == 0
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_garbling_link_yields_exactly_the_clean_scan(seed: int) -> None:
+    with _driver(_url(f"seed={seed}")) as driver:
+        reference = list(driver.raster(WINDOW))
+    noisy_driver = _driver(_url(f"seed={seed}&corrupt=0.0005"))
+    with noisy_driver:
+        noisy = list(noisy_driver.raster(WINDOW))
+    assert [int(b.row[0]) for b in noisy] == list(range(WINDOW.n_rows))
+    for got, want in zip(noisy, reference, strict=True):
+        np.testing.assert_array_equal(got.range_m, want.range_m)
+        np.testing.assert_array_equal(got.pan_deg, want.pan_deg)
+        np.testing.assert_array_equal(got.tilt_deg, want.tilt_deg)
+        np.testing.assert_array_equal(got.flags, want.flags)
+    assert noisy_driver.resumes >= 1

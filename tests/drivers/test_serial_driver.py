@@ -271,10 +271,37 @@ def test_unexpected_request_fails_the_transcript() -> None:
         port.assert_done()
 
 
-def test_garbage_reply_is_a_protocol_error() -> None:
-    with expected_protocol([(b"PP ", b"* twelve\r\n")]) as port:
+def test_garbage_reply_is_a_protocol_error_after_the_retries() -> None:
+    with expected_protocol([(b"PP ", b"* twelve\r\n")] * 3) as port:
         with pytest.raises(ProtocolError, match="PP"):
-            SerialLink(port, FAST).query_int("PP")
+            SerialLink(port, FAST, retries=2).query_int("PP")
+
+
+def test_a_garbled_reply_to_a_query_is_asked_again() -> None:
+    with expected_protocol([(b"PR ", b"* 18\x055.1428\r\n"), (b"PR ", b"* 185.1428\r\n")]) as port:
+        assert SerialLink(port, FAST).query_float("PR") == pytest.approx(185.1428)
+
+
+def test_a_garbled_raster_ack_ends_any_stream_and_starts_again() -> None:
+    request, ack = golden("raster 5 x 3, serpentine")
+    script = [
+        *connect_script(laser_on=True, fast=True),
+        (request, b"* 1,3\x8a5\r\n" + frame_bytes(0, 1, 2, 3)),
+        (b"$RX ", b"*\r\n"),
+        *RESUME_REFRESH,
+        (request, ack.replace(b"1,", b"2,") + _rebuild_all_for_scan(2)),
+        SAFE_STOP,
+    ]
+    with expected_protocol(script) as port:
+        with open_driver(port, mode=p.RasterMode.SERPENTINE) as driver:
+            rows = [int(b.row[0]) for b in driver.raster(GOLDEN_WINDOW)]
+            assert driver.resumes == 1
+    assert rows == [0, 1, 2]
+
+
+def _rebuild_all_for_scan(scan_id: int) -> bytes:
+    body = b"".join(_rebuild(i, scan_id=scan_id) for i in range(3))
+    return body + p.encode_frame(p.EndFrame(3, scan_id, 15, 3, 0))
 
 
 class _DeadPort(ScriptedPort):
