@@ -409,6 +409,49 @@ def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, nce
 
 
 @nb.njit(cache=True)
+def _insert(  # type: ignore[no-untyped-def]
+    w, es, wins, nbr, nage, deg, heap, hpos,
+    glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
+):  # fmt: skip
+    """Step 8: a node r halfway between the max-error node q and q's max-error neighbour f.
+
+    Returns the new node count (unchanged when q has no neighbour, which only the two
+    unconnected start nodes can lack).
+    """
+    n = istate[I_N]
+    q = heap[0]
+    f = -1
+    for j in range(deg[q]):
+        o = nbr[q, j]
+        if f < 0 or es[o] > es[f] or (es[o] == es[f] and o < f):
+            f = o
+    if f < 0:
+        return n
+    r = n
+    for a in range(3):
+        w[r, a] = 0.5 * (w[q, a] + w[f, a])
+    _edge_remove(nbr, nage, deg, q, f)
+    wins[r] = 0
+    _edge_add(nbr, nage, deg, q, r, wins[q])
+    _edge_add(nbr, nage, deg, r, f, wins[f])
+    # Fix the heap after each change: a sift assumes the rest is a valid heap.
+    es[q] *= alpha
+    heap_sift_down(heap, hpos, es, hpos[q], n)
+    es[f] *= alpha
+    heap_sift_down(heap, hpos, es, hpos[f], n)
+    if variant_mean:
+        es[r] = 0.5 * (es[q] + es[f])
+    else:
+        es[r] = es[q]
+    istate[I_N] = n + 1
+    heap[n] = r
+    hpos[r] = n
+    heap_sift_up(heap, hpos, es, n)
+    _grid_link(r, _cell_of(w, r, glo, inv_h, gdim), head, nxt, prv, ncell, istate)
+    return n + 1
+
+
+@nb.njit(cache=True)
 def run_gng(  # type: ignore[no-untyped-def]
     points, order, pos, end,
     w, es, wins, nbr, nage, deg,
@@ -486,36 +529,11 @@ def run_gng(  # type: ignore[no-untyped-def]
         # Step 8: insertion every lam signals.
         hit_max = False
         if insert_now:
-            n = istate[I_N]
-            q = heap[0]
-            f = -1
-            for j in range(deg[q]):
-                o = nbr[q, j]
-                if f < 0 or es[o] > es[f] or (es[o] == es[f] and o < f):
-                    f = o
-            if f >= 0:
-                r = n
-                for a in range(3):
-                    w[r, a] = 0.5 * (w[q, a] + w[f, a])
-                _edge_remove(nbr, nage, deg, q, f)
-                wins[r] = 0
-                _edge_add(nbr, nage, deg, q, r, wins[q])
-                _edge_add(nbr, nage, deg, r, f, wins[f])
-                # Fix the heap after each change: a sift assumes the rest is a valid heap.
-                es[q] *= alpha
-                heap_sift_down(heap, hpos, es, hpos[q], n)
-                es[f] *= alpha
-                heap_sift_down(heap, hpos, es, hpos[f], n)
-                if variant_mean:
-                    es[r] = 0.5 * (es[q] + es[f])
-                else:
-                    es[r] = es[q]
-                istate[I_N] = n + 1
-                heap[n] = r
-                hpos[r] = n
-                heap_sift_up(heap, hpos, es, n)
-                _grid_link(r, _cell_of(w, r, glo, inv_h, gdim), head, nxt, prv, ncell, istate)
-                hit_max = max_nodes > 0 and n + 1 >= max_nodes
+            n_new = _insert(
+                w, es, wins, nbr, nage, deg, heap, hpos,
+                glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
+            )  # fmt: skip
+            hit_max = max_nodes > 0 and n_new >= max_nodes
         # Step 9: decay every error by d, as one factor.
         s *= decay
         if s < RENORM_BELOW:
