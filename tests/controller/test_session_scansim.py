@@ -250,3 +250,40 @@ def test_device_time_budget_admits_an_roi_only_if_it_fits(
     scanned = {r["roi_id"] for r in plan["rois"]}
     assert (best["roi_id"] in scanned) == (slack > 1)
     assert (best["roi_id"] in plan["over_budget"]) == (slack < 1)
+
+
+def test_a_full_disk_fails_safely_and_resume_completes(
+    tmp_path: Path, reference: Path, monkeypatch: pytest.MonkeyPatch
+):
+    import errno
+
+    from controller.errors import SessionStorageError
+    from controller.store import SessionStore as Store
+
+    real = Store.write_chunk
+    calls = {"n": 0}
+
+    def write_chunk(self, key, block):
+        calls["n"] += 1
+        if calls["n"] == 30:
+            err = OSError(errno.ENOSPC, "No space left on device")
+            raise SessionStorageError(f"{key}: cannot write: {err.strerror}") from err
+        return real(self, key, block)
+
+    monkeypatch.setattr(Store, "write_chunk", write_chunk)
+    out = tmp_path / "s"
+    drivers: list[WrappedDriver] = []
+
+    def factory(config):
+        drivers.append(WrappedDriver(driver_from_config(config)))
+        return drivers[-1]
+
+    outcome = start_session(small_config(out), driver_factory=factory)
+    assert outcome.state == "failed"
+    assert outcome.exit_code == ExitCode.STORAGE
+    assert "No space left" in str(outcome.error)
+    assert drivers[0].safe_stops >= 1
+    monkeypatch.setattr(Store, "write_chunk", real)
+    again = resume_session(out)
+    assert again.state == "done", again.error
+    assert_same_model(out, reference)
