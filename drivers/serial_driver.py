@@ -37,8 +37,9 @@ from drivers.errors import (
     ScannerError,
 )
 from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
-from drivers.raster_rows import AxisUnits, RowAssembler, RowMismatch, plan_raster
-from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, event_from_frame, open_port
+from drivers.raster_rows import AxisUnits, plan_raster
+from drivers.raster_stream import RasterStream
+from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
 from selscan.geometry import points_from_polar
 from selscan.windows import ScanWindow
 
@@ -67,20 +68,6 @@ class Motion:
             p.move_time_s(d_pan, self.pan_speed, self.pan_accel),
             p.move_time_s(d_tilt, self.tilt_speed, self.tilt_accel),
         )
-
-
-@dataclass
-class _Stream:
-    """One ``$RS`` stream in flight."""
-
-    command: p.RasterCommand
-    ack: p.RasterAck
-    rows: RowAssembler
-    decoder: p.FrameDecoder
-    expected_seq: int = 0
-    active: bool = True
-    end: p.EndFrame | None = None
-    broken: str = ""
 
 
 class SerialScannerDriver:
@@ -344,20 +331,18 @@ class SerialScannerDriver:
         stalled = reconnects = 0
         resumes_before = self.resumes
         while next_row < command.rows:
-            stream: _Stream | None = None
+            stream: RasterStream | None = None
             try:
                 if self.resumes > resumes_before:
                     self._refresh_state()
-                stream = self._start(command, next_row)
-                if not stream.broken:
-                    yield from self._receive(stream)
-                if stream.active:
-                    self._stop(stream)
+                stream = self._open_stream(command, next_row)
+                yield from stream.rows()
+                stream.stop()
             except GeneratorExit:
                 self._stop_quietly(stream)
                 raise
             except DeviceConnectionError as err:
-                next_row = stream.rows.next_row if stream is not None else next_row
+                next_row = stream.next_row if stream is not None else next_row
                 if reconnects >= self.max_reconnects or not isinstance(self._port_arg, str):
                     raise
                 reconnects += 1
@@ -366,13 +351,13 @@ class SerialScannerDriver:
             except BaseException:
                 self._stop_quietly(stream)
                 raise
-            progressed = stream.rows.next_row > next_row
-            next_row = stream.rows.next_row
+            progressed = stream.next_row > next_row
+            next_row = stream.next_row
             if self._abort.is_set():
                 return
             if stream.end is not None and not stream.broken:
-                self._check_end(stream, next_row)
-                if stream.end.status == p.EndStatus.COMPLETE and next_row >= command.rows:
+                self._check_end(stream)
+                if next_row >= command.rows:
                     return
             stalled = 0 if progressed else stalled + 1
             if stalled > self.max_resumes:
@@ -384,12 +369,16 @@ class SerialScannerDriver:
             self.resumes += 1
             log.warning("resuming the raster at row %d: %s", next_row, stream.broken)
 
-    def _stop_quietly(self, stream: _Stream | None) -> None:
+    def _open_stream(self, command: p.RasterCommand, row: int) -> RasterStream:
+        timeouts = (self._row_timeout_s(command, first=True), self._row_timeout_s(command, False))
+        return RasterStream(self._require_link(), command, row, self._axes(), timeouts, self._abort)
+
+    def _stop_quietly(self, stream: RasterStream | None) -> None:
         """End a stream on the way out of an error; the original error wins."""
         if stream is None or not stream.active or self._link is None:
             return
         try:
-            self._stop(stream)
+            stream.stop()
         except ScannerError as err:
             log.warning("could not end the raster stream cleanly: %s", err)
 
@@ -442,8 +431,8 @@ class SerialScannerDriver:
             f"{self.timeouts.reconnect_s:.3g} s ({last}); check the cable and the head's power"
         ) from cause
 
-    def _check_end(self, stream: _Stream, next_row: int) -> None:
-        end = stream.end
+    def _check_end(self, stream: RasterStream) -> None:
+        end, next_row = stream.end, stream.next_row
         if end is None or end.status == p.EndStatus.COMPLETE:
             return
         reason = _END_TEXT.get(end.status, f"status {end.status}")
@@ -451,38 +440,6 @@ class SerialScannerDriver:
             f"the head ended the raster early: {reason}; rows {stream.command.start_row}.."
             f"{next_row - 1} were received, resume with start_row={next_row}"
         )
-
-    def _start(self, command: p.RasterCommand, row: int) -> _Stream:
-        link = self._require_link()
-        pan, tilt = self._axes()
-        resumed = p.RasterCommand(
-            command.pan_start,
-            command.pan_stop,
-            command.pan_step,
-            command.tilt_start,
-            command.tilt_stop,
-            command.tilt_step,
-            command.mode,
-            row,
-        )
-        decoder = p.FrameDecoder()
-        try:
-            ack = p.RasterAck.parse(link.exchange(resumed, retry=False))
-            if (ack.rows, ack.cols) != (command.rows, command.cols):
-                raise ProtocolError(
-                    f"the head acknowledged a {ack.rows} x {ack.cols} raster, "
-                    f"{command.rows} x {command.cols} was asked"
-                )
-        except (DeviceTimeoutError, ProtocolError) as err:
-            # The ack was lost or garbled: a stream may be running. End it and try again.
-            link.write(p.encode_command(p.Command("$RX")))
-            link.drain()
-            rows = RowAssembler(command, 0, row, pan, tilt)
-            none = p.RasterAck(0, 0, 0)
-            broken = f"$RS reply unusable: {err}"
-            return _Stream(resumed, none, rows, decoder, active=False, broken=broken)
-        decoder.feed(link.take_pending())
-        return _Stream(resumed, ack, RowAssembler(command, ack.scan_id, row, pan, tilt), decoder)
 
     def _row_timeout_s(self, command: p.RasterCommand, first: bool) -> float:
         cols = command.cols
@@ -500,79 +457,3 @@ class SerialScannerDriver:
         frame_bytes = cols * p.RECORD_SIZE + 28 * (cols // p.MAX_SAMPLES_PER_FRAME + 1)
         link_s = frame_bytes * 10.0 / max(int(self._require_link().port.baudrate or 0), 9600)
         return row_s + link_s + self.timeouts.frame_margin_s
-
-    def _receive(self, stream: _Stream) -> Generator[SampleBlock, None, None]:
-        link = self._require_link()
-        clock = link.clock
-        timeout_s = self._row_timeout_s(stream.command, first=True)
-        deadline = clock() + timeout_s
-        while True:
-            frame = stream.decoder.next_frame()
-            if frame is None:
-                if self._abort.is_set():
-                    return
-                if clock() > deadline:
-                    stream.broken = f"no frame for {timeout_s:.3g} s"
-                    return
-                stream.decoder.feed(link.read_chunk())
-                continue
-            timeout_s = self._row_timeout_s(stream.command, first=False)
-            deadline = clock() + timeout_s
-            if frame.seq != stream.expected_seq & 0xFFFF:
-                stream.broken = f"frame {stream.expected_seq} lost (got {frame.seq})"
-                return
-            stream.expected_seq += 1
-            block = self._handle(stream, frame)
-            if block is not None:
-                yield block
-            if not stream.active or stream.broken or self._abort.is_set():
-                return
-
-    def _handle(self, stream: _Stream, frame: p.Frame) -> SampleBlock | None:
-        link = self._require_link()
-        if isinstance(frame, p.SampleFrame):
-            try:
-                return stream.rows.add(frame)
-            except RowMismatch as err:
-                stream.broken = str(err)
-                return None
-        if isinstance(frame, p.EventFrame):
-            link.events.append(event_from_frame(frame))
-        elif isinstance(frame, p.EndFrame):
-            stream.active = False
-            stream.end = frame
-            link.feed_back(stream.decoder.take_pending())
-            if frame.status == p.EndStatus.COMPLETE and stream.rows.next_row < stream.command.rows:
-                stream.broken = f"END after row {stream.rows.next_row - 1} of a complete scan"
-        else:
-            log.debug("reply frame during a stream: %r", frame.text)
-        return None
-
-    def _stop(self, stream: _Stream) -> None:
-        """Abort the stream and read up to its END, or confirm by ``$RQ`` that it is over."""
-        link = self._require_link()
-        link.write(p.encode_command(p.Command("$RX")))
-        clock = link.clock
-        deadline = clock() + self._row_timeout_s(stream.command, first=False)
-        while clock() < deadline:
-            frame = stream.decoder.next_frame()
-            if frame is None:
-                stream.decoder.feed(link.read_chunk())
-                continue
-            if isinstance(frame, p.EventFrame):
-                link.events.append(event_from_frame(frame))
-            if isinstance(frame, p.EndFrame):
-                stream.active = False
-                link.feed_back(stream.decoder.take_pending())
-                return
-        # No END: the stream had already ended (its END was lost) and "*" came in ASCII.
-        link.drain()
-        try:
-            progress = link.query(p.Command("$RQ"), p.Progress.parse)
-        except (DeviceTimeoutError, ProtocolError) as err:
-            raise DeviceConnectionError(
-                f"the head stopped answering during a raster (no END after $RX, no $RQ): {err}"
-            ) from err
-        if progress.state == "RUNNING":
-            raise ProtocolError("the head still reports a running raster after $RX")
-        stream.active = False
