@@ -153,16 +153,29 @@ class SerialScannerDriver:
         if self._link is not None:
             return self.identify()
         if isinstance(self._port_arg, serial.SerialBase):
-            port = self._port_arg
-        else:
-            port = open_port(self._port_arg, self.baudrate, self.timeouts)
-        self._link = SerialLink(port, self.timeouts, self.retries)
+            self._link = SerialLink(self._port_arg, self.timeouts, self.retries)
+            self._connect_or_close()
+            return self.identify()
+        # A head left at link_baud by an earlier session (no power cycle) answers only there.
+        rates = [self.baudrate] + ([self.link_baud] if self.link_baud else [])
+        for i, baud in enumerate(dict.fromkeys(rates)):
+            port = open_port(self._port_arg, baud, self.timeouts)
+            self._link = SerialLink(port, self.timeouts, self.retries)
+            try:
+                self._connect_or_close()
+                break
+            except DeviceTimeoutError:
+                if i + 1 == len(dict.fromkeys(rates)):
+                    raise
+                log.info("no answer at %d baud, trying %s", baud, self.link_baud)
+        return self.identify()
+
+    def _connect_or_close(self) -> None:
         try:
             self._connect()
         except BaseException:
             self.close()
             raise
-        return self.identify()
 
     def _connect(self) -> None:
         link = self._require_link()
@@ -170,7 +183,7 @@ class SerialScannerDriver:
         link.drain()
         link.exchange(p.Command("ED"))
         link.exchange(p.Command("FT"))
-        if self.link_baud is not None:
+        if self.link_baud is not None and int(link.port.baudrate or 0) != self.link_baud:
             self._switch_baud(self.link_baud)
         try:
             identity = link.query(p.Command("$ID"), p.Identity.parse)
