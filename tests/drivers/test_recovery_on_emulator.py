@@ -101,3 +101,13 @@ def test_a_garbling_link_yields_exactly_the_clean_scan(seed: int) -> None:
         np.testing.assert_array_equal(got.tilt_deg, want.tilt_deg)
         np.testing.assert_array_equal(got.flags, want.flags)
     assert noisy_driver.resumes >= 1
+
+
+def test_open_finds_a_head_left_at_link_baud_by_an_earlier_session() -> None:
+    url = _url("seed=4")
+    first = _driver(url, link_baud=460800)
+    first.open()
+    first.close()  # no safe stop, no power cycle: the head stays at 460800 baud
+    with _driver(url, link_baud=460800) as second:
+        assert second.identify().extra["baud"] == "460800"
+        assert len(list(second.raster(WINDOW))) == WINDOW.n_rows
