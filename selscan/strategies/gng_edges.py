@@ -29,15 +29,22 @@ class GngEdgesStrategy:
     range_cues: bool = True
     jump_factor: float = 3.0
     crease_deg: float = 30.0
-    noise_factor: float = 4.0
+    noise_factor: float = 3.0
     silhouettes: bool = True
+    range_noise_m: float = 0.0005
     grow_cells: int = 0
     min_cells: int = 1
     name: str = "gng_edges"
 
     def __post_init__(self) -> None:
         MapCueParams(self.edge_ratio, self.curvature)
-        RangeCueParams(self.jump_factor, self.crease_deg, self.noise_factor, self.silhouettes)
+        RangeCueParams(
+            self.jump_factor,
+            self.crease_deg,
+            self.noise_factor,
+            self.silhouettes,
+            self.range_noise_m,
+        )
         if self.grow_cells < 0 or self.min_cells < 1:
             raise ValueError("grow_cells must be >= 0 and min_cells >= 1")
 
@@ -53,7 +60,11 @@ class GngEdgesStrategy:
         }
         if self.range_cues:
             params = RangeCueParams(
-                self.jump_factor, self.crease_deg, self.noise_factor, self.silhouettes
+                self.jump_factor,
+                self.crease_deg,
+                self.noise_factor,
+                self.silhouettes,
+                self.range_noise_m,
             )
             rcues = range_cues(image, params)
             info["cues"] = rcues.counts()

@@ -108,7 +108,7 @@ def _segment_cells(
         return out
     p0, p1 = pan[edges[:, 0]], pan[edges[:, 1]]
     t0, t1 = tilt[edges[:, 0]], tilt[edges[:, 1]]
-    span = np.hypot(p1 - p0, t1 - t0) / image.step_deg
+    span = np.hypot((p1 - p0) / image.pan_step_deg, (t1 - t0) / image.tilt_step_deg)
     counts = np.ceil(4 * span).astype(np.int64) + 1
     which = np.repeat(np.arange(edges.shape[0]), counts)
     first = np.cumsum(counts) - counts

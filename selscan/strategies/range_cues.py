@@ -12,9 +12,12 @@ compare a cell with its own neighbours, so an object's size and distance do not 
 - **crease**: a cell whose point bends the line through its two opposite neighbours (along a
   row, a column or a diagonal) by more than the crease threshold: the angle between
   ``p - p_prev`` and ``p_next - p``. That is a second difference of the surface made
-  independent of the ray spacing. The threshold is ``max(crease_deg, noise_factor x median
-  bend)``: on a noisy scan the median bend measures the noise, so the threshold rises with it.
-  Triples that span a depth step are left to that cue.
+  independent of the ray spacing. The threshold of each cell is ``max(crease_deg,
+  noise_factor x bend noise)``, where the bend noise ``sqrt(6) x range_noise_m / spacing``
+  (radians) is what the rangefinder's range noise alone bends a straight line by at that cell's
+  ray spacing: fine rasters and near objects raise it. (The scan's own bend statistics cannot
+  tell noise from shape: on a bumpy object most bends are shape.) Triples that span a depth
+  step are left to that cue.
 """
 
 from __future__ import annotations
@@ -42,15 +45,18 @@ class RangeCueParams:
     crease_deg : float
         Smallest bend angle that is a crease, degrees.
     noise_factor : float
-        The crease threshold is at least this times the median bend of the scan.
+        The crease threshold is at least this times the bend noise of the range noise.
     silhouettes : bool
         Flag hit/miss borders.
+    range_noise_m : float
+        Range noise (1 sigma) of the rangefinder, metres: its specification.
     """
 
     jump_factor: float = 3.0
     crease_deg: float = 30.0
-    noise_factor: float = 4.0
+    noise_factor: float = 3.0
     silhouettes: bool = True
+    range_noise_m: float = 0.0005
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.jump_factor) and self.jump_factor > 1.0):
@@ -59,11 +65,13 @@ class RangeCueParams:
             raise ValueError(f"crease_deg must lie in (0, 180) degrees, got {self.crease_deg}")
         if not (math.isfinite(self.noise_factor) and self.noise_factor >= 0.0):
             raise ValueError(f"noise_factor must be >= 0, got {self.noise_factor}")
+        if not (math.isfinite(self.range_noise_m) and self.range_noise_m >= 0.0):
+            raise ValueError(f"range_noise_m must be >= 0 metres, got {self.range_noise_m}")
 
 
 @dataclass(frozen=True)
 class RangeCues:
-    """The flagged cells of each cue, and the crease threshold actually used."""
+    """The flagged cells of each cue, and the largest crease threshold used (degrees)."""
 
     silhouette: BoolArray
     depth_step: BoolArray
@@ -107,7 +115,7 @@ def _jumps(image: RangeImage, jump_factor: float) -> dict[tuple[int, int], BoolA
             other = neighbour(pts, dr, dc, np.nan)
             gap = np.linalg.norm(pts - other, axis=2)
             near = np.fmin(rng, np.linalg.norm(other, axis=2))
-            expected = near * image.step_rad * math.hypot(dr, dc)
+            expected = near * image.offset_rad(dr, dc)
             out[(dr, dc)] = np.asarray(gap > jump_factor * expected, dtype=bool)
     return out
 
@@ -130,6 +138,14 @@ def _bends(image: RangeImage, jumps: dict[tuple[int, int], BoolArray]) -> list[F
     return bends
 
 
+def _crease_threshold(image: RangeImage, p: RangeCueParams, d_row: int, d_col: int) -> FloatArray:
+    """Per-cell bend threshold (degrees) along one direction: the floor or the noise's bend."""
+    spacing = image.range_m * image.offset_rad(d_row, d_col)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        noise_deg = np.degrees(math.sqrt(6.0) * p.range_noise_m / spacing)
+    return np.asarray(np.fmax(p.crease_deg, p.noise_factor * noise_deg), dtype=np.float64)
+
+
 def range_cues(image: RangeImage, params: RangeCueParams | None = None) -> RangeCues:
     """Silhouettes, depth steps and creases of a range image (see the module docstring)."""
     p = params or RangeCueParams()
@@ -142,11 +158,13 @@ def range_cues(image: RangeImage, params: RangeCueParams | None = None) -> Range
     depth_step = np.zeros(shape, dtype=bool)
     for flags in jumps.values():
         depth_step |= flags
-    bends = _bends(image, jumps)
-    stacked = np.stack(bends)
-    finite = stacked[np.isfinite(stacked)]
-    median = float(np.median(finite)) if finite.size else 0.0
-    threshold = max(p.crease_deg, p.noise_factor * median)
-    with np.errstate(invalid="ignore"):
-        crease = np.asarray((stacked > threshold).any(axis=0), dtype=bool)
-    return RangeCues(silhouette, depth_step, crease, threshold)
+    crease = np.zeros(shape, dtype=bool)
+    used = p.crease_deg
+    for (dr, dc), bend in zip(DIRECTIONS, _bends(image, jumps), strict=True):
+        threshold = _crease_threshold(image, p, dr, dc)
+        with np.errstate(invalid="ignore"):
+            crease |= bend > threshold
+        finite = threshold[np.isfinite(bend)]
+        if finite.size:
+            used = max(used, float(finite.max()))
+    return RangeCues(silhouette, depth_step, crease, used)

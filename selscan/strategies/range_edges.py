@@ -22,8 +22,9 @@ class RangeEdgesStrategy:
 
     jump_factor: float = 3.0
     crease_deg: float = 30.0
-    noise_factor: float = 4.0
+    noise_factor: float = 3.0
     silhouettes: bool = True
+    range_noise_m: float = 0.0005
     grow_cells: int = 0
     min_cells: int = 1
     name: str = "range_edges"
@@ -36,7 +37,11 @@ class RangeEdgesStrategy:
     def cue_params(self) -> RangeCueParams:
         """The cue thresholds of this strategy."""
         return RangeCueParams(
-            self.jump_factor, self.crease_deg, self.noise_factor, self.silhouettes
+            self.jump_factor,
+            self.crease_deg,
+            self.noise_factor,
+            self.silhouettes,
+            self.range_noise_m,
         )
 
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:

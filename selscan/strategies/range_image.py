@@ -1,9 +1,14 @@
 """A raster scan as a pan/tilt grid of cells: the range image the cue detectors work on.
 
-Every sample of a :class:`~selscan.selection.ScanCloud` was taken on a regular grid of step
-``step_deg`` (a coarse raster, or the union of the fine windows of one level, which share a
-grid origin), so its pan/tilt pose rounds to a (row, column) cell. Cells no sample was taken
-at are *unmeasured*; measured cells without a return are *misses*.
+Every sample of a :class:`~selscan.selection.ScanCloud` was taken on a regular grid (a coarse
+raster, or the union of the fine windows of one level, which share a grid origin), so its
+pan/tilt pose rounds to a (row, column) cell. Cells no sample was taken at are *unmeasured*;
+measured cells without a return are *misses*.
+
+The grid's step on each axis is the spacing the poses actually have, when that is within 20 %
+of the nominal ``step_deg``: a head rounds a step to whole motor positions (0.5 deg on a
+0.0514 deg axis is 10 positions, 0.514 deg), and the poses reported are the positions reached,
+so rounding them with the nominal step would leave a skipped column every few dozen.
 """
 
 from __future__ import annotations
@@ -32,8 +37,8 @@ class RangeImage:
 
     Attributes
     ----------
-    step_deg : float
-        Grid step.
+    pan_step_deg, tilt_step_deg : float
+        Grid step on each axis (the poses' own spacing).
     pan0_deg, tilt0_deg : float
         Pose of cell (0, 0): the lowest pan and tilt of the scan.
     sample_id : (h, w) int64
@@ -44,7 +49,8 @@ class RangeImage:
         Cell of every scan sample.
     """
 
-    step_deg: float
+    pan_step_deg: float
+    tilt_step_deg: float
     pan0_deg: float
     tilt0_deg: float
     sample_id: IntArray
@@ -72,10 +78,9 @@ class RangeImage:
         """Distance of each cell's point from the scanner origin (NaN without a return)."""
         return np.asarray(np.linalg.norm(self.points, axis=2), dtype=np.float64)
 
-    @property
-    def step_rad(self) -> float:
-        """Grid step in radians."""
-        return math.radians(self.step_deg)
+    def offset_rad(self, d_row: int, d_col: int) -> float:
+        """Angle between the rays of a cell and its neighbour ``(+d_row, +d_col)``, radians."""
+        return math.radians(math.hypot(d_row * self.tilt_step_deg, d_col * self.pan_step_deg))
 
     def cells_of(
         self, pan_deg: npt.ArrayLike, tilt_deg: npt.ArrayLike
@@ -83,8 +88,8 @@ class RangeImage:
         """(row, column) of poses, and whether each falls on the grid."""
         pan = np.asarray(pan_deg, dtype=np.float64)
         tilt = np.asarray(tilt_deg, dtype=np.float64)
-        cols = np.rint((pan - self.pan0_deg) / self.step_deg)
-        rows = np.rint((tilt - self.tilt0_deg) / self.step_deg)
+        cols = np.rint((pan - self.pan0_deg) / self.pan_step_deg)
+        rows = np.rint((tilt - self.tilt0_deg) / self.tilt_step_deg)
         h, w = self.shape
         inside = np.isfinite(cols) & np.isfinite(rows)
         inside &= (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
@@ -96,6 +101,19 @@ class RangeImage:
         """Scan sample ids of the flagged, measured cells, in row-major order."""
         ids = self.sample_id[cells]
         return np.asarray(ids[ids >= 0], dtype=np.int64)
+
+
+def pose_spacing(angles: FloatArray, nominal: float) -> float:
+    """The spacing of the distinct pose values: their most common gap when it is within 20 %
+    of ``nominal``, else ``nominal``."""
+    values = np.unique(np.round(angles, 9))
+    if values.size < 2:
+        return nominal
+    gaps = np.diff(values)
+    near = gaps[(gaps > 0.8 * nominal) & (gaps < 1.25 * nominal)]
+    if near.size == 0:
+        return nominal
+    return float(np.median(near))
 
 
 def range_image(scan: ScanCloud) -> RangeImage:
@@ -115,22 +133,25 @@ def range_image(scan: ScanCloud) -> RangeImage:
     if pan.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         none = np.full((0, 0), -1, np.int64)
-        return RangeImage(step, 0.0, 0.0, none, np.zeros((0, 0, 3)), empty, empty)
+        return RangeImage(step, step, 0.0, 0.0, none, np.zeros((0, 0, 3)), empty, empty)
     if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
         raise ValueError("the scan has NaN or infinite poses; every sample needs its pan/tilt")
-    cols = np.rint((pan - pan.min()) / step).astype(np.int64)
-    rows = np.rint((tilt - tilt.min()) / step).astype(np.int64)
+    pan_step, tilt_step = pose_spacing(pan, step), pose_spacing(tilt, step)
+    cols = np.rint((pan - pan.min()) / pan_step).astype(np.int64)
+    rows = np.rint((tilt - tilt.min()) / tilt_step).astype(np.int64)
     h, w = int(rows.max()) + 1, int(cols.max()) + 1
     if h * w > 50_000_000:
         raise ValueError(
-            f"the scan's poses span {h} x {w} cells of {step:g} deg: are they on one grid "
-            "of that step?"
+            f"the scan's poses span {h} x {w} cells of {pan_step:g} x {tilt_step:g} deg: are "
+            "they on one grid of that step?"
         )
     sample_id = np.full((h, w), -1, dtype=np.int64)
     sample_id[rows, cols] = np.arange(pan.size, dtype=np.int64)
     points = np.full((h, w, 3), np.nan)
     points[rows, cols] = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
-    return RangeImage(step, float(pan.min()), float(tilt.min()), sample_id, points, rows, cols)
+    return RangeImage(
+        pan_step, tilt_step, float(pan.min()), float(tilt.min()), sample_id, points, rows, cols
+    )
 
 
 def neighbour(values: npt.NDArray[Any], d_row: int, d_col: int, fill: Any) -> npt.NDArray[Any]:

@@ -136,6 +136,18 @@ def test_range_image_lays_samples_on_their_cells():
     np.testing.assert_array_equal(ids, np.arange(scan.pan_deg.size))
 
 
+def test_a_step_rounded_by_the_head_leaves_no_skipped_columns():
+    # 0.5 deg asked, 10 positions of 0.0514 deg reached: the poses are 0.514 deg apart
+    scan = grid_scan(roof(), pan=(-15.0, 15.0), tilt=(-5.0, 5.0), step=0.5 * 1.0285714)
+    nominal = ScanCloud(0.5, scan.pan_deg, scan.tilt_deg, scan.range_m, scan.points)
+    image = range_image(nominal)
+    assert image.measured.all()
+    assert image.pan_step_deg == pytest.approx(0.5142857)
+    cues = range_cues(image)
+    assert not cues.depth_step.any()  # neighbours are where the true spacing says
+    assert np.flatnonzero(cues.crease.any(axis=0)).size <= 3
+
+
 @pytest.mark.parametrize("rule", RULES)
 def test_featureless_flat_wall_gets_almost_nothing(rule: str):
     scan = grid_scan(noisy(plane(), 0.0005))
@@ -144,12 +156,15 @@ def test_featureless_flat_wall_gets_almost_nothing(rule: str):
     assert sel.plan.n_points <= 0.01 * dense
 
 
-def test_noise_raises_the_crease_threshold():
-    calm = range_cues(range_image(grid_scan(plane(), step=0.25)))
-    rough = range_cues(range_image(grid_scan(noisy(plane(), 0.002), step=0.25)))
-    assert calm.crease_threshold_deg == pytest.approx(RangeCueParams().crease_deg)
-    assert rough.crease_threshold_deg > calm.crease_threshold_deg
-    assert rough.crease.mean() < 0.02
+def test_the_crease_threshold_follows_the_rangefinder_noise():
+    scan = grid_scan(noisy(plane(), 0.002), step=0.25)
+    image = range_image(scan)
+    blind = range_cues(image, RangeCueParams(range_noise_m=0.0))
+    told = range_cues(image, RangeCueParams(range_noise_m=0.002))
+    assert blind.crease_threshold_deg == pytest.approx(RangeCueParams().crease_deg)
+    assert told.crease_threshold_deg > 2 * blind.crease_threshold_deg
+    assert blind.crease.mean() > 0.05  # 2 mm noise on 5 mm spacing looks like creases ...
+    assert told.crease.mean() < 0.01  # ... unless the strategy knows the rangefinder's noise
 
 
 @pytest.mark.parametrize("rule", RULES)

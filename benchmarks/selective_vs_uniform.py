@@ -1,0 +1,505 @@
+"""Does selective scanning pay? Each ROI strategy against uniform rasters, on ground truth.
+
+For every built-in scene, and every mesh in ``../shared/meshes`` when that folder is present
+(placed like ``sim-device --place auto`` at a toy-object size), at two range-noise levels:
+
+- the selective model of every ROI strategy, with the GNG map (as ``selscan run`` builds it)
+  and with the paper's NG baseline map (same node count) as the selector's input: a coarse
+  raster, the map, the strategy's cells, one fine level, the merged model (rule ``replace``);
+- a dense uniform raster of the same window at the fine step;
+- a uniform raster with the same number of points as each selective model (its step found in
+  two tries from the dense count);
+
+all acquired through the serial driver on the in-process emulator (``scansim://``) and scored
+with :mod:`selscan.evaluation` (tau = 0.25 % of the bounding-box diagonal D). It prints one
+markdown table per noise level and writes them to ``docs/results.md``, section
+``## Selective vs uniform``, with the targets and whether each object met them.
+
+Run ``python benchmarks/selective_vs_uniform.py`` (minutes), ``--quick`` for a smoke run
+(one scene, coarser ground truth, no file written unless ``--write``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+import tempfile
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from controller.config import GNGConfig
+from controller.job import limits_of
+from drivers.registry import create_driver
+from selscan.evaluation import GroundTruth, evaluate_cloud
+from selscan.geometry import points_from_polar, polar_from_points
+from selscan.gng import train_gng
+from selscan.merge import LevelCloud, merge_clouds
+from selscan.neural_gas import NGParams, train_ng
+from selscan.normalize import fit_normalization
+from selscan.planning import AngularLimits, GridOrigin
+from selscan.selection import (
+    MapModel,
+    ScanCloud,
+    SelectionRequest,
+    available_strategies,
+    make_strategy,
+)
+from selscan.windows import ScanWindow
+from sim_device.placement import auto_place, export_ply
+from sim_device.scene import Mesh, read_mesh
+from sim_device.scenes import SCENES, build_scene
+from sim_device.urlhandler import register_url_handler
+
+ROOT = Path(__file__).resolve().parents[1]
+MESH_DIR = ROOT.parent / "shared" / "meshes"
+RESULTS = ROOT / "docs" / "results.md"
+SECTION = "## Selective vs uniform"
+TAU = 0.0025
+#: Toy-object placement of the shared meshes: 0.4 m diagonal, 0.6 m ahead, where the 0.1 deg
+#: fine step (1.05 mm apart) resolves tau = 0.25 % D = 1 mm.
+MESH_SIZE_M, MESH_DISTANCE_M = 0.4, 0.6
+NOISE_LEVELS = {"tau": "0.2,0", "default": "0.5,100"}
+DEFAULT_STRATEGY = "gng_edges"
+
+
+#: The emulated head's axis resolution (185.1428 arc-seconds, a common PTU figure): steps are
+#: whole numbers of positions, since the driver rounds a step to whole positions and keeps the
+#: row and column counts (a 0.5 deg step would really be 0.514 deg).
+RESOLUTION_DEG = 185.1428 / 3600
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Steps (whole positions of the head) and margins of every run."""
+
+    coarse_pos: int = 10
+    fine_pos: int = 2
+    margin: float = 5 * RESOLUTION_DEG
+    seed: int = 7
+    max_samples: int = 1_000_000
+
+    @property
+    def coarse_step(self) -> float:
+        """Coarse raster step, degrees (0.514)."""
+        return self.coarse_pos * RESOLUTION_DEG
+
+    @property
+    def fine_step(self) -> float:
+        """Fine and dense raster step, degrees (0.103)."""
+        return self.fine_pos * RESOLUTION_DEG
+
+
+@dataclass
+class Row:
+    """One cloud's figures."""
+
+    label: str
+    points: int
+    rays: int
+    seconds: float
+    completeness: float
+    feature_completeness: float
+    fdr: float
+
+
+@dataclass
+class ObjectResult:
+    """Every row of one object, and the dense/selective points for the targets."""
+
+    name: str
+    rows: list[Row] = field(default_factory=list)
+
+    def row(self, label: str) -> Row:
+        return next(r for r in self.rows if r.label == label)
+
+
+# --------------------------------------------------------------------------- the world
+
+
+def objects(quick: bool, only: Sequence[str]) -> Iterator[tuple[str, Mesh, str]]:
+    """(name, mesh in the scanner frame, scansim option naming it) of every object."""
+    names = list(SCENES) if not quick or only else ["figurine"]
+    for name in names:
+        if not only or name in only:
+            yield name, build_scene(name), f"scene={name}"
+    if (quick and not only) or not MESH_DIR.is_dir():
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="selscan-bench-"))
+    for path in sorted(MESH_DIR.glob("*")):
+        if path.suffix.lower() not in (".obj", ".ply", ".stl", ".off") or (
+            only and path.stem not in only
+        ):
+            continue
+        placed = auto_place(read_mesh(path), MESH_SIZE_M, MESH_DISTANCE_M).mesh
+        out = export_ply(placed, tmp / f"{path.stem}.ply")
+        yield path.stem, placed, f"mesh={out}"
+
+
+def coarse_window(mesh: Mesh, step: float) -> ScanWindow:
+    """The mesh's pan/tilt extent plus two coarse steps, on the coarse grid (from 0)."""
+    pan, tilt, _ = polar_from_points(np.asarray(mesh.vertices, dtype=np.float64))
+    lo_p = step * (math.floor(pan.min() / step) - 2)
+    hi_p = step * (math.ceil(pan.max() / step) + 2)
+    lo_t = step * (math.floor(tilt.min() / step) - 2)
+    hi_t = step * (math.ceil(tilt.max() / step) + 2)
+    return ScanWindow.square((lo_p, hi_p), (lo_t, hi_t), step)
+
+
+class Scanner:
+    """The serial driver on an in-process emulator, counting rays and device seconds."""
+
+    def __init__(self, url: str) -> None:
+        self.driver = create_driver("serial", url)
+        self.info = self.driver.open()
+        self.limits: AngularLimits = limits_of(self.info)
+
+    def close(self) -> None:
+        self.driver.close()
+
+    def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
+        """One raster: its cloud (misses included) and its device seconds."""
+        before = self.driver.device_seconds()
+        blocks = list(self.driver.raster(window))
+        seconds = self.driver.device_seconds() - before
+        pan = np.concatenate([b.pan_deg for b in blocks]).astype(np.float64)
+        tilt = np.concatenate([b.tilt_deg for b in blocks]).astype(np.float64)
+        rng = np.concatenate([b.range_m for b in blocks]).astype(np.float64)
+        pts = points_from_polar(pan, tilt, rng).reshape(-1, 3)
+        return ScanCloud(window.pan_step_deg, pan, tilt, rng, pts), seconds
+
+
+# --------------------------------------------------------------------------- the runs
+
+
+@dataclass(frozen=True)
+class Acquired:
+    """A cloud and what it cost."""
+
+    points: np.ndarray
+    rays: int
+    seconds: float
+
+
+def train_maps(scan: ScanCloud, seed: int) -> dict[str, MapModel]:
+    """The GNG map (the session's settings) and an NG map of the same size."""
+    valid = np.flatnonzero(scan.valid).astype(np.int64)
+    pts = scan.points[valid]
+    norm = fit_normalization(pts)
+    gng = train_gng(
+        norm.apply(pts), GNGConfig().params(int(valid.size)), np.random.default_rng([seed, 1])
+    )
+    ng = train_ng(norm.apply(pts), NGParams(n_nodes=gng.size), np.random.default_rng([seed, 2]))
+    return {"GNG": MapModel(gng, norm, valid), "NG": MapModel(ng, norm, valid)}
+
+
+def selective(
+    scanner: Scanner,
+    coarse: ScanCloud,
+    coarse_cost: tuple[int, float],
+    model: MapModel,
+    strategy: str,
+    setup: Setup,
+    cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]],
+) -> Acquired:
+    """One fine level of ``strategy`` on ``model``, merged with the coarse cloud."""
+    origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
+    request = SelectionRequest(origin, scanner.limits, setup.fine_step, setup.margin, 4)
+    name, options = parse_spec(strategy)
+    selection = make_strategy(name, options).select(coarse, model, request)
+    windows = tuple(w.window for w in selection.plan.windows)
+    if windows not in cache:
+        cache[windows] = [scanner.raster(w) for w in windows]
+    fine = cache[windows]
+    parts = [LevelCloud(0, -1, coarse.step_deg, coarse.pan_deg, coarse.tilt_deg, coarse.points, ())]
+    parts += [
+        LevelCloud(1, 0, setup.fine_step, c.pan_deg, c.tilt_deg, c.points, (w,))
+        for (c, _), w in zip(fine, windows, strict=True)
+    ]
+    merged = merge_clouds(parts, "replace")
+    rays = coarse_cost[0] + sum(w.n_points for w in windows)
+    seconds = coarse_cost[1] + sum(s for _, s in fine)
+    return Acquired(merged.points, rays, seconds)
+
+
+def parse_spec(spec: str) -> tuple[str, dict[str, object]]:
+    """``name`` or ``name:key=value,key=value`` (values as float, int or bool)."""
+    name, _, rest = spec.partition(":")
+    options: dict[str, object] = {}
+    for item in filter(None, rest.split(",")):
+        key, _, raw = item.partition("=")
+        value: object = raw
+        if raw in ("true", "false"):
+            value = raw == "true"
+        else:
+            try:
+                value = int(raw)
+            except ValueError:
+                value = float(raw)
+        options[key] = value
+    return name, options
+
+
+def uniform(scanner: Scanner, window: ScanWindow, pan_pos: int, tilt_pos: int) -> Acquired:
+    """A uniform raster of ``window`` with steps of whole positions."""
+    w = ScanWindow(
+        window.pan_min_deg,
+        window.pan_max_deg,
+        window.tilt_min_deg,
+        window.tilt_max_deg,
+        pan_pos * RESOLUTION_DEG,
+        tilt_pos * RESOLUTION_DEG,
+    )
+    scan, seconds = scanner.raster(w)
+    return Acquired(scan.points[scan.valid], w.n_points, seconds)
+
+
+def uniform_like(
+    scanner: Scanner, window: ScanWindow, dense: Acquired, fine_pos: int, target: int
+) -> Acquired:
+    """The uniform raster whose point count is nearest ``target``.
+
+    Steps are whole positions, so the counts come in quanta: square and nearly square steps
+    (``k x k``, ``k x k+1``) are tried around the predicted one and the nearest count wins.
+    """
+    ratio = dense.points.shape[0] / max(target, 1)  # ~ (k_pan * k_tilt) / fine_pos**2
+    guess = fine_pos * math.sqrt(ratio)
+    pairs = {
+        (a, b)
+        for k in range(max(fine_pos, math.floor(guess) - 1), math.ceil(guess) + 2)
+        for a, b in ((k, k), (k, k + 1), (k + 1, k))
+        if a >= fine_pos and b >= fine_pos and (a, b) != (fine_pos, fine_pos)
+    }
+    ranked = sorted(pairs, key=lambda ab: abs(math.log(ab[0] * ab[1] / fine_pos**2 / ratio)))
+    tries = [uniform(scanner, window, a, b) for a, b in ranked[:3]]
+    return min(tries, key=lambda a: abs(math.log(max(a.points.shape[0], 1) / max(target, 1))))
+
+
+def score(label: str, acq: Acquired, truth: GroundTruth) -> Row:
+    """Figures of one cloud."""
+    ev = evaluate_cloud(acq.points, truth)
+    at = ev.at(TAU)
+    return Row(
+        label,
+        int(acq.points.shape[0]),
+        acq.rays,
+        acq.seconds,
+        100 * at.completeness,
+        100 * at.feature_completeness,
+        ev.feature_density_ratio,
+    )
+
+
+@dataclass(frozen=True)
+class RunFlags:
+    """Which comparisons to run (all by default)."""
+
+    uniform: bool = True
+    ng: bool = True
+
+
+def run_object(
+    name: str,
+    mesh: Mesh,
+    source: str,
+    noise: str,
+    strategies: Sequence[str],
+    setup: Setup,
+    flags: RunFlags,
+) -> ObjectResult:
+    """Every cloud of one object at one noise level."""
+    truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=setup.max_samples)
+    window = coarse_window(mesh, setup.coarse_step)
+    scanner = Scanner(f"scansim://?{source}&seed={setup.seed}&noise={noise}")
+    result = ObjectResult(name)
+    try:
+        coarse, coarse_s = scanner.raster(window)
+        maps = train_maps(coarse, setup.seed)
+        if not math.isclose(scanner.info.pan.resolution_deg, RESOLUTION_DEG, rel_tol=1e-6):
+            raise RuntimeError(f"the head's resolution is not {RESOLUTION_DEG} deg")
+        dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
+        result.rows.append(score("dense uniform", dense, truth))
+        cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
+        for map_name, model in maps.items():
+            for strategy in strategies:
+                if map_name == "NG" and not flags.ng:
+                    continue
+                if map_name == "NG" and strategy.startswith("range_edges"):
+                    continue  # it reads no map: the same windows as with GNG
+                sel = selective(
+                    scanner, coarse, (window.n_points, coarse_s), model, strategy, setup, cache
+                )
+                label = f"{strategy} ({map_name})"
+                result.rows.append(score(label, sel, truth))
+                if not flags.uniform:
+                    continue
+                same = uniform_like(
+                    scanner, window, dense, setup.fine_pos, int(sel.points.shape[0])
+                )
+                result.rows.append(score(f"uniform = {label}", same, truth))
+    finally:
+        scanner.close()
+    return result
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def verdict(result: ObjectResult, strategy: str) -> tuple[str, bool, bool]:
+    """The two targets for ``strategy`` (GNG map) on one object, as text and flags."""
+    dense = result.row("dense uniform")
+    sel = result.row(f"{strategy} (GNG)")
+    same = result.row(f"uniform = {strategy} (GNG)")
+    gain = sel.feature_completeness - same.feature_completeness
+    share = sel.points / dense.points
+    t1 = gain >= 5.0
+    t2 = sel.feature_completeness >= dense.feature_completeness - 3.0 and share <= 0.5
+    text = (
+        f"| {result.name} | {sel.feature_completeness:.1f} vs {same.feature_completeness:.1f} "
+        f"({gain:+.1f}) | {'yes' if t1 else 'no'} | {100 * share:.0f} % of dense, "
+        f"{sel.feature_completeness:.1f} vs dense {dense.feature_completeness:.1f} | "
+        f"{'yes' if t2 else 'no'} |"
+    )
+    return text, t1, t2
+
+
+def table(results: Sequence[ObjectResult]) -> list[str]:
+    """The markdown table of every row."""
+    lines = [
+        "| object | cloud | points | rays | device s | completeness % | feature compl. % | FDR |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for res in results:
+        for r in res.rows:
+            lines.append(
+                f"| {res.name} | {r.label} | {r.points:,} | {r.rays:,} | {r.seconds:.1f} | "
+                f"{r.completeness:.1f} | {r.feature_completeness:.1f} | {r.fdr:.2f} |"
+            )
+    return lines
+
+
+def targets(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[str]:
+    """Per strategy: the two targets on every object, and how many objects met them."""
+    lines: list[str] = []
+    for strategy in strategies:
+        lines += [
+            "",
+            f"Targets, `{strategy}` with the GNG map:",
+            "",
+            "| object | feature compl. vs uniform at equal points | >= +5 | "
+            "points, feature compl. vs dense | <= 50 % and within 3 |",
+            "|---|---|---|---|---|",
+        ]
+        met1 = met2 = 0
+        for res in results:
+            text, t1, t2 = verdict(res, strategy)
+            lines.append(text)
+            met1, met2 = met1 + t1, met2 + t2
+        lines.append("")
+        lines.append(
+            f"`{strategy}`: target 1 met on {met1} of {len(results)} objects, "
+            f"target 2 on {met2} of {len(results)}."
+        )
+    return lines
+
+
+def write_section(text: str) -> None:
+    """Replace (or append) this benchmark's section of ``docs/results.md``."""
+    old = RESULTS.read_text() if RESULTS.exists() else "# Results\n"
+    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
+    if pattern.search(old):
+        new = pattern.sub(lambda _: text, old)
+    else:
+        new = old.rstrip("\n") + "\n\n" + text
+    RESULTS.write_text(new)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one scene, smaller ground truth")
+    parser.add_argument("--objects", default="", help="comma-separated scene/mesh names")
+    parser.add_argument("--noise", default="tau,default", help="noise levels: tau, default")
+    parser.add_argument(
+        "--strategies",
+        default="paper;range_edges;gng_edges",
+        help="strategies to compare, ';'-separated, each NAME or NAME:key=value,...",
+    )
+    parser.add_argument("--max-samples", type=int, help="cap on the ground-truth sample")
+    parser.add_argument("--margin", type=float, help="margin around each cell, degrees")
+    parser.add_argument("--no-uniform", action="store_true", help="skip equal-count uniforms")
+    parser.add_argument("--no-ng", action="store_true", help="skip the NG selector")
+    parser.add_argument("--write", action="store_true", help="write docs/results.md")
+    parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
+    args = parser.parse_args(argv)
+    setup = Setup(max_samples=200_000) if args.quick else Setup()
+    if args.max_samples or args.margin is not None:
+        setup = Setup(
+            margin=args.margin if args.margin is not None else setup.margin,
+            max_samples=args.max_samples or setup.max_samples,
+        )
+    register_url_handler()
+    strategies = [s for s in args.strategies.split(";") if s]
+    for spec in strategies:
+        if parse_spec(spec)[0] not in available_strategies():
+            parser.error(f"unknown strategy {spec!r}; known: {', '.join(available_strategies())}")
+    flags = RunFlags(not args.no_uniform, not args.no_ng)
+    only = [o for o in args.objects.split(",") if o]
+    levels = [n for n in args.noise.split(",") if n]
+    started = time.perf_counter()
+    sections: list[str] = []
+    for level in levels:
+        noise = NOISE_LEVELS[level]
+        results = []
+        for name, mesh, source in objects(args.quick, only):
+            t0 = time.perf_counter()
+            results.append(run_object(name, mesh, source, noise, strategies, setup, flags))
+            print(f"# {name} at noise {noise}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        lines = [
+            "",
+            f"### Range noise {noise.replace(',', ' mm + ')} ppm"
+            + (" (resolves tau)" if level == "tau" else " (the emulator's default)"),
+            "",
+            *table(results),
+            *(targets(results, strategies) if flags.uniform else []),
+        ]
+        print("\n".join(lines), flush=True)
+        sections.append("\n".join(lines))
+    command = "python benchmarks/selective_vs_uniform.py" + (" --quick" if args.quick else "")
+    if args.objects:
+        command += f" --objects {args.objects}"
+    if args.noise != "tau,default":
+        command += f" --noise {args.noise}"
+    elapsed = time.perf_counter() - started
+    text = "\n".join([SECTION, "", intro(setup, command, elapsed), *sections, ""]) + "\n"
+    if (args.write or not args.quick) and not args.no_write:
+        write_section(text)
+        print(f"wrote {RESULTS}", file=sys.stderr)
+    return 0
+
+
+def intro(setup: Setup, command: str, elapsed: float) -> str:
+    """What was run, how, and what the columns mean."""
+    return (
+        f"Made by `{command}` ({elapsed / 60:.0f} min on this machine). Coarse raster "
+        f"{setup.coarse_step:.4f} deg, fine step {setup.fine_step:.4f} deg, margin "
+        f"{setup.margin:.4f} deg: 10, 2 and 5 positions of the head's {RESOLUTION_DEG:.4f} deg "
+        "axes (the driver rounds a step to whole positions). One fine level, merge rule "
+        "`replace`. Built-in scenes as generated; shared meshes placed at "
+        f"{MESH_SIZE_M:g} m diagonal, {MESH_DISTANCE_M:g} m ahead (`--place auto`). Every cloud "
+        "went through the serial driver on the in-process emulator. `(GNG)`: the session's GNG "
+        "map (paper settings, grown to 25 % of the coarse points); `(NG)`: the NG baseline map "
+        "with as many nodes. `uniform = X`: the uniform raster of the same window whose point "
+        "count is nearest X's (whole-position steps, so counts come in quanta of 10-30 %). "
+        "Completeness and feature completeness at tau = 0.25 % D; FDR = feature density ratio "
+        "(1 for uniform sampling). Points are the merged model's (coarse points included); rays "
+        "and device seconds are the emulated head's, coarse scan included."
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
