@@ -218,10 +218,7 @@ class SerialScannerDriver:
     def _switch_baud(self, baud: int) -> None:
         link = self._require_link()
         link.exchange(p.BaudCommand(baud))
-        try:
-            link.port.baudrate = baud
-        except (serial.SerialException, OSError, ValueError) as err:
-            raise DeviceConnectionError(f"the port cannot run at {baud} baud: {err}") from err
+        link.set_baudrate(baud)
         link.drain()
         try:
             link.exchange(p.Command("V"))

@@ -148,6 +148,13 @@ class SerialLink:
             raise DeviceConnectionError(f"the link was lost while reading: {err}") from err
         return data
 
+    def set_baudrate(self, baud: int) -> None:
+        """Change the port's rate (after the head was told to, with ``@(...)``)."""
+        try:
+            self.port.baudrate = baud
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceConnectionError(f"the port cannot run at {baud} baud: {err}") from err
+
     def close(self) -> None:
         """Close the port; never raises."""
         try:
