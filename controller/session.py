@@ -136,6 +136,21 @@ def _execute(
     pause_prompt: Callable[[], bool] | None,
     on_job: Callable[[ScanJob], None] | None,
 ) -> SessionOutcome:
+    with store.lock():
+        return _execute_locked(
+            config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
+        )
+
+
+def _execute_locked(
+    config: SessionConfig,
+    store: SessionStore,
+    driver: ScannerDriver,
+    *,
+    listeners: Sequence[JobListener],
+    pause_prompt: Callable[[], bool] | None,
+    on_job: Callable[[ScanJob], None] | None,
+) -> SessionOutcome:
     recorder = SessionRecorder(store, device_url=config.driver.url)
     job = ScanJob(
         config,

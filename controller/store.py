@@ -14,7 +14,8 @@ Layout::
 Raster keys are ``coarse`` and ``L<level>-R<roi>-W<window>``. Every file is written atomically:
 a temporary file in the same directory, flushed and fsynced, then renamed over the target (and
 the directory fsynced), so each file is complete or absent; a kill loses at most the block in
-flight. Leftover temporary files (``*.tmp``) are ignored and cleaned on open.
+flight. Leftover temporary files (``*.tmp``) are ignored, and removed once a controller holds the
+session's lock (``.lock``, one controller per session).
 """
 
 from __future__ import annotations
@@ -165,7 +166,7 @@ class SessionStore:
 
     @classmethod
     def open(cls, root: str | Path) -> SessionStore:
-        """Open an existing session directory and clean leftover temporary files.
+        """Open an existing session directory (read-only until :meth:`lock`).
 
         Raises
         ------
@@ -182,10 +183,37 @@ class SessionStore:
                 f"{path / MANIFEST}: not a selscan session manifest (format "
                 f"{manifest.get('format')!r}, expected {FORMAT!r})"
             )
-        for tmp in path.rglob(".*.tmp"):
-            with contextlib.suppress(OSError):
-                tmp.unlink()
         return store
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the session for one controller; then clean temp files a killed run left.
+
+        The lock is an ``flock`` on ``.lock``, so the kernel releases it when a controller dies,
+        even by SIGKILL.
+
+        Raises
+        ------
+        SessionStorageError
+            When another process holds the session (a controller still running on it).
+        """
+        import fcntl
+
+        fd = os.open(self.root / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError as err:
+                raise SessionStorageError(
+                    f"{self.root} is in use by another selscan process: wait for it to end "
+                    "(or stop it) before resuming"
+                ) from err
+            for tmp in self.root.rglob(".*.tmp"):
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+            yield
+        finally:
+            os.close(fd)
 
     # ----------------------------------------------------------------- manifest / events
     def read_manifest(self) -> dict[str, Any]:

@@ -81,13 +81,26 @@ def test_chunks_round_trip_and_resume_point(tmp_path):
     store.write_chunk("coarse", block([1, 2]))
     store.write_segment_time("coarse", 0, 1.25)
     (store.raster_dir("coarse") / ".rows-00003-00003.npz.x.tmp").write_bytes(b"torn")
-    data = SessionStore.open(tmp_path / "s").read_raster("coarse")
+    reopened = SessionStore.open(tmp_path / "s")
+    data = reopened.read_raster("coarse")
     assert data.next_row == 3
     assert not data.complete
     assert len(data) == 9
     assert data.device_seconds == 1.25
     np.testing.assert_array_equal(data.row, [0, 0, 0, 1, 1, 1, 2, 2, 2])
-    assert not list(store.raster_dir("coarse").glob("*.tmp")), "leftover temp files are cleaned"
+    assert list(store.raster_dir("coarse").glob(".*.tmp")), "open alone must not delete files"
+    with reopened.lock():
+        assert not list(store.raster_dir("coarse").glob(".*.tmp")), "leftovers are cleaned"
+
+
+def test_one_controller_per_session(tmp_path):
+    store = SessionStore.create(tmp_path / "s", {})
+    with store.lock():
+        with pytest.raises(SessionStorageError, match="in use by another selscan process"):
+            with SessionStore.open(tmp_path / "s").lock():
+                pass
+    with SessionStore.open(tmp_path / "s").lock():
+        pass
 
 
 def test_overlapping_chunks_are_reported(tmp_path):
