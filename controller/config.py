@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from controller.errors import ConfigError
 from drivers.interface import DeviceInfo
 from selscan.gng import GNGParams
-from selscan.selection import available_strategies
+from selscan.selection import available_strategies, make_strategy
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 OptionValue = str | int | float | bool | list[str | int | float | bool]
@@ -116,6 +116,11 @@ class RoiConfig(_Section):
                 f"unknown ROI strategy {value!r}; available: {', '.join(available_strategies())}"
             )
         return value
+
+    @model_validator(mode="after")
+    def _options_fit(self) -> RoiConfig:
+        make_strategy(self.strategy, dict(self.options))  # its ValueError names the option
+        return self
 
 
 class FineConfig(_Section):

@@ -125,6 +125,17 @@ def test_default_config_strategy_is_a_cell_rule():
     assert SessionConfig().roi.strategy == "range_edges"
 
 
+@pytest.mark.parametrize(
+    ("options", "named"), [({"bogus": 1}, "bogus"), ({"crease_deg": 200}, "crease_deg")]
+)
+def test_the_config_rejects_bad_strategy_options_before_any_scan(options, named):
+    from controller.config import validate_config
+    from controller.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=named):
+        validate_config({"roi": {"strategy": "range_edges", "options": options}})
+
+
 # --------------------------------------------------------------------------- the cues
 
 
