@@ -20,6 +20,7 @@ Cases (issue 2, "Speed"):
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -202,7 +203,8 @@ def main() -> None:
     args = parser.parse_args()
     cases = set(args.cases.split(","))
     train_gng(np.random.default_rng(0).normal(size=(50, 3)), GNGParams(), rng(0))  # compile
-    print(f"# bench_gng ({time.strftime('%Y-%m-%d %H:%M')}; {' '.join(sys.argv[1:])})")
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"# bench_gng ({time.strftime('%Y-%m-%d %H:%M')}, load average {load}; {sys.argv[1:]})")
     if "mdp6k" in cases:
         case_mdp6k(args.quick, args.repeats)
     if "paper" in cases:
@@ -211,6 +213,8 @@ def main() -> None:
         case_1m(max(1, min(args.repeats, 2)))
     if "ng" in cases:
         case_ng(args.quick, args.repeats)
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"\n(load average at the end: {load})")
 
 
 if __name__ == "__main__":
