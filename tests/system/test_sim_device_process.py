@@ -12,11 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from emulator_fixtures import sim_device_process
+from emulator_fixtures import emulator, sim_device_process
 
 from drivers.composite import CompositeScannerDriver
 from drivers.errors import DeviceConnectionError, DeviceTimeoutError
 from drivers.serial_driver import SerialScannerDriver
+from drivers.serial_link import Timeouts
 from selscan.o3d import open3d
 from selscan.windows import ScanWindow
 from sim_device.cli import build_parser
@@ -79,18 +80,19 @@ def test_link_drop_and_reconnect_to_the_same_process() -> None:
     """The driver reconnects by itself, or raises and a new connection resumes: no data lost."""
     args = ("--scene", "figurine", "--noise", "0", "--listen", "tcp://127.0.0.1:0")
     window = ScanWindow.square((-2.0, 2.0), (-2.0, 2.0), 0.25)
-    with sim_device_process(*args) as (_, lines):
-        with SerialScannerDriver.from_url(lines[0]) as driver:
+    fast = Timeouts(frame_margin_s=0.3, query_s=0.5, drain_max_s=1.0)
+    with emulator("scansim", "figurine") as same_head_in_process:
+        with SerialScannerDriver.from_url(same_head_in_process.url) as driver:
             reference = list(driver.raster(window))
     with sim_device_process(*args, "--link-drop-after-bytes", "1500") as (proc, lines):
         got = []
         try:
-            with SerialScannerDriver.from_url(lines[0]) as first:
+            with SerialScannerDriver.from_url(lines[0], timeouts=fast) as first:
                 for block in first.raster(window):
                     got.append(block)
         except (DeviceConnectionError, DeviceTimeoutError):
             assert proc.poll() is None, "the emulator keeps running after the link drop"
-            with SerialScannerDriver.from_url(lines[0]) as second:
+            with SerialScannerDriver.from_url(lines[0], timeouts=fast) as second:
                 got += list(second.raster(window, start_row=len(got)))
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
