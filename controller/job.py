@@ -24,12 +24,13 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
-import numpy.typing as npt
 
+from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device
 from controller.errors import ConfigError, SessionAborted
+from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
-from controller.store import RasterData, SessionStore, window_from_dict, window_to_dict
+from controller.store import RasterData, SessionStore, window_from_dict
 from drivers.errors import (
     DeviceConnectionError,
     DeviceFault,
@@ -42,9 +43,9 @@ from selscan.geometry import points_from_polar
 from selscan.gng import train_gng
 from selscan.merge import LevelCloud, MergedModel, merge_clouds
 from selscan.normalize import fit_normalization
-from selscan.planning import AngularLimits, GridOrigin, Plan, PlanParams, RoiRequest, plan_windows
+from selscan.planning import GridOrigin
 from selscan.planning import check_limits as check_window_limits
-from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+from selscan.selection import MapModel, ScanCloud
 from selscan.windows import ScanWindow
 
 RECOVERABLE: tuple[type[Exception], ...] = (
@@ -98,37 +99,6 @@ def raster_key(level: int, roi_id: int, window_index: int) -> str:
 def model_key(level: int, roi_id: int) -> str:
     """Store key of the map trained at the start of ``level`` on one source."""
     return "coarse" if level == 1 else f"L{level - 1}-R{roi_id:04d}"
-
-
-def limits_of(info: DeviceInfo) -> AngularLimits:
-    """Planning limits from the identified device (half a position of slack)."""
-    return AngularLimits(
-        info.pan.min_deg,
-        info.pan.max_deg,
-        info.tilt.min_deg,
-        info.tilt.max_deg,
-        slack_deg=0.5 * min(info.pan.resolution_deg, info.tilt.resolution_deg),
-    )
-
-
-def _plan_to_json(plan: Plan, parents: dict[int, int], values: dict[int, float]) -> dict[str, Any]:
-    return {
-        "order": list(plan.order),
-        "over_budget": list(plan.over_budget),
-        "empty": list(plan.empty),
-        "skipped_small": plan.skipped_small,
-        "rois": [
-            {
-                "roi_id": rid,
-                "parent": parents.get(rid, -1),
-                "value": values.get(rid, 0.0),
-                "points": plan.roi_points.get(rid, 0),
-                "windows": [window_to_dict(w) for w in plan.windows_of(rid)],
-            }
-            for rid in plan.order
-            if plan.roi_points.get(rid)
-        ],
-    }
 
 
 class ScanJob:
@@ -436,16 +406,6 @@ class ScanJob:
             )
         return models
 
-    def _budget_points(self) -> int | None:
-        b = self.config.budget
-        left: list[int] = []
-        if b.points is not None:
-            left.append(b.points - self.totals.rays)
-        if b.device_seconds is not None and self.totals.rays:
-            per_ray = max(self.totals.device_seconds / self.totals.rays, 1e-9)
-            left.append(int((b.device_seconds - self.totals.device_seconds) / per_ray))
-        return max(0, min(left)) if left else None
-
     def _select(
         self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
     ) -> dict[str, Any]:
@@ -458,52 +418,19 @@ class ScanJob:
         self._safe_point()
         if self.info is None:
             raise RuntimeError("ROI selection before the device was identified")
-        limits = limits_of(self.info)
-        step = self.config.fine.step_of_level(level)
-        strategy = make_strategy(self.config.roi.strategy, dict(self.config.roi.options))
         previous = self.store.read_json(f"plans/level-{level - 1}.json") if level > 1 else None
-        next_id = int(previous["next_roi_id"]) if previous else 0
-        requests: list[RoiRequest] = []
-        parents: dict[int, int] = {}
-        values: dict[int, float] = {}
-        for src in sources:
-            if src.roi_id not in models:
-                continue
-            request = SelectionRequest(
-                self._origin,
-                limits,
-                step,
-                self.config.roi.margin_deg,
-                self.config.roi.min_window_points,
-                None,
-                first_roi_id=next_id,
-            )
-            selection = strategy.select(src.scan, models[src.roi_id], request)
-            for roi in selection.rois:
-                requests.append(
-                    RoiRequest(
-                        roi.roi_id,
-                        roi.value,
-                        src.scan.pan_deg[roi.sample_ids],
-                        src.scan.tilt_deg[roi.sample_ids],
-                    )
-                )
-                parents[roi.roi_id] = src.roi_id
-                values[roi.roi_id] = roi.value
-            next_id += len(selection.rois)
-        params = PlanParams(
-            source_step_deg=sources[0].scan.step_deg,
-            fine_step_deg=step,
-            margin_deg=self.config.roi.margin_deg,
-            min_window_points=self.config.roi.min_window_points,
-            budget_points=self._budget_points(),
+        plan_sources = [
+            PlanSource(s.roi_id, s.scan, models[s.roi_id]) for s in sources if s.roi_id in models
+        ]
+        plan_json, candidates = plan_level(
+            self.config,
+            level,
+            plan_sources,
+            self._origin,
+            limits_of(self.info),
+            int(previous["next_roi_id"]) if previous else 0,
+            budget_points(self.config, self.totals.rays, self.totals.device_seconds),
         )
-        plan = plan_windows(requests, self._origin, params, limits)
-        check_window_limits([w.window for w in plan.windows], limits)
-        plan_json = _plan_to_json(plan, parents, values)
-        plan_json["level"] = level
-        plan_json["step_deg"] = step
-        plan_json["next_roi_id"] = next_id
         self.store.write_json(relpath, plan_json)
         self.totals.rois += len(plan_json["rois"])
         self.emit(
@@ -511,11 +438,10 @@ class ScanJob:
             stage="selecting_rois",
             level=level,
             rois=len(plan_json["rois"]),
-            candidates=len(requests),
-            rays=plan.n_points,
-            windows=len(plan.windows),
-            over_budget=list(plan.over_budget),
-            next_roi_id=next_id,
+            candidates=candidates,
+            rays=plan_json["rays"],
+            over_budget=plan_json["over_budget"],
+            next_roi_id=plan_json["next_roi_id"],
         )
         return plan_json
 
@@ -589,42 +515,3 @@ class ScanJob:
             by_level={str(k): v for k, v in merged.counts_by_level().items()},
             wall_seconds=time.perf_counter() - started,
         )
-
-
-def model_attributes(merged: MergedModel) -> dict[str, npt.NDArray[Any]]:
-    """The per-point attributes written with the merged model."""
-    return {
-        "level": merged.level.astype(np.int32),
-        "roi_id": merged.roi_id.astype(np.int32),
-        "step": merged.step_deg.astype(np.float64),
-        "pan": merged.pan_deg,
-        "tilt": merged.tilt_deg,
-    }
-
-
-def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[LevelCloud]) -> None:
-    """Write a stage's own cloud (all its points with a return), if it has enough of them."""
-    model = merge_clouds(parts, "keep")
-    if len(model) >= 3:
-        writer(path, model.points, model_attributes(model))
-
-
-def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
-    """JSON form of the device identity."""
-    return {
-        "model": info.model,
-        "serial": info.serial,
-        "firmware": info.firmware,
-        "protocol_version": info.protocol_version,
-        "pan": {
-            "min_deg": info.pan.min_deg,
-            "max_deg": info.pan.max_deg,
-            "resolution_deg": info.pan.resolution_deg,
-        },
-        "tilt": {
-            "min_deg": info.tilt.min_deg,
-            "max_deg": info.tilt.max_deg,
-            "resolution_deg": info.tilt.resolution_deg,
-        },
-        "extra": dict(info.extra),
-    }

@@ -1,0 +1,125 @@
+"""One level's ROI selection and window plan: the strategy on each source, then one plan.
+
+A level's sources are the clouds modelled at its start: the coarse scan at level 1, each ROI's
+fine cloud at the levels after. The configured strategy chooses regions on each source. With
+one source its own plan is used as it is (a strategy answers with windows); with several, the
+regions of all sources are planned together by :func:`selscan.planning.plan_windows`, so that
+windows of neighbouring ROIs never overlap and the budget is spent in one value order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from controller.config import SessionConfig
+from controller.store import window_to_dict
+from selscan.planning import AngularLimits, GridOrigin, Plan, PlanParams, RoiRequest, plan_windows
+from selscan.planning import check_limits as check_window_limits
+from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+
+
+@dataclass(frozen=True)
+class PlanSource:
+    """A modelled cloud a level selects regions on; ``roi_id`` -1 is the coarse scan."""
+
+    roi_id: int
+    scan: ScanCloud
+    model: MapModel
+
+
+def budget_points(
+    config: SessionConfig, rays_so_far: int, device_seconds_so_far: float
+) -> int | None:
+    """Rays the rest of the session may spend (None: no budget).
+
+    A device-time budget becomes rays through the time per ray measured so far.
+    """
+    b = config.budget
+    left: list[int] = []
+    if b.points is not None:
+        left.append(b.points - rays_so_far)
+    if b.device_seconds is not None and rays_so_far:
+        per_ray = max(device_seconds_so_far / rays_so_far, 1e-9)
+        left.append(int((b.device_seconds - device_seconds_so_far) / per_ray))
+    return max(0, min(left)) if left else None
+
+
+def plan_to_json(plan: Plan, parents: dict[int, int], values: dict[int, float]) -> dict[str, Any]:
+    """The JSON form of a level's plan: the planned ROIs with their windows, and what was left."""
+    return {
+        "order": list(plan.order),
+        "over_budget": list(plan.over_budget),
+        "empty": list(plan.empty),
+        "skipped_small": plan.skipped_small,
+        "rois": [
+            {
+                "roi_id": rid,
+                "parent": parents.get(rid, -1),
+                "value": values.get(rid, 0.0),
+                "points": plan.roi_points.get(rid, 0),
+                "windows": [window_to_dict(w) for w in plan.windows_of(rid)],
+            }
+            for rid in plan.order
+            if plan.roi_points.get(rid)
+        ],
+    }
+
+
+def plan_level(
+    config: SessionConfig,
+    level: int,
+    sources: Sequence[PlanSource],
+    origin: GridOrigin,
+    limits: AngularLimits,
+    first_roi_id: int,
+    budget: int | None,
+) -> tuple[dict[str, Any], int]:
+    """Select and plan the ROIs of ``level``; returns the plan's JSON and its candidate count.
+
+    Raises
+    ------
+    ValueError
+        From the strategy or the planner; also if a window leaves the limits.
+    """
+    step = config.fine.step_of_level(level)
+    strategy = make_strategy(config.roi.strategy, dict(config.roi.options))
+    requests: list[RoiRequest] = []
+    parents: dict[int, int] = {}
+    values: dict[int, float] = {}
+    plans: list[Plan] = []
+    next_id = first_roi_id
+    for src in sources:
+        request = SelectionRequest(
+            origin,
+            limits,
+            step,
+            config.roi.margin_deg,
+            config.roi.min_window_points,
+            budget if len(sources) == 1 else None,
+            first_roi_id=next_id,
+        )
+        selection = strategy.select(src.scan, src.model, request)
+        plans.append(selection.plan)
+        for roi in selection.rois:
+            pan, tilt = src.scan.pan_deg[roi.sample_ids], src.scan.tilt_deg[roi.sample_ids]
+            requests.append(RoiRequest(roi.roi_id, roi.value, pan, tilt))
+            parents[roi.roi_id] = src.roi_id
+            values[roi.roi_id] = roi.value
+        next_id += len(selection.rois)
+    if len(sources) == 1:
+        plan = plans[0]
+    else:
+        params = PlanParams(
+            source_step_deg=sources[0].scan.step_deg if sources else 1.0,
+            fine_step_deg=step,
+            margin_deg=config.roi.margin_deg,
+            min_window_points=config.roi.min_window_points,
+            budget_points=budget,
+        )
+        plan = plan_windows(requests, origin, params, limits)
+    check_window_limits([w.window for w in plan.windows], limits)
+    plan_json = plan_to_json(plan, parents, values)
+    plan_json.update(level=level, step_deg=step, next_roi_id=next_id, rays=plan.n_points)
+    return plan_json, len(requests)
