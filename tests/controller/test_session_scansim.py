@@ -78,12 +78,12 @@ def test_complete_session_writes_everything(reference: Path):
 
 def test_two_levels_rescan_each_roi_finer(tmp_path: Path):
     out = tmp_path / "s"
-    outcome = start_session(small_config(out, levels=2))
+    outcome = start_session(small_config(out, levels=2, fine={"step_deg": 1.0}))
     assert outcome.state == "done", outcome.error
     level1 = json.loads((out / "plans" / "level-1.json").read_text())
     level2 = json.loads((out / "plans" / "level-2.json").read_text())
     ids1 = {r["roi_id"] for r in level1["rois"]}
-    assert level2["step_deg"] == pytest.approx(0.25)
+    assert level2["step_deg"] == pytest.approx(0.5)
     assert level2["rois"], "level 2 found no ROI inside the level-1 ROIs"
     assert {r["parent"] for r in level2["rois"]} <= ids1
     assert not ({r["roi_id"] for r in level2["rois"]} & ids1)
