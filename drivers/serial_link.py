@@ -295,6 +295,8 @@ class SerialLink:
                     raise
                 log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
                 continue
+            if failed:  # the first reply may only have been late: let it arrive, then drop it
+                self.drain(quiet_s=timeout, max_s=2 * timeout)
             if isinstance(reply, p.OkReply):
                 return reply.value
             if reply.code == p.ErrorCode.BUSY_HOMING and retry and self.clock() < busy_until:
@@ -318,6 +320,9 @@ class SerialLink:
                 if attempt == self.retries:
                     raise
                 log.warning("garbled reply %r to %s, asking again", value, command.op)
+                # It may be a late reply to an earlier command: let the line go quiet for a
+                # whole reply timeout so the next answer is this command's own.
+                self.drain(quiet_s=self.timeouts.query_s, max_s=2 * self.timeouts.query_s)
         raise ProtocolError(f"no parsable reply to {command.op}")  # unreachable
 
     def query_int(self, op: str) -> int:
