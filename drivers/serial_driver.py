@@ -53,6 +53,10 @@ _END_TEXT = {
 }
 
 
+# Device faults after which the head's laser is off (a laser fault switches it off).
+_LASER_DOWN = frozenset({int(p.ErrorCode.LASER_FAULT), int(p.ErrorCode.LASER_OFF)})
+
+
 @dataclass(frozen=True)
 class Motion:
     """Speeds and accelerations read at connect, to time moves and rows."""
@@ -358,7 +362,9 @@ class SerialScannerDriver:
                 reconnects += 1
                 self._reconnect(err)
                 continue
-            except BaseException:
+            except BaseException as err:
+                if isinstance(err, DeviceFault) and err.code in _LASER_DOWN:
+                    self._laser_on = False  # so the next raster switches it on again
                 self._stop_quietly(stream)
                 raise
             progressed = stream.next_row > next_row
@@ -446,6 +452,8 @@ class SerialScannerDriver:
         if end is None or end.status == p.EndStatus.COMPLETE:
             return
         reason = _END_TEXT.get(end.status, f"status {end.status}")
+        if end.status == p.EndStatus.LASER_FAULT:
+            self._laser_on = False
         raise DeviceFault(
             f"the head ended the raster early: {reason}; rows {stream.command.start_row}.."
             f"{next_row - 1} were received, resume with start_row={next_row}"
