@@ -149,13 +149,14 @@ RES_DEG = 185.1428 / 3600
 
 
 @contextlib.contextmanager
-def _serving(kind: str, realtime: bool = False) -> Iterator[str]:
+def _serving(kind: str, realtime: bool = False, baud: int = 115200) -> Iterator[str]:
     """A URL for an emulated head on ``kind`` ("pty", "tcp" or "scansim")."""
     if kind == "scansim":
         register_url_handler()
         yield f"scansim://?scene={SCENE_E2E}&noise=0" + ("&realtime=1" if realtime else "")
         return
     device = build_scanner(EmulatorOptions(scene=SCENE_E2E, noise=NoiseModel(0, 0)))
+    device.receive(f"@({baud},0,F) ".encode())  # the head's UART rate (pacing, pty check)
     link = DeviceLink(device, device.faults, realtime=realtime)
     server: PtyServer | TcpServer = PtyServer(link) if kind == "pty" else TcpServer(link)
     stop = threading.Event()
@@ -169,9 +170,11 @@ def _serving(kind: str, realtime: bool = False) -> Iterator[str]:
         server.close()
 
 
-def _timed_raster(url: str, window: ScanWindow, mode: RasterMode) -> tuple[int, float, float]:
+def _timed_raster(
+    url: str, window: ScanWindow, mode: RasterMode, baud: int = 115200
+) -> tuple[int, float, float]:
     """(points, wall seconds from the raster call to its last row, device seconds)."""
-    with SerialScannerDriver.from_url(url, mode=mode) as driver:
+    with SerialScannerDriver.from_url(url, mode=mode, baudrate=baud) as driver:
         driver.move_to(window.pan_min_deg, window.tilt_min_deg)
         start_clock = driver.device_seconds()
         start = time.perf_counter()
@@ -214,12 +217,23 @@ def transport_figures(quick: bool) -> None:
     for kind in ("scansim", "pty", "tcp"):
         with _serving(kind, realtime=True) as url:
             points, elapsed, device_s = _timed_raster(url, sweep, RasterMode.CONTINUOUS)
-        wire_s = points / link_limit
-        print(
-            f"  {kind:8s} {points:5d} points in {elapsed:6.3f} s = {points / elapsed:6.0f} "
-            f"points/s; head {device_s:.3f} s, link {wire_s:.3f} s: wall / max of these = "
-            f"{elapsed / max(device_s, wire_s):.2f}"
-        )
+        _print_throttled(kind, points, elapsed, device_s, points / link_limit)
+    # At 9600 baud the link binds instead of the head: the pacing follows the baud rate.
+    slow_limit = points_per_second(9600, min(cols, 250))
+    print(f"  the same at 9600 baud over a pty (link limit {slow_limit:.0f} points/s):")
+    with _serving("pty", realtime=True, baud=9600) as url:
+        points, elapsed, device_s = _timed_raster(url, sweep, RasterMode.CONTINUOUS, baud=9600)
+    _print_throttled("pty", points, elapsed, device_s, points / slow_limit)
+
+
+def _print_throttled(
+    kind: str, points: int, elapsed: float, device_s: float, wire_s: float
+) -> None:
+    print(
+        f"  {kind:8s} {points:5d} points in {elapsed:6.3f} s = {points / elapsed:6.0f} "
+        f"points/s; head {device_s:.3f} s, link {wire_s:.3f} s: wall / max of these = "
+        f"{elapsed / max(device_s, wire_s):.2f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

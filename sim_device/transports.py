@@ -39,6 +39,8 @@ log = logging.getLogger(__name__)
 
 _POLL_S = 0.05
 _HIGH_WATER = 16384
+_REALTIME_HIGH_WATER = 2048
+"""A real head buffers about a row ahead of the line: an abort then takes effect soon."""
 _SLICE = 256
 _READ_CHUNK = 65536
 
@@ -74,17 +76,19 @@ class _Outbox:
     def __init__(self, link: DeviceLink) -> None:
         self.link = link
         self._slices: deque[tuple[float, bytes, int]] = deque()
-        self._free_at = 0.0
+        self._free_at = 0.0  # when the line is free again
+        self._done_at = 0.0  # when the device has finished what it was asked so far
         self.size = 0
         self.drop_after = False
 
     def add(self, out: Outgoing) -> None:
         if out.drop_link:
             self.drop_after = True
-        # The device works through requests one after another: holds add up.
-        start = max(time.monotonic(), self._free_at) + out.hold_s
+        # The device works through requests one after another (holds add up) while the line
+        # sends what it finished before: acquisition and transmission overlap.
+        self._done_at = max(time.monotonic(), self._done_at) + out.hold_s
+        start = max(self._done_at, self._free_at)
         if not out.data:
-            self._free_at = start
             return
         pace = self.link.realtime
         for i in range(0, len(out.data), _SLICE):
@@ -144,14 +148,15 @@ def _serve_connection(
     ``"closed"``, ``"dropped"`` or ``"stopped"``.
     """
     box = _Outbox(link)
+    high_water = _REALTIME_HIGH_WATER if link.realtime else _HIGH_WATER
     poller = select.poll()
     while not stop.is_set():
-        if link.streaming and box.size < _HIGH_WATER and not box.drop_after:
+        if link.streaming and box.size < high_water and not box.drop_after:
             box.add(link.pump())
         # Ask for POLLOUT only when a slice is due: else a paced stream would spin.
         mask = select.POLLIN | (select.POLLOUT if box.due else 0)
         poller.register(fd, mask)
-        busy = link.streaming and box.size < _HIGH_WATER
+        busy = link.streaming and box.size < high_water
         timeout_s = 0.0 if busy else box.wait_s()
         events = poller.poll(timeout_s * 1000.0)
         flags = events[0][1] if events else 0

@@ -57,6 +57,8 @@ from sim_device.options import EmulatorOptions, build_scanner
 from sim_device.rangefinder import NoiseModel
 
 _HIGH_WATER = 65536
+_REALTIME_HIGH_WATER = 2048  # a real head buffers about a row ahead of the line
+_SLICE = 256
 _SLEEP_S = 0.01
 
 
@@ -177,6 +179,7 @@ class Serial(SerialBase):  # type: ignore[misc]
         self._rx = bytearray()
         self._scheduled: deque[tuple[float, bytes, int]] = deque()
         self._free_at = 0.0
+        self._done_at = 0.0
         self._dead = False
         self._drop_pending = False
         self._check_baud = True
@@ -299,22 +302,27 @@ class Serial(SerialBase):  # type: ignore[misc]
     def _schedule(self, out: Outgoing) -> None:
         if out.drop_link:
             self._drop_pending = True
-        # The device works through requests one after another: holds add up.
-        start = max(time.monotonic(), self._free_at) + out.hold_s
-        self._free_at = start
-        if not out.data:
-            return
+        # The device works through requests one after another (holds add up) while the line
+        # sends what it finished before: acquisition and transmission overlap.
+        self._done_at = max(time.monotonic(), self._done_at) + out.hold_s
+        start = max(self._done_at, self._free_at)
         link = self._link
-        if link is not None and link.realtime:
-            self._free_at = start + link.wire_seconds(len(out.data), out.baud)
-        self._scheduled.append((start, out.data, out.baud))
+        pace = link is not None and link.realtime
+        for i in range(0, len(out.data), _SLICE):
+            piece = out.data[i : i + _SLICE]
+            if pace and link is not None:
+                start += link.wire_seconds(len(piece), out.baud)  # available once received
+            self._scheduled.append((start, piece, out.baud))
+        if out.data:
+            self._free_at = start
 
     def _service(self) -> None:
         """Move due bytes into the read buffer; keep a stream flowing; cut the link if due."""
         link = self._link
         if link is None or self._dead:
             return
-        while link.streaming and self._backlog() < _HIGH_WATER and not self._drop_due():
+        high_water = _REALTIME_HIGH_WATER if link.realtime else _HIGH_WATER
+        while link.streaming and self._backlog() < high_water and not self._drop_due():
             self._schedule(link.pump())
         now = time.monotonic()
         while self._scheduled and self._scheduled[0][0] <= now:
