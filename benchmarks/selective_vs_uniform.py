@@ -350,11 +350,11 @@ def run_object(
 # --------------------------------------------------------------------------- the report
 
 
-def verdict(result: ObjectResult, strategy: str) -> tuple[str, bool, bool]:
-    """The two targets for ``strategy`` (GNG map) on one object, as text and flags."""
+def verdict(result: ObjectResult, strategy: str, map_name: str = "GNG") -> tuple[str, bool, bool]:
+    """The two targets for ``strategy`` on one object, as text and flags."""
     dense = result.row("dense uniform")
-    sel = result.row(f"{strategy} (GNG)")
-    same = result.row(f"uniform = {strategy} (GNG)")
+    sel = result.row(f"{strategy} ({map_name})")
+    same = result.row(f"uniform = {strategy} ({map_name})")
     gain = sel.feature_completeness - same.feature_completeness
     share = sel.points / dense.points
     t1 = gain >= 5.0
@@ -405,6 +405,35 @@ def targets(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[
             f"`{strategy}`: target 1 met on {met1} of {len(results)} objects, "
             f"target 2 on {met2} of {len(results)}."
         )
+    return lines
+
+
+def summary(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[str]:
+    """One line per strategy and map: targets met, median gain over uniform, median share."""
+    lines = [
+        "| rule (map) | target 1 met | target 2 met | median feature compl. gain over "
+        "uniform at equal points | median points, share of dense |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for map_name in ("GNG", "NG"):
+        for strategy in strategies:
+            label = f"{strategy} ({map_name})"
+            have = [r for r in results if any(row.label == label for row in r.rows)]
+            if not have or not all(
+                any(w.label == f"uniform = {label}" for w in r.rows) for r in have
+            ):
+                continue
+            flags = [verdict(r, strategy, map_name) for r in have]
+            gains = [
+                r.row(label).feature_completeness - r.row(f"uniform = {label}").feature_completeness
+                for r in have
+            ]
+            shares = [r.row(label).points / r.row("dense uniform").points for r in have]
+            lines.append(
+                f"| `{strategy}` ({map_name}) | {sum(f[1] for f in flags)} of {len(have)} | "
+                f"{sum(f[2] for f in flags)} of {len(have)} | {np.median(gains):+.1f} | "
+                f"{100 * np.median(shares):.0f} % |"
+            )
     return lines
 
 
@@ -464,8 +493,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"### Range noise {noise.replace(',', ' mm + ')} ppm"
             + (" (resolves tau)" if level == "tau" else " (the emulator's default)"),
             "",
-            *table(results),
+            *(summary(results, strategies) if flags.uniform else []),
             *(targets(results, strategies) if flags.uniform else []),
+            "",
+            "Every cloud:",
+            "",
+            *table(results),
         ]
         print("\n".join(lines), flush=True)
         sections.append("\n".join(lines))
@@ -475,11 +508,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.noise != "tau,default":
         command += f" --noise {args.noise}"
     elapsed = time.perf_counter() - started
-    text = "\n".join([SECTION, "", intro(setup, command, elapsed), *sections, ""]) + "\n"
+    text = "\n".join([SECTION, "", TARGETS, "", intro(setup, command, elapsed), *sections, ""])
+    text += "\n"
     if (args.write or not args.quick) and not args.no_write:
         write_section(text)
         print(f"wrote {RESULTS}", file=sys.stderr)
     return 0
+
+
+TARGETS = (
+    "The targets (issue 6): (1) at an equal point count, the selective model's feature "
+    "completeness at tau = 0.25 % D beats the uniform scan's by at least 5 points on most "
+    "objects; (2) it reaches the dense scan's feature completeness, within 3 points, with at "
+    "most half of the dense scan's points. Both are checked below for every rule and object."
+)
 
 
 def intro(setup: Setup, command: str, elapsed: float) -> str:

@@ -332,7 +332,7 @@ max_epochs = 20              # safety bound on passes over the cloud
 
 [roi]
 strategy = "range_edges"     # ROI rule: range_edges (default), gng_edges, paper (the paper's)
-options = { jump_factor = 3.0, crease_deg = 30.0 }   # per rule; docs/architecture.md lists them
+options = { jump_factor = 3.0, crease_deg = 35.0 }   # per rule; docs/architecture.md lists them
 # strategy = "paper"; options = { factor = 1.0, min_nodes = 3 }
 margin_deg = 0.5             # border added around every selected cell (half a coarse step)
 min_window_points = 4        # smaller windows are skipped

@@ -28,7 +28,7 @@ class GngEdgesStrategy:
     curvature: float = 0.0
     range_cues: bool = True
     jump_factor: float = 3.0
-    crease_deg: float = 30.0
+    crease_deg: float = 35.0
     noise_factor: float = 3.0
     silhouettes: bool = True
     range_noise_m: float = 0.0005

@@ -21,7 +21,7 @@ class RangeEdgesStrategy:
     plus ``grow_cells`` and ``min_cells``)."""
 
     jump_factor: float = 3.0
-    crease_deg: float = 30.0
+    crease_deg: float = 35.0
     noise_factor: float = 3.0
     silhouettes: bool = True
     range_noise_m: float = 0.0005
