@@ -2,22 +2,24 @@
 
 One job: turn a command into its reply over a byte link, robustly. It owns the port boundary
 (pyserial errors become :mod:`drivers.errors` here and nowhere else), reads in chunks into its
-own buffers (never a byte per system call once data flows), strips echoes, routes unprompted
-``!P``/``!T`` lines to an event queue, ignores noise (banner, verbose chatter), applies a timeout
-per command and retries idempotent commands a bounded number of times. The raster stream reads
-through :meth:`SerialLink.read_chunk` as well.
+own buffers (never a byte per system call once data flows, on every transport), strips echoes,
+routes unprompted ``!P``/``!T`` lines to an event queue, ignores noise (banner, verbose
+chatter), applies a timeout per command and retries idempotent commands a bounded number of
+times. The raster stream reads through :meth:`SerialLink.read_chunk` as well.
 """
 
 from __future__ import annotations
 
 import logging
+import select
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import serial
+from serial.urlhandler.protocol_socket import Serial as _SocketPort
 
 from drivers import protocol as p
 from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError, ProtocolError
@@ -26,6 +28,7 @@ log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 MAX_LINE_BYTES = 4096
+
 
 # Commands whose repetition cannot change the outcome (queries, absolute settings, waits).
 IDEMPOTENT_OPS = frozenset(
@@ -99,6 +102,46 @@ def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
     return port
 
 
+class _Socket(Protocol):
+    """What :func:`_recv_chunk` needs of a socket (select needs ``fileno``)."""
+
+    def fileno(self) -> int: ...
+
+    def recv(self, size: int, /) -> bytes: ...
+
+
+def _pyserial_socket(port: serial.SerialBase) -> _Socket | None:
+    """The connected socket under a pyserial ``socket://`` port, or None for any other port.
+
+    Only pyserial's own class qualifies (not a subclass, which may wrap its reads); the
+    attribute is private to pyserial 3.x, so anything unexpected falls back to ``port.read``.
+    """
+    if type(port) is not _SocketPort:
+        return None
+    sock = getattr(port, "_socket", None)
+    return sock if callable(getattr(sock, "recv", None)) else None
+
+
+def _recv_chunk(sock: _Socket, timeout_s: float | None, limit: int) -> bytes:
+    """One ``recv`` of up to ``limit`` bytes once ``sock`` is readable within ``timeout_s``.
+
+    Raises
+    ------
+    serial.SerialException
+        If the peer closed the connection (as pyserial's own ``read`` does).
+    """
+    ready, _, _ = select.select([sock], [], [], timeout_s)
+    if not ready:
+        return b""
+    try:
+        data = sock.recv(limit)
+    except (BlockingIOError, InterruptedError):  # a spurious wake-up: nothing to read after all
+        return b""
+    if not data:
+        raise serial.SerialException("socket disconnected")
+    return data
+
+
 class SerialLink:
     """Command/reply transactions and chunked reads on an open pyserial port."""
 
@@ -136,8 +179,18 @@ class SerialLink:
             raise DeviceConnectionError(f"the link was lost while writing: {err}") from err
 
     def read_chunk(self, limit: int = 65536) -> bytes:
-        """Whatever bytes are waiting (at least one unless the poll timeout expires)."""
+        """Up to ``limit`` bytes that are waiting, in one read once data flows.
+
+        Waits up to the port's poll timeout for the first byte and returns ``b""`` if none came.
+        pyserial's ``socket://`` port reports ``in_waiting`` as 0 or 1 (a select), so reading
+        what it says is waiting would cost a system call per byte or two; that transport is
+        read straight from its socket instead (:func:`_pyserial_socket`). Every other port
+        class reports real counts and is read through its own ``read``.
+        """
         try:
+            sock = _pyserial_socket(self.port)
+            if sock is not None:
+                return _recv_chunk(sock, self.port.timeout, limit)
             waiting = self.port.in_waiting
             data: bytes = self.port.read(max(1, min(waiting, limit)))
             if data:
