@@ -237,7 +237,8 @@ def resume_session(
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, f"{store.root}/manifest.json")
     if manifest.get("state") == "done":
-        return SessionOutcome("done", result_from_manifest(store), None, store)
+        with store.lock():  # nothing to run; the lock still clears what a killed run left
+            return SessionOutcome("done", result_from_manifest(store), None, store)
     driver = driver_factory(config)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")
