@@ -9,7 +9,8 @@ Three layers:
 * commands (host to device): :class:`Command`, :class:`RasterCommand`, :class:`BaudCommand`,
   :func:`encode_command`, :func:`parse_command` and the tokenizer :class:`CommandSplitter`;
 * replies (device to host, ASCII lines): :class:`OkReply`, :class:`ErrorReply`, limit events
-  :class:`LimitEvent`, :func:`encode_reply`, :func:`parse_reply_line`, :class:`LineSplitter`,
+  :class:`LimitEvent`, :func:`encode_reply` (printable 7-bit ASCII only, else ValueError:
+  :func:`printable_ascii`), :func:`parse_reply_line`, :class:`LineSplitter`,
   and the typed values carried in ``* <value>`` replies (:class:`Identity`,
   :class:`MeasurementValue`, :class:`RasterAck`, :class:`Progress`);
 * raster frames (device to host, binary): :class:`SampleFrame`, :class:`EndFrame`,
@@ -82,6 +83,7 @@ from drivers.wire_replies import (
     parse_float_value,
     parse_int_value,
     parse_reply_line,
+    printable_ascii,
 )
 from drivers.wire_units import (
     ARCSEC_PER_DEGREE,
@@ -163,5 +165,6 @@ __all__ = [
     "parse_reply_line",
     "points_per_second",
     "positions_from_degrees",
+    "printable_ascii",
     "sample_frame",
 ]

@@ -14,6 +14,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
+from drivers.wire_replies import printable_ascii
 from drivers.wire_units import MAX_RANGE_UNITS
 
 # --------------------------------------------------------------------------------------------
@@ -216,9 +217,9 @@ def _payload(frame: Frame) -> tuple[FrameType, bytes]:
     if isinstance(frame, EventFrame):
         body = EVENT_PAYLOAD.pack(frame.scan_id, frame.code, frame.axis, frame.position)
         return FrameType.EVENT, body
-    text = frame.text.encode("ascii")
-    if not 1 <= len(text) <= MAX_REPLY_TEXT or b"\r" in text or b"\n" in text:
-        raise ValueError(f"a REPLY frame carries 1..{MAX_REPLY_TEXT} bytes without CR/LF")
+    text = printable_ascii(frame.text, "a REPLY frame's text")  # the host's validity rule
+    if not 1 <= len(text) <= MAX_REPLY_TEXT:
+        raise ValueError(f"a REPLY frame carries 1..{MAX_REPLY_TEXT} bytes, not {len(text)}")
     return FrameType.REPLY, text
 
 
@@ -228,7 +229,8 @@ def encode_frame(frame: Frame) -> bytes:
     Raises
     ------
     ValueError
-        If a field does not fit its wire type (struct.error is re-raised as ValueError).
+        If a field does not fit its wire type (struct.error is re-raised as ValueError), or a
+        REPLY frame's text is empty, longer than 128 bytes or not printable 7-bit ASCII.
     """
     try:
         kind, payload = _payload(frame)

@@ -82,15 +82,51 @@ def parse_reply_line(line: bytes | str) -> ParsedLine:
     return ParsedLine(tuple(events), noise=text)
 
 
+PRINTABLE_ASCII: Final = range(0x20, 0x7F)
+"""The bytes a reply line or REPLY frame may carry: 7-bit printable ASCII (docs/protocol.md 1)."""
+
+
+def printable_ascii(text: str, what: str) -> bytes:
+    """``text`` as wire bytes, checked to be printable 7-bit ASCII.
+
+    A line must stay one 7-bit line (no CR or LF inside, no 0xAA start byte), so anything else
+    is refused rather than replaced: replacing would hide a device bug behind a silently
+    changed message. A device shows foreign bytes escaped instead (the emulator writes
+    ``\\xNN``).
+
+    Raises
+    ------
+    ValueError
+        Naming the first character that is not printable ASCII, its index and ``what``.
+    """
+    for index, char in enumerate(text):
+        if ord(char) not in PRINTABLE_ASCII:
+            raise ValueError(
+                f"{what} must be printable 7-bit ASCII (0x20-0x7E), but character {index} is "
+                f"{char!a} (U+{ord(char):04X}); escape or drop it before encoding"
+            )
+    return text.encode("ascii")
+
+
 def encode_reply(reply: Reply) -> bytes:
-    """The device's line for ``reply``, with CR LF."""
+    """The device's line for ``reply``, with CR LF.
+
+    Raises
+    ------
+    ValueError
+        If the value or message is not printable 7-bit ASCII (:func:`printable_ascii`), or an
+        error code is outside 0..999 (it must fit ``E<nnn>``).
+    """
     if isinstance(reply, OkReply):
         text = "*" if not reply.value else f"* {reply.value}"
-    elif reply.code is None:
+        return printable_ascii(text, "a reply value") + b"\r\n"
+    if reply.code is None:
         text = f"! {reply.message}"
-    else:
+    elif 0 <= reply.code <= 999:
         text = f"! E{reply.code:03d} {reply.message}".rstrip(" ")
-    return text.encode("ascii") + b"\r\n"
+    else:
+        raise ValueError(f"an error code must be 0..999 to fit E<nnn>, not {reply.code}")
+    return printable_ascii(text, "an error message") + b"\r\n"
 
 
 def encode_limit_event(event: LimitEvent) -> bytes:
