@@ -243,6 +243,10 @@ def load_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: cannot read the config file: {err.strerror}") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{p}: not valid TOML: {err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{p}: not a text file in UTF-8 (byte {err.start}): save it as UTF-8 TOML"
+        ) from err
 
 
 def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
