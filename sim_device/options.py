@@ -151,9 +151,7 @@ class World:
 
     def export(self, path: str) -> Path:
         """Write the mesh the laser sees (after placement) to a PLY file."""
-        # A copy: built-in scenes are cached read-only, and Open3D wants writable arrays.
-        mesh = Mesh(self.mesh.vertices.copy(), self.mesh.triangles.copy(), name=self.mesh.name)
-        return export_ply(mesh, path)
+        return export_ply(self.mesh, path)
 
 
 def build_links(

@@ -32,6 +32,11 @@ DEFAULT_BATCH = 1 << 21
 _WARM_UP_RAY = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], dtype=np.float32)
 
 
+def _writeable(array: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """``array`` itself if it is writeable, else a copy: what Open3D's vector types accept."""
+    return array if array.flags.writeable else array.copy()
+
+
 class MeshError(ValueError):
     """A mesh that cannot be used: missing, unreadable, empty, no triangles, bad numbers."""
 
@@ -85,11 +90,15 @@ class Mesh:
         return Mesh(vertices, triangles, self.name if name is None else name)
 
     def to_open3d(self) -> Any:
-        """The mesh as a legacy ``open3d.geometry.TriangleMesh`` (e.g. to write it)."""
+        """The mesh as a legacy ``open3d.geometry.TriangleMesh`` (e.g. to write it).
+
+        Works on read-only arrays (the cached built-in scenes): Open3D's vectors copy the data
+        in any case, but their constructors refuse a buffer that is not writeable.
+        """
         o3d = open3d()
         mesh = o3d.geometry.TriangleMesh(
-            o3d.utility.Vector3dVector(self.vertices.copy()),
-            o3d.utility.Vector3iVector(self.triangles.copy()),
+            o3d.utility.Vector3dVector(_writeable(self.vertices)),
+            o3d.utility.Vector3iVector(_writeable(self.triangles)),
         )
         mesh.compute_vertex_normals()
         return mesh
