@@ -395,15 +395,27 @@ def targets(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[
             "points, feature compl. vs dense | <= 50 % and within 3 |",
             "|---|---|---|---|---|",
         ]
-        met1 = met2 = 0
+        miss1: list[str] = []
+        miss2: list[str] = []
         for res in results:
             text, t1, t2 = verdict(res, strategy)
             lines.append(text)
-            met1, met2 = met1 + t1, met2 + t2
+            sel, dense = res.row(f"{strategy} (GNG)"), res.row("dense uniform")
+            same = res.row(f"uniform = {strategy} (GNG)")
+            if not t1:
+                gain = sel.feature_completeness - same.feature_completeness
+                miss1.append(f"{res.name} ({gain:+.1f})")
+            if not t2:
+                short = sel.feature_completeness - dense.feature_completeness
+                miss2.append(f"{res.name} ({100 * sel.points / dense.points:.0f} %, {short:+.1f})")
+        n = len(results)
         lines.append("")
         lines.append(
-            f"`{strategy}`: target 1 met on {met1} of {len(results)} objects, "
-            f"target 2 on {met2} of {len(results)}."
+            f"`{strategy}`: target 1 met on {n - len(miss1)} of {n} objects"
+            + (f", missed on {', '.join(miss1)}" if miss1 else "")
+            + f"; target 2 met on {n - len(miss2)} of {n}"
+            + (f", missed on {', '.join(miss2)} (points as share of dense, gap)" if miss2 else "")
+            + "."
         )
     return lines
 

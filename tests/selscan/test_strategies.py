@@ -306,8 +306,9 @@ def test_regions_are_ordered_by_value_and_numbered_from_first_roi_id():
 
 
 def test_default_rule_beats_uniform_at_equal_points_on_the_door(tmp_path):
-    """A whole session on the emulated door (coarse 1 deg, fine 0.25 deg) against a uniform
-    raster of the same window with as many points, scored on the door's ground truth."""
+    """A whole session on the emulated door (coarse 1.03 deg, fine 0.26 deg) against the
+    uniform raster of the same window with the nearest point count, scored on the door's
+    ground truth."""
     from controller.config import validate_config
     from controller.session import start_session
     from drivers.registry import create_driver
@@ -320,12 +321,15 @@ def test_default_rule_beats_uniform_at_equal_points_on_the_door(tmp_path):
 
     register_url_handler()
     url = "scansim://?scene=door&seed=2&noise=0.2,0"
-    pan, tilt = (-24.0, 24.0), (-21.0, 21.0)
+    res = 185.1428 / 3600  # the emulated head's axis resolution: steps of whole positions
+    coarse, fine = 20 * res, 5 * res
+    pan, tilt = (-24 * coarse, 24 * coarse), (-21 * coarse, 21 * coarse)
     config = validate_config(
         {
             "driver": {"url": url},
-            "coarse": {"pan_deg": list(pan), "tilt_deg": list(tilt), "step_deg": 1.0},
-            "fine": {"step_deg": 0.25},
+            "coarse": {"pan_deg": list(pan), "tilt_deg": list(tilt), "step_deg": coarse},
+            "fine": {"step_deg": fine},
+            "roi": {"margin_deg": coarse / 2},
             "output": {"dir": str(tmp_path / "s")},
         }
     )
@@ -345,12 +349,13 @@ def test_default_rule_beats_uniform_at_equal_points_on_the_door(tmp_path):
             pts = points_from_polar(*cols)
             return pts[np.isfinite(pts).all(axis=1)]
 
-        step = 1.0 * math.sqrt(int(outcome.result["points_coarse"]) / selective.shape[0])
-        same = uniform(step)
-        same = uniform(step * math.sqrt(same.shape[0] / selective.shape[0]))
+        # whole positions per step: the count nearest the selective model's
+        k = 20 * math.sqrt(int(outcome.result["points_coarse"]) / selective.shape[0])
+        tries = [uniform(n * res) for n in {math.floor(k), math.ceil(k)}]
+        same = min(tries, key=lambda c: abs(math.log(c.shape[0] / selective.shape[0])))
     finally:
         driver.close()
-    assert abs(same.shape[0] / selective.shape[0] - 1) < 0.1
+    assert abs(same.shape[0] / selective.shape[0] - 1) < 0.25
 
     mesh = build_scene("door")
     truth = GroundTruth(mesh.vertices, mesh.triangles, max_samples=200_000)
