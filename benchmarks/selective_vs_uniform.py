@@ -532,7 +532,11 @@ TARGETS = (
     "The targets (issue 6): (1) at an equal point count, the selective model's feature "
     "completeness at tau = 0.25 % D beats the uniform scan's by at least 5 points on most "
     "objects; (2) it reaches the dense scan's feature completeness, within 3 points, with at "
-    "most half of the dense scan's points. Both are checked below for every rule and object."
+    "most half of the dense scan's points. Both are checked below for every rule and object. "
+    "The default rule of `selscan run` is `range_edges`; `paper` is the paper's rule, "
+    'faithful (`docs/architecture.md`, "ROI strategies"). A uniform raster\'s feature '
+    "completeness swings with the phase of its step against the features, so read a rule's "
+    "gain over several objects, not one."
 )
 
 
