@@ -91,10 +91,21 @@ def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
         If pyserial cannot open it; the message names the URL and what to check.
     """
     try:
+        # exclusive: an flock on a device node, so a second selscan (or any program that
+        # locks, as pyserial's do) on the same port is refused instead of sharing the head.
         port: serial.SerialBase = serial.serial_for_url(
-            url, baudrate=baudrate, timeout=timeouts.poll_s, write_timeout=timeouts.write_s
+            url,
+            baudrate=baudrate,
+            timeout=timeouts.poll_s,
+            write_timeout=timeouts.write_s,
+            exclusive=True,
         )
     except (serial.SerialException, OSError, ValueError) as err:
+        if "exclusively lock" in str(err):
+            raise DeviceConnectionError(
+                f"{url} is in use by another program (it holds the port's lock): stop the "
+                "other selscan or terminal program on it, or give another --device"
+            ) from err
         raise DeviceConnectionError(
             f"cannot open {url!r}: {err}; check the device path or URL, that the head is "
             "powered and connected, and that no other program holds the port"
@@ -288,6 +299,7 @@ class SerialLink:
         """
         echo = sent.strip().decode("ascii", errors="replace").upper()
         deadline = self.clock() + timeout_s
+        heard = 0  # bytes that came but made no reply: a wrong rate or another device
         while True:
             while (line := self._pop_line()) is not None:
                 text = line.decode("ascii", errors="replace")
@@ -301,11 +313,21 @@ class SerialLink:
                 if parsed.noise is not None:
                     log.debug("ignoring device line %r", parsed.noise)
             if self.clock() >= deadline:
+                command = sent.strip().decode(errors="replace")
+                what = f"no reply to {command!r} within {timeout_s:.3g} s"
+                if heard:
+                    raise DeviceTimeoutError(
+                        f"{what}, but {heard} bytes of something else came back: the port's "
+                        f"baud rate ({self.port.baudrate}) is not the head's, or another "
+                        "device answers on this port; check the driver's baudrate option "
+                        "and the --device path"
+                    )
                 raise DeviceTimeoutError(
-                    f"no reply to {sent.strip().decode(errors='replace')!r} within "
-                    f"{timeout_s:.3g} s; check the baud rate, cable and that the head is on"
+                    f"{what}; check the baud rate, cable and that the head is on"
                 )
-            self._buffer += self.read_chunk()
+            chunk = self.read_chunk()
+            heard += len(chunk)
+            self._buffer += chunk
 
     # ---------------------------------------------------------------- transactions
 
