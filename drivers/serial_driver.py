@@ -161,16 +161,22 @@ class SerialScannerDriver:
             self._connect_or_close()
             return self.identify()
         # A head left at link_baud by an earlier session (no power cycle) answers only there.
-        rates = [self.baudrate] + ([self.link_baud] if self.link_baud else [])
-        for i, baud in enumerate(dict.fromkeys(rates)):
+        rates = list(dict.fromkeys([self.baudrate] + ([self.link_baud] if self.link_baud else [])))
+        for i, baud in enumerate(rates):
             port = open_port(self._port_arg, baud, self.timeouts)
             self._link = SerialLink(port, self.timeouts, self.retries)
             try:
                 self._connect_or_close()
                 break
-            except DeviceTimeoutError:
-                if i + 1 == len(dict.fromkeys(rates)):
-                    raise
+            except DeviceTimeoutError as err:
+                if i + 1 == len(rates):
+                    raise DeviceTimeoutError(
+                        f"no selscan head answers on {self._port_arg} at "
+                        f"{' or '.join(map(str, rates))} baud ({err}): check that the head is "
+                        f"on and cabled, that the port's rate is the head's (driver option "
+                        f"baudrate; a head powers up at {p.DEFAULTS.baud}) and that this port "
+                        "is the head's, not another device's"
+                    ) from err
                 log.info("no answer at %d baud, trying %s", baud, self.link_baud)
         return self.identify()
 
