@@ -17,6 +17,7 @@ from controller.errors import ConfigError, NotASessionError, SessionAborted, Ses
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
+from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
 from controller.store import SessionStore
 from drivers.errors import ScannerError
 from drivers.interface import ScannerDriver
@@ -151,13 +152,14 @@ def _execute_locked(
     pause_prompt: Callable[[], bool] | None,
     on_job: Callable[[ScanJob], None] | None,
 ) -> SessionOutcome:
+    same_device = SameDeviceCheck(store.read_manifest().get("device"))  # before it is replaced
     recorder = SessionRecorder(store, device_url=config.driver.url)
     job = ScanJob(
         config,
         store,
         driver,
         machine_listeners=[recorder],
-        listeners=[recorder, *listeners],
+        listeners=[same_device, recorder, *listeners],
         pause_prompt=pause_prompt,
     )
     if on_job is not None:
@@ -204,9 +206,12 @@ def start_session(
     """
     root = session_dir or (Path(config.output.dir) if config.output.dir else default_session_dir())
     driver = driver_factory(config)
+    data = config.model_dump(mode="json")
     store = SessionStore.create(
-        root, {"created": now_iso(), "state": "idle", "config": config.model_dump(mode="json")}
-    )
+        root,
+        {"created": now_iso(), "state": "idle", "config": data,
+         "config_digests": config_digests(data)},
+    )  # fmt: skip
     return _execute(
         config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
     )
@@ -233,6 +238,7 @@ def resume_session(
     if "config" not in manifest:
         raise SessionStorageError(f"{store.root}: the manifest holds no configuration")
     data = dict(manifest["config"])
+    check_same_config(manifest, data, f"{store.root}/manifest.json")
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, f"{store.root}/manifest.json")
