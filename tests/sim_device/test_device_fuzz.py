@@ -60,7 +60,12 @@ def test_any_command_sequence(commands: list[str], delimiter: bytes) -> None:
     device.take_boot_output()
     last_clock = 0.0
     for command in commands:
-        units = device.receive(command.encode("ascii") + delimiter)
+        sent = command.encode("ascii") + delimiter
+        echoing = device._echo and not device.streaming
+        units = device.receive(sent)
+        if echoing:  # the head returns the host's bytes first, as received (docs/protocol.md)
+            assert units[0] == sent
+            units = units[1:]
         if device.streaming and "$RX" not in command:
             units += device.pump()
         _check_output(units)
