@@ -23,6 +23,10 @@ Shipped strategies (``docs/architecture.md``, "ROI strategies", states each rule
 ``gng_edges``
     :mod:`selscan.strategies.gng_edges`: map edges long against their angular separation (and
     optionally node curvature), joined with the range-image cues.
+
+``refine_edges``
+    :mod:`selscan.strategies.refine_edges`: the range-image cues with creases measured over a
+    baseline the range noise cannot bend, so that a second fine level still finds them.
 """
 
 from __future__ import annotations
@@ -203,10 +207,17 @@ def _gng_edges(**options: Any) -> SelectionStrategy:
     return GngEdgesStrategy(**options)
 
 
+def _refine_edges(**options: Any) -> SelectionStrategy:
+    from selscan.strategies.refine_edges import RefineEdgesStrategy  # imports this module
+
+    return RefineEdgesStrategy(**options)
+
+
 _REGISTRY: dict[str, StrategyFactory] = {
     "paper": PaperStrategy,
     "range_edges": _range_edges,
     "gng_edges": _gng_edges,
+    "refine_edges": _refine_edges,
 }
 
 

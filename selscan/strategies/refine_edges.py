@@ -1,0 +1,75 @@
+"""``refine_edges``: range-image discontinuities that hold at every level of a multi-level scan.
+
+The cues of ``range_edges`` (silhouettes, depth steps, creases), with the crease cue measured
+over a baseline the range noise cannot bend (:mod:`selscan.strategies.scaled_creases`). On the
+coarse scan the two rules flag the same cells; on a fine level's cloud ``range_edges`` finds no
+crease (its noise threshold passes 90 deg at 2 mm ray spacing), ``refine_edges`` does. That is
+what a two-level plan needs: the first level rescans the coarse rule's cells at an intermediate
+step, the second rescans at the fine step only the cells of the first level where the detail is,
+so the fine step is spent on a band around each feature rather than on whole coarse cells.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from selscan.selection import MapModel, ScanCloud, Selection, SelectionRequest
+from selscan.strategies.cell_regions import cell_selection
+from selscan.strategies.range_cues import RangeCueParams, range_cues
+from selscan.strategies.range_image import range_image
+from selscan.strategies.scaled_creases import scaled_crease_cells
+
+
+@dataclass(frozen=True)
+class RefineEdgesStrategy:
+    """``range_edges`` with noise-safe crease baselines (options as ``range_edges``, plus
+    ``max_scale``: the longest crease baseline, in cells)."""
+
+    jump_factor: float = 3.0
+    crease_deg: float = 35.0
+    noise_factor: float = 3.0
+    silhouettes: bool = True
+    range_noise_m: float = 0.0005
+    max_scale: int = 4
+    grow_cells: int = 0
+    min_cells: int = 1
+    name: str = "refine_edges"
+
+    def __post_init__(self) -> None:
+        self.cue_params()
+        if self.max_scale < 1:
+            raise ValueError(f"max_scale must be at least 1 cell, got {self.max_scale}")
+        if self.grow_cells < 0 or self.min_cells < 1:
+            raise ValueError("grow_cells must be >= 0 and min_cells >= 1")
+
+    def cue_params(self) -> RangeCueParams:
+        """The cue thresholds of this strategy."""
+        return RangeCueParams(
+            self.jump_factor,
+            self.crease_deg,
+            self.noise_factor,
+            self.silhouettes,
+            self.range_noise_m,
+        )
+
+    def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
+        """Regions of discontinuous cells at any level (``model`` is not used)."""
+        image = range_image(scan)
+        params = self.cue_params()
+        cues = range_cues(image, params)
+        creases, scale = scaled_crease_cells(image, params, self.max_scale)
+        flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
+        counts = cues.counts()
+        counts["crease"] = int(creases.sum())
+        info = {"cues": counts, "crease_baseline_cells": scale}
+        return cell_selection(
+            scan,
+            image,
+            flagged,
+            request,
+            info,
+            grow_cells=self.grow_cells,
+            min_cells=self.min_cells,
+        )
