@@ -48,7 +48,7 @@ def test_any_bytes_in_any_chunks_never_break_the_head(chunks: list[bytes]) -> No
         if device.streaming:
             units += _drain_stream(device)
         for unit in units:
-            if unit[:1] == b"\xaa":
+            if unit[:1] == b"\xaa" and unit not in chunk:  # not an echo (EE) of the host's bytes
                 assert len(FrameDecoder().decode(unit)) == 1, "an invalid frame went out"
     device.receive(b" \r $RX ")
     _drain_stream(device)
