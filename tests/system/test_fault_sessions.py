@@ -130,6 +130,7 @@ def test_link_noise_completes_with_the_fault_free_model(
         assert caplog.records, "no fault was noticed: the test did not test anything"
 
 
+@pytest.mark.slow  # about 10 s: every one of the session's replies waits 120 ms
 def test_replies_delayed_near_the_timeout_complete(reference: Path, tmp_path: Path) -> None:
     """Expected: completes. Every reply comes 120 ms late against a 150 ms reply timeout."""
     drivers = Drivers(Timeouts(query_s=0.15, frame_margin_s=0.3, drain_max_s=1.0))
