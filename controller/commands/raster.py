@@ -7,7 +7,8 @@ driver). The PLY holds xyz in metres in the scanner frame (only shots with a ret
 vertex properties ``range`` (m), ``strength``, ``pan`` and ``tilt`` (degrees).
 
 If the device fails or the operator interrupts, the rows already received are still written,
-and the message says which row to resume from (``--start-row``).
+and the message says which row to resume from (``--start-row``). An ``--out`` that cannot be
+written is refused before the scanner is opened, so no acquisition is lost to it.
 """
 
 from __future__ import annotations
@@ -101,6 +102,8 @@ def handle(args: argparse.Namespace) -> int:
     tilt = parse_range(args.tilt, "tilt")
     if args.out is not None and args.out.suffix.lower() != ".ply":
         raise CliError(f"--out {args.out}: the raster is written as PLY; name it FILE.ply")
+    if args.out is not None:
+        check_writable(args.out)
     try:
         window = ScanWindow.square(pan, tilt, args.step)
         options = dict(parse_option(text) for text in args.option)
@@ -124,6 +127,35 @@ def handle(args: argparse.Namespace) -> int:
     out = _write(args.out, driver, acquired)
     _report(args, acquired, out, driver)
     return int(ExitCode.OK)
+
+
+def check_writable(out: Path) -> None:
+    """Refuse an ``--out`` that cannot be written, before anything is acquired.
+
+    The cloud is written only after the raster, so a folder that is missing or read-only would
+    otherwise cost the whole acquisition. Opening (and removing) a temporary file next to the
+    target tests exactly what the atomic write will need.
+
+    Raises
+    ------
+    controller.cli.CliError
+        With exit code ``STORAGE`` (6), naming the path and the system error.
+    """
+    import os
+    import tempfile
+
+    from controller.cli import CliError
+
+    hint = "choose a writable folder or create it first"
+    if out.is_dir():
+        raise CliError(f"cannot write {out}: it is a directory; name a FILE.ply", ExitCode.STORAGE)
+    try:
+        fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise CliError(f"cannot write {out}: {reason}; {hint}", ExitCode.STORAGE) from err
+    os.close(fd)
+    os.unlink(name)
 
 
 def _acquire(driver: ScannerDriver, window: ScanWindow, start_row: int, acquired: Acquired) -> None:

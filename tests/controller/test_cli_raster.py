@@ -76,3 +76,34 @@ def test_device_fault_keeps_the_rows_already_received(
     saved = read_cloud(out)
     assert 0 < len(saved) < 33 * 25
     assert saved.attributes["tilt"].min() == pytest.approx(-3.0, abs=0.03)
+
+
+@pytest.mark.parametrize(
+    ("where", "message"),
+    [
+        ("missing/folder/out.ply", "No such file or directory"),
+        ("a_file/out.ply", "Not a directory"),
+        ("a_dir", "it is a directory"),
+    ],
+)
+def test_unwritable_out_is_refused_before_the_device_is_opened(
+    tmp_path: Path, where: str, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "a_file").write_text("not a folder")
+    (tmp_path / "a_dir.ply").mkdir()
+    out = tmp_path / (where if where != "a_dir" else "a_dir.ply")
+    # A device that cannot be opened: reaching it would end with exit 4, not 6.
+    device = str(tmp_path / "no-such-tty")
+    argv = ["raster", "--device", device, "--pan=-1:1", "--tilt=0:1", "--step", "1"]
+    assert main([*argv, "--out", str(out)]) == ExitCode.STORAGE
+    err = capsys.readouterr().err
+    assert f"cannot write {out}" in err
+    assert message in err
+    assert list((tmp_path / "a_dir.ply").iterdir()) == []  # no temp file left behind
+
+
+def test_writable_check_leaves_no_file(tmp_path: Path) -> None:
+    from controller.commands.raster import check_writable
+
+    check_writable(tmp_path / "cloud.ply")
+    assert list(tmp_path.iterdir()) == []
