@@ -19,6 +19,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+
 # A window around each built-in scene (degrees, the scene fills most of it), and the steps.
 SCENE_WINDOWS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
     "door": ((-22.0, 24.0), (-22.0, 22.0)),
@@ -40,7 +42,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "Start sim-device with a built-in scene on a pseudo-terminal, run a complete "
             "selective scanning session against it, stop the emulator and report the files."
         ),
-        epilog="exit codes: 0 done, 2 usage, 4 device, 5 aborted, 6 storage, 1 bug",
+        epilog=exit_code_epilog(),
+        formatter_class=LineKeepingHelpFormatter,
     )
     p.add_argument(
         "--scene", default="door", choices=sorted(SCENE_WINDOWS), help="scene (default door)"

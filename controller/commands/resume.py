@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``resume`` subcommand."""
@@ -17,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "loaded, a raster continues from its first missing row. The result equals an "
             "uninterrupted run's (same seed, same noise)."
         ),
-        epilog="exit codes: 0 done, 2 usage/config, 4 device, 5 aborted, 6 storage, 1 bug",
+        epilog=exit_code_epilog(),
+        formatter_class=LineKeepingHelpFormatter,
     )
     p.add_argument("session_dir", type=Path, metavar="DIR", help="the session directory")
     p.add_argument("--device", metavar="URL", help="the device's URL now, if it changed")

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+
 
 def _range(text: str) -> tuple[float, float]:
     lo, sep, hi = text.partition(":")
@@ -29,7 +31,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
             "config file. Ctrl-C once pauses at the next safe point, twice aborts; an aborted "
             "or failed session continues with `selscan resume DIR`."
         ),
-        epilog="exit codes: 0 done, 2 usage/config, 4 device, 5 aborted, 6 storage, 1 bug",
+        epilog=exit_code_epilog(),
+        formatter_class=LineKeepingHelpFormatter,
     )
     p.add_argument("--config", type=Path, metavar="FILE", help="session TOML file")
     p.add_argument("--driver", metavar="NAME", help="driver name (default: serial)")
