@@ -263,8 +263,23 @@ def test_composite_driver_by_configuration_alone(tmp_path: Path):
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     assert result["state"] == "done"
+    assert result["points_coarse"] > 0
+    assert result["points_fine"] > 0
+    assert result["points_total"] == result["points_coarse"] + result["points_fine"]
+    merged = read_cloud(Path(result["merged"]))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["driver"]["name"] == "composite"
+    # The merged model holds coarse and fine points (coarse ones inside a rescanned window go).
+    assert len(merged.points) == manifest["points_merged"] > 0
+    assert set(np.unique(merged.attributes["level"]).tolist()) == {0, 1}
+    # The identity is the composite's: the PTU's axes with the LWNX rangefinder's name and serial.
+    device = manifest["device"]
+    assert device["protocol_version"] == "PTU+LWNX"
+    assert device["extra"]["rangefinder"] == "LW20"
+    assert device["model"] == "PTU + LW20"
+    assert device["serial"].startswith("LW20-")
+    assert device["firmware"].startswith(f"PTU {device['extra']['ptu_version']}; LW20 ")
+    assert device["pan"]["resolution_deg"] > 0
 
 
 def test_resume_on_a_restarted_emulator_at_a_new_url(reference: Path, tmp_path: Path):
