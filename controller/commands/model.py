@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -56,6 +57,26 @@ _FLAG_OF = {
     "target_error": "--target-error",
     "nodes": "--nodes",
 }
+# Library parameter names (GNGParams, NGParams) as the operator typed them, for error messages.
+_FLAG_OF_FIELD = {
+    **{k: v for k, v in _FLAG_OF.items() if k != "decay"},
+    "d": "--decay",
+    "n_nodes": "--nodes",
+    "max_signals": "--max-signals",
+    "max_epochs": "--max-epochs",
+}
+_LEADING_FIELD = re.compile(r"^(\w+)(?= must|=)")
+
+
+def _in_flag_terms(message: str) -> str:
+    """A library message that opens with a parameter's field name, opened with its flag instead.
+
+    ``GNGParams`` says ``lam must be ...``; the operator typed ``--lambda``.
+    """
+    found = _LEADING_FIELD.match(message)
+    if found is None or found.group(1) not in _FLAG_OF_FIELD:
+        return message
+    return _FLAG_OF_FIELD[found.group(1)] + message[found.end() :]
 
 
 # selscan.gng.GNGParams' defaults, repeated for --help so that building the parser does not
@@ -293,7 +314,7 @@ def run_model(
 
             neural_map = train_ng(normalized, params, rng)
     except ValueError as err:  # parameters that do not fit this cloud (e.g. NG nodes > points)
-        raise CliError(f"cannot train {algo} on {cloud}: {err}") from err
+        raise CliError(f"cannot train {algo} on {cloud}: {_in_flag_terms(str(err))}") from err
     winners = nearest_nodes(normalized, neural_map.nodes)
     metrics = map_metrics(neural_map, points, normalization, winners=winners)
     try:
@@ -335,7 +356,7 @@ def _make_params(algo: str, options: dict[str, Any], normalization: Normalizatio
             if "target_error" in opts:  # cloud units in, normalised units for training
                 target = opts["target_error"]
                 if not target > 0.0:
-                    raise ValueError(f"target_error must be a positive number; got {target!r}")
+                    raise ValueError(f"--target-error must be a positive number; got {target!r}")
                 opts["target_error"] = float(normalization.unscale_length(target))
             return GNGParams(**opts)
         from selscan.neural_gas import NGParams
@@ -343,7 +364,7 @@ def _make_params(algo: str, options: dict[str, Any], normalization: Normalizatio
         opts["n_nodes"] = opts.pop("nodes")
         return NGParams(**opts)
     except (TypeError, ValueError) as err:
-        raise CliError(f"invalid {algo} parameter: {err}") from err
+        raise CliError(f"invalid {algo} parameter: {_in_flag_terms(str(err))}") from err
 
 
 def _jsonable(params: dict[str, Any]) -> dict[str, Any]:

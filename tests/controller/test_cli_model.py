@@ -223,10 +223,19 @@ def test_bad_clouds(
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        (["--eps-b", "2"], "invalid gng parameter: eps_b must lie in (0, 1]"),
-        (["--lambda", "0"], "invalid gng parameter: lam must be an integer >= 1"),
-        (["--max-nodes", "1"], "max_nodes must be an integer >= 3"),
-        (["--target-error", "-1"], "target_error must be a positive number"),
+        (["--eps-b", "2"], "invalid gng parameter: --eps-b must lie in (0, 1]"),
+        (["--eps-n", "-0.1"], "invalid gng parameter: --eps-n must lie in [0, 1]"),
+        (["--alpha", "0"], "invalid gng parameter: --alpha must lie in (0, 1]"),
+        (["--decay", "1.5"], "invalid gng parameter: --decay must lie in (0, 1]"),
+        (["--lambda", "0"], "invalid gng parameter: --lambda must be an integer >= 1"),
+        (["--a-max", "-1"], "invalid gng parameter: --a-max must be an integer >= 0"),
+        (["--max-nodes", "1"], "invalid gng parameter: --max-nodes must be an integer >= 3"),
+        (["--max-signals", "0"], "invalid gng parameter: --max-signals must be an integer >= 1"),
+        (["--max-epochs", "0"], "invalid gng parameter: --max-epochs must be an integer >= 1"),
+        (["--target-error", "-1"], "invalid gng parameter: --target-error must be a positive"),
+        (["--algo", "ng", "--nodes", "1"], "invalid ng parameter: --nodes must be at least 2"),
+        (["--algo", "ng", "--nodes", "100000"], ": --nodes=100000 exceeds the"),
+        (["--algo", "ng", "--nodes", "20", "--max-signals", "0"], "ng parameter: --max-signals"),
         (["--nodes", "50"], "--nodes do(es) not apply to --algo gng"),
         (["--algo", "ng"], "--algo ng needs --nodes N"),
         (["--algo", "ng", "--nodes", "20", "--lambda", "5"], "--lambda do(es) not apply"),
@@ -243,6 +252,10 @@ def test_bad_options(
     code, err = run_error(capsys, str(cloud_path), *argv)
     assert code == ExitCode.USAGE
     assert expected in err
+    # The operator sees the flags they typed, never the library's field names.
+    for field in ("lam", "a_max", "eps_b", "eps_n", "max_nodes", "n_nodes", "target_error"):
+        assert f"{field} " not in err
+        assert f"{field}=" not in err
 
 
 def test_unwritable_out(
