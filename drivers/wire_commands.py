@@ -13,7 +13,7 @@ from typing import Final
 
 from drivers.errors import ProtocolError
 from drivers.wire_replies import ErrorReply
-from drivers.wire_units import BAUD_RATES, DEFAULTS, ErrorCode
+from drivers.wire_units import BAUD_RATES, MAX_TOKEN_CHARS, ErrorCode
 
 
 class CommandError(ProtocolError):
@@ -237,7 +237,7 @@ class CommandSplitter:
     device can answer ``! E008`` for it.
     """
 
-    def __init__(self, max_line: int = DEFAULTS.max_line) -> None:
+    def __init__(self, max_line: int = MAX_TOKEN_CHARS) -> None:
         self._buffer = bytearray()
         self._max_line = max_line
         self._overflowed = False

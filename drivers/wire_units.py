@@ -1,4 +1,4 @@
-"""Device units, defaults, timing and error codes of the selscan head (docs/protocol.md 2, 7, 8).
+"""Device units, host timing assumptions and error codes of the head (docs/protocol.md 2, 7, 8).
 
 Part of the wire codec re-exported by :mod:`drivers.protocol`.
 """
@@ -16,7 +16,7 @@ import numpy.typing as npt
 PROTOCOL_VERSION: Final = "1.0"
 
 # --------------------------------------------------------------------------------------------
-# Device units and defaults
+# Device units and what a host may assume
 # --------------------------------------------------------------------------------------------
 
 ARCSEC_PER_DEGREE: Final = 3600.0
@@ -25,34 +25,28 @@ MAX_RANGE_UNITS: Final = 0xFFFFFF  # u24 in SAMPLE records: 1677.7215 m
 BAUD_RATES: Final = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 
 
-@dataclass(frozen=True)
-class DeviceDefaults:
-    """Power-up (and ``DF`` factory) values of the head, in device units."""
+MAX_TOKEN_CHARS: Final = 64  # a longer command token is discarded with E008 (section 3)
 
-    pan_resolution_arcsec: float = 185.1428
-    tilt_resolution_arcsec: float = 185.1428
-    pan_min_pos: int = -3090
-    pan_max_pos: int = 3090
-    tilt_min_pos: int = -907
-    tilt_max_pos: int = 604
-    pan_hard_min_pos: int = -3200
-    pan_hard_max_pos: int = 3200
-    tilt_hard_min_pos: int = -1000
-    tilt_hard_max_pos: int = 700
-    speed_pos_s: int = 1000
-    accel_pos_s2: int = 2000
-    speed_upper_pos_s: int = 2900
-    speed_lower_pos_s: int = 10
-    speed_bound_max_pos_s: int = 10000
-    accel_max_pos_s2: int = 100000
+
+@dataclass(frozen=True)
+class HostAssumptions:
+    """What docs/protocol.md lets a host assume before it has asked the head (sections 1, 2, 7).
+
+    Only these: the power-up baud rate, the factory pan/tilt speed (until ``PS``/``TS`` are
+    read), and the rangefinder's measurement and settle times, which no command reports and
+    which the driver's stream timeouts rest on. Everything else (limits, resolutions, speed
+    bounds) the host reads from the head. The emulator keeps its own factory settings
+    (:mod:`sim_device.factory`); a test ties both to the table of docs/protocol.md section 2.
+    """
+
     baud: int = 115200
+    speed_pos_s: int = 1000
     measure_s: float = 0.001
     settle_s: float = 0.005
-    homing_s: float = 1.0
-    max_line: int = 64
 
 
-DEFAULTS: Final = DeviceDefaults()
+HOST_ASSUMES: Final = HostAssumptions()
+DEFAULTS: Final = HOST_ASSUMES  # the older name, still used by drivers/serial_driver.py
 
 
 def degrees_from_positions(

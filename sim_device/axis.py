@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from drivers.protocol import DEFAULTS
+from sim_device.factory import FACTORY
 
 ARCSEC_PER_DEG = 3600.0
 
@@ -27,15 +27,15 @@ class AxisConfig:
     """
 
     name: str = "pan"
-    min_pos: int = DEFAULTS.pan_min_pos
-    max_pos: int = DEFAULTS.pan_max_pos
-    hard_min: int = DEFAULTS.pan_hard_min_pos
-    hard_max: int = DEFAULTS.pan_hard_max_pos
-    resolution_arcsec: float = DEFAULTS.pan_resolution_arcsec
-    speed: int = DEFAULTS.speed_pos_s
-    acceleration: int = DEFAULTS.accel_pos_s2
-    upper_speed: int = DEFAULTS.speed_upper_pos_s
-    lower_speed: int = DEFAULTS.speed_lower_pos_s
+    min_pos: int = FACTORY.pan_min_pos
+    max_pos: int = FACTORY.pan_max_pos
+    hard_min: int = FACTORY.pan_hard_min_pos
+    hard_max: int = FACTORY.pan_hard_max_pos
+    resolution_arcsec: float = FACTORY.pan_resolution_arcsec
+    speed: int = FACTORY.speed_pos_s
+    acceleration: int = FACTORY.accel_pos_s2
+    upper_speed: int = FACTORY.speed_upper_pos_s
+    lower_speed: int = FACTORY.speed_lower_pos_s
 
     def __post_init__(self) -> None:
         if not self.hard_min <= self.min_pos < self.max_pos <= self.hard_max:
@@ -60,11 +60,11 @@ class AxisConfig:
 PAN_D46 = AxisConfig()
 TILT_D46 = AxisConfig(
     name="tilt",
-    min_pos=DEFAULTS.tilt_min_pos,
-    max_pos=DEFAULTS.tilt_max_pos,
-    hard_min=DEFAULTS.tilt_hard_min_pos,
-    hard_max=DEFAULTS.tilt_hard_max_pos,
-    resolution_arcsec=DEFAULTS.tilt_resolution_arcsec,
+    min_pos=FACTORY.tilt_min_pos,
+    max_pos=FACTORY.tilt_max_pos,
+    hard_min=FACTORY.tilt_hard_min_pos,
+    hard_max=FACTORY.tilt_hard_max_pos,
+    resolution_arcsec=FACTORY.tilt_resolution_arcsec,
 )
 
 

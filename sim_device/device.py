@@ -26,7 +26,6 @@ from typing import Literal
 
 from drivers.protocol import (
     ALL_OPS,
-    DEFAULTS,
     PROTOCOL_VERSION,
     AnyCommand,
     BaudCommand,
@@ -53,6 +52,7 @@ from drivers.protocol import (
     parse_command,
 )
 from sim_device.axis import PAN_D46, TILT_D46, Axis, AxisConfig, move_seconds
+from sim_device.factory import FACTORY
 from sim_device.faults import FaultInjector
 from sim_device.raster import RasterJob, ShotSource, Timing, wire_shots
 
@@ -67,13 +67,13 @@ class DeviceConfig:
 
     pan: AxisConfig = PAN_D46
     tilt: AxisConfig = TILT_D46
-    baud: int = DEFAULTS.baud
+    baud: int = FACTORY.baud
     model: str = "SELSCAN-H1"
     serial: str = "SH1-000001"
     firmware: str = "1.0.0"
-    settle_s: float = DEFAULTS.settle_s
-    measure_s: float = DEFAULTS.measure_s
-    homing_s: float = DEFAULTS.homing_s
+    settle_s: float = FACTORY.settle_s
+    measure_s: float = FACTORY.measure_s
+    homing_s: float = FACTORY.homing_s
     scan_extensions: bool = True
     home_at_power_up: bool = False
     extra_banner: str = field(default="")
@@ -454,10 +454,10 @@ class EmulatedScanner:
         name = axis.config.name
         if c.arg is None:
             return self._ok(axis.acceleration, f"Current {name} acceleration is")
-        if not 1 <= c.arg <= DEFAULTS.accel_max_pos_s2:
+        if not 1 <= c.arg <= FACTORY.accel_max_pos_s2:
             raise CommandError(
                 ErrorCode.ACCEL_OUT_OF_RANGE,
-                f"Allowable {name} acceleration is 1 to {DEFAULTS.accel_max_pos_s2}",
+                f"Allowable {name} acceleration is 1 to {FACTORY.accel_max_pos_s2}",
             )
         axis.acceleration = c.arg
         return self._ok()
@@ -469,7 +469,7 @@ class EmulatedScanner:
             value = axis.upper_speed if upper else axis.lower_speed
             return self._ok(value, f"Current {name} {which} speed bound is")
         if upper:
-            lo, hi = max(axis.lower_speed, 1), DEFAULTS.speed_bound_max_pos_s
+            lo, hi = max(axis.lower_speed, 1), FACTORY.speed_bound_max_pos_s
         else:
             lo, hi = 1, axis.upper_speed
         if not lo <= c.arg <= hi:

@@ -15,6 +15,8 @@ from selscan.geometry import (
     polar_from_points,
 )
 
+D46_ARCSEC_PER_POS = 185.1428  # the factory head's PR (docs/protocol.md section 2)
+
 pans = st.floats(-179.0, 179.0)
 tilts = st.floats(-89.0, 89.0)
 ranges = st.floats(0.01, 1000.0)
@@ -65,5 +67,5 @@ def test_no_return_stays_nan() -> None:
 
 @given(st.integers(-3090, 3090))
 def test_device_positions_round_trip_through_degrees(pos: int) -> None:
-    res = p.DEFAULTS.pan_resolution_arcsec
+    res = D46_ARCSEC_PER_POS
     assert p.positions_from_degrees(float(p.degrees_from_positions(pos, res)), res) == pos

@@ -8,6 +8,8 @@ import pytest
 from drivers import protocol as p
 from drivers.errors import ProtocolError
 
+D46_ARCSEC_PER_POS = 185.1428  # the factory head's PR (docs/protocol.md section 2)
+
 
 def _samples(seq: int, n: int = 4) -> p.SampleFrame:
     return p.sample_frame(seq, 3, seq, 0, 10, -50, 5, range(1000, 1000 + n), [9] * n, [1] * n)
@@ -130,7 +132,7 @@ def test_value_parsers() -> None:
 
 
 def test_unit_conversions_round_trip() -> None:
-    res = p.DEFAULTS.pan_resolution_arcsec
+    res = D46_ARCSEC_PER_POS
     assert p.positions_from_degrees(10.0, res) == 194
     assert abs(float(p.degrees_from_positions(3090, res)) - 158.914) < 1e-3
     positions = np.arange(-3090, 3091)
