@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from controller.errors import ConfigError
 from drivers.interface import DeviceInfo
+from selscan.device_grid import SessionGrid, session_grid
 from selscan.gng import GNGParams
 from selscan.selection import available_strategies, make_strategy
 
@@ -279,13 +280,20 @@ def load_config(
     return validate_config(apply_overrides(data, overrides or {}), source)
 
 
-def check_against_device(config: SessionConfig, info: DeviceInfo) -> None:
-    """Check the coarse window against the identified device, before the first move.
+def check_against_device(config: SessionConfig, info: DeviceInfo) -> SessionGrid:
+    """Check the session against the identified device and snap it to its positions.
+
+    Runs before the first move. The config stays as the operator gave it; the returned grid
+    holds what the head will really scan (see :mod:`selscan.device_grid`): every step a whole
+    number of positions, the coarse window on positions. That snap is never an error by
+    itself (a step moved by more than 5 % gets a note in the event log, see
+    :func:`selscan.device_grid.step_notes`); two steps that become the same number of
+    positions are, since a level would not be finer than the one before.
 
     Raises
     ------
     ConfigError
-        Naming the axis, the window and the device's limits.
+        Naming the axis, the window and the device's limits, or the steps that collapse.
     """
     c = config.coarse
     for axis, (lo, hi), limits in (("pan", c.pan_deg, info.pan), ("tilt", c.tilt_deg, info.tilt)):
@@ -303,6 +311,22 @@ def check_against_device(config: SessionConfig, info: DeviceInfo) -> None:
                 f"resolution of {info.model} ({limits.resolution_deg:g} deg): use a coarser "
                 "fine.step_deg or fewer levels"
             )
+    try:
+        return session_grid(
+            c.pan_deg,
+            c.tilt_deg,
+            c.step_deg,
+            fine_steps(config),
+            info.pan.resolution_deg,
+            info.tilt.resolution_deg,
+        )
+    except ValueError as err:
+        raise ConfigError(f"coarse.step_deg, fine.step_deg on {info.model}: {err}") from err
+
+
+def fine_steps(config: SessionConfig) -> list[float]:
+    """The configured (nominal) step of every fine level, level 1 first."""
+    return [config.fine.step_of_level(level) for level in range(1, config.levels + 1)]
 
 
 EXAMPLE_TOML = """\

@@ -26,7 +26,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
-from controller.config import SessionConfig, check_against_device
+from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
@@ -39,11 +39,11 @@ from drivers.errors import (
     ProtocolError,
 )
 from drivers.interface import DeviceInfo, ScannerDriver
+from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.geometry import points_from_polar
 from selscan.gng import train_gng
 from selscan.merge import LevelCloud, MergedModel, merge_clouds
 from selscan.normalize import fit_normalization
-from selscan.planning import GridOrigin
 from selscan.planning import check_limits as check_window_limits
 from selscan.selection import MapModel, ScanCloud
 from selscan.windows import ScanWindow
@@ -129,7 +129,7 @@ class ScanJob:
         self._pause_requested = False
         self._abort_requested = False
         self._progress = 0
-        self._origin = GridOrigin(config.coarse.pan_deg[0], config.coarse.tilt_deg[0])
+        self.grid: SessionGrid | None = None
         offset = config.driver.options.get("beam_offset_m")
         self._offset = (0.0, 0.0, 0.0) if not isinstance(offset, list) else tuple(offset)
 
@@ -262,19 +262,42 @@ class ScanJob:
     def _connect(self) -> None:
         info = self._with_retry("connect", self.driver.open)
         self.info = info
-        check_against_device(self.config, info)
-        c = self.config.coarse
+        self.grid = self._session_grid(check_against_device(self.config, info))
         try:
-            check_window_limits([self._coarse_window()], limits_of(info))
+            check_window_limits([self.grid.coarse_window], limits_of(info))
         except ValueError as err:
             raise ConfigError(f"coarse window: {err}") from err
-        if c.step_deg <= 0:  # pragma: no cover - guarded by the config model
-            raise ConfigError("coarse.step_deg must be positive")
-        self.emit("connected", device=device_to_dict(info))
+        self.emit("connected", device=device_to_dict(info), grid=self.grid.to_dict())
+        c = self.config
+        for note in step_notes(self.grid, c.coarse.step_deg, fine_steps(c)):
+            self.emit("note", message=note)
+
+    def _session_grid(self, snapped: SessionGrid) -> SessionGrid:
+        """The grid the session was started on (a resume never re-snaps differently)."""
+        recorded = self.store.read_manifest().get("grid")
+        if recorded is None:
+            if self.store.path("rasters/coarse/window.json").exists():
+                raise ConfigError(
+                    f"{self.store.root}: this session was started by a selscan that planned "
+                    "on nominal steps (its manifest records no grid); finish it with that "
+                    "version or start a new session"
+                )
+            return snapped
+        grid = SessionGrid.from_dict(recorded)
+        if not grid.same_as(snapped):
+            raise ConfigError(
+                f"{self.store.root}: the session was planned on the grid {recorded}, but on "
+                f"this head it would be {snapped.to_dict()}: resume on the original head"
+            )
+        return grid
+
+    def _grid(self) -> SessionGrid:
+        if self.grid is None:
+            raise RuntimeError("the session grid is known only once the device is identified")
+        return self.grid
 
     def _coarse_window(self) -> ScanWindow:
-        c = self.config.coarse
-        return ScanWindow.square(c.pan_deg, c.tilt_deg, c.step_deg)
+        return self._grid().coarse_window
 
     # ----------------------------------------------------------------- rasters
     def _raster(self, key: str, window: ScanWindow, stage: str) -> RasterData:
@@ -329,17 +352,17 @@ class ScanJob:
                 close()
         self.store.write_segment_time(key, start_row, self.driver.device_seconds() - before)
 
-    def _cloud(self, data: Sequence[RasterData], step: float) -> ScanCloud:
+    def _cloud(self, data: Sequence[RasterData], step: AxisSteps) -> ScanCloud:
         pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
         tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
         rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
         points = points_from_polar(pan, tilt, rng, self._offset).reshape(-1, 3)
-        return ScanCloud(step, pan, tilt, rng, points)
+        return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
 
     def _coarse(self) -> None:
         window = self._coarse_window()
         data = self._raster("coarse", window, "coarse")
-        scan = self._cloud([data], window.pan_step_deg)
+        scan = self._cloud([data], self._grid().coarse_step)
         self.totals.points_coarse = int(scan.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
@@ -426,7 +449,7 @@ class ScanJob:
             self.config,
             level,
             plan_sources,
-            self._origin,
+            self._grid(),
             limits_of(self.info),
             int(previous["next_roi_id"]) if previous else 0,
             budget_points(self.config, self.totals.rays, self.totals.device_seconds),
@@ -453,7 +476,7 @@ class ScanJob:
             for i, w in enumerate(windows)
         ]
         step = windows[0].pan_step_deg
-        scan = self._cloud(data, step)
+        scan = self._cloud(data, AxisSteps(step, windows[0].tilt_step_deg))
         n_valid = int(scan.valid.sum())
         rays = sum(len(d) for d in data)
         seconds = sum(d.device_seconds for d in data)

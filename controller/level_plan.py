@@ -5,6 +5,9 @@ fine cloud at the levels after. The configured strategy chooses regions on each 
 one source its own plan is used as it is (a strategy answers with windows); with several, the
 regions of all sources are planned together by :func:`selscan.planning.plan_windows`, so that
 windows of neighbouring ROIs never overlap and the budget is spent in one value order.
+
+Every level is planned on the session's grid (:class:`selscan.device_grid.SessionGrid`): its
+origin and the level's step as the head really scans them, never the nominal config values.
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ from typing import Any
 
 from controller.config import SessionConfig
 from controller.store import window_to_dict
-from selscan.planning import AngularLimits, GridOrigin, Plan, PlanParams, RoiRequest, plan_windows
+from selscan.device_grid import SessionGrid
+from selscan.planning import AngularLimits, Plan, PlanParams, RoiRequest, plan_windows
 from selscan.planning import check_limits as check_window_limits
 from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
 
@@ -71,7 +75,7 @@ def plan_level(
     config: SessionConfig,
     level: int,
     sources: Sequence[PlanSource],
-    origin: GridOrigin,
+    grid: SessionGrid,
     limits: AngularLimits,
     first_roi_id: int,
     budget: int | None,
@@ -83,7 +87,8 @@ def plan_level(
     ValueError
         From the strategy or the planner; also if a window leaves the limits.
     """
-    step = config.fine.step_of_level(level)
+    step = grid.fine_step(level)
+    origin = grid.origin
     strategy = make_strategy(config.roi.strategy, dict(config.roi.options))
     requests: list[RoiRequest] = []
     parents: dict[int, int] = {}
@@ -94,11 +99,12 @@ def plan_level(
         request = SelectionRequest(
             origin,
             limits,
-            step,
+            step.pan_deg,
             config.roi.margin_deg,
             config.roi.min_window_points,
             budget if len(sources) == 1 else None,
             first_roi_id=next_id,
+            fine_tilt_step_deg=step.tilt_deg,
         )
         selection = strategy.select(src.scan, src.model, request)
         plans.append(selection.plan)
@@ -111,15 +117,25 @@ def plan_level(
     if len(sources) == 1:
         plan = plans[0]
     else:
+        source = grid.coarse_step if level == 1 else grid.fine_step(level - 1)
         params = PlanParams(
-            source_step_deg=sources[0].scan.step_deg if sources else 1.0,
-            fine_step_deg=step,
+            source_step_deg=source.pan_deg,
+            fine_step_deg=step.pan_deg,
             margin_deg=config.roi.margin_deg,
             min_window_points=config.roi.min_window_points,
             budget_points=budget,
+            source_tilt_step_deg=source.tilt_deg,
+            fine_tilt_step_deg=step.tilt_deg,
         )
         plan = plan_windows(requests, origin, params, limits)
     check_window_limits([w.window for w in plan.windows], limits)
     plan_json = plan_to_json(plan, parents, values)
-    plan_json.update(level=level, step_deg=step, next_roi_id=next_id, rays=plan.n_points)
+    plan_json.update(
+        level=level,
+        step_deg=step.pan_deg,
+        tilt_step_deg=step.tilt_deg,
+        nominal_step_deg=config.fine.step_of_level(level),
+        next_roi_id=next_id,
+        rays=plan.n_points,
+    )
     return plan_json, len(requests)

@@ -90,6 +90,8 @@ class SessionRecorder:
         kind = event.get("kind")
         if kind == "connected":
             self.manifest["device"] = event["device"]
+            if "grid" in event:  # the effective steps and window (selscan.device_grid)
+                self.manifest["grid"] = event["grid"]
             self.store.write_manifest(self.manifest)
         elif kind == "stage_summary":
             stage = str(event["stage"])

@@ -14,6 +14,12 @@ planner works in the index space of the fine grid (step ``fine_step`` from the s
    box per region);
 5. windows with fewer than ``min_window_points`` rays are skipped.
 
+The origin and steps must be those the head really scans: a head that rounds its steps to whole
+motor positions scans another grid than the nominal one, and windows planned on the nominal grid
+drift off their cells by up to a cell across a wide window. :mod:`selscan.device_grid` snaps a
+session's origin and steps to the head's positions; planned on them, every window's corners and
+steps are whole positions. Steps may differ between pan and tilt (axes of different resolution).
+
 Planning order: regions in decreasing ``value`` (ties: smaller ``roi_id`` first). A region that
 does not fit the remaining point budget is skipped whole; a later, smaller one may still fit.
 """
@@ -74,15 +80,18 @@ class PlanParams:
     Attributes
     ----------
     source_step_deg : float
-        Step of the raster the region points come from (the cell size).
+        Pan step of the raster the region points come from (the cell size).
     fine_step_deg : float
-        Step of the fine windows; must be smaller than ``source_step_deg``.
+        Pan step of the fine windows; must be smaller than ``source_step_deg``.
     margin_deg : float
         Extra border around every cell, degrees (>= 0).
     min_window_points : int
         Windows with fewer rays are skipped.
     budget_points : int or None
         Rays the plan may spend in total; None for no limit.
+    source_tilt_step_deg, fine_tilt_step_deg : float or None
+        The same steps on the tilt axis when they differ from pan's (a head whose axes have
+        different resolutions); None: as on pan.
     """
 
     source_step_deg: float
@@ -90,15 +99,32 @@ class PlanParams:
     margin_deg: float = 0.0
     min_window_points: int = 1
     budget_points: int | None = None
+    source_tilt_step_deg: float | None = None
+    fine_tilt_step_deg: float | None = None
+
+    @property
+    def source_steps(self) -> tuple[float, float]:
+        """(pan, tilt) step of the source raster."""
+        tilt = self.source_tilt_step_deg
+        return self.source_step_deg, self.source_step_deg if tilt is None else tilt
+
+    @property
+    def fine_steps(self) -> tuple[float, float]:
+        """(pan, tilt) step of the fine windows."""
+        tilt = self.fine_tilt_step_deg
+        return self.fine_step_deg, self.fine_step_deg if tilt is None else tilt
 
     def __post_init__(self) -> None:
-        if not (self.fine_step_deg > 0 and self.source_step_deg > 0):
-            raise ValueError("steps must be positive")
-        if not self.fine_step_deg < self.source_step_deg:
-            raise ValueError(
-                f"fine step {self.fine_step_deg} deg must be smaller than the source step "
-                f"{self.source_step_deg} deg"
-            )
+        for axis, source, fine in zip(
+            ("pan", "tilt"), self.source_steps, self.fine_steps, strict=True
+        ):
+            if not (fine > 0 and source > 0):
+                raise ValueError("steps must be positive")
+            if not fine < source:
+                raise ValueError(
+                    f"{axis}: fine step {fine} deg must be smaller than the source step "
+                    f"{source} deg"
+                )
         if not (self.margin_deg >= 0 and math.isfinite(self.margin_deg)):
             raise ValueError(f"margin must be finite and >= 0, got {self.margin_deg}")
         if self.min_window_points < 1:
@@ -180,31 +206,31 @@ def _region_blocks(
     keep = np.isfinite(pan) & np.isfinite(tilt)
     if not keep.any():
         return None
-    step, fine = params.source_step_deg, params.fine_step_deg
+    (step_p, step_t), (fine_p, fine_t) = params.source_steps, params.fine_steps
     cells = np.unique(
         np.stack(
             [
-                np.rint((pan[keep] - origin.pan_deg) / step).astype(np.int64),
-                np.rint((tilt[keep] - origin.tilt_deg) / step).astype(np.int64),
+                np.rint((pan[keep] - origin.pan_deg) / step_p).astype(np.int64),
+                np.rint((tilt[keep] - origin.tilt_deg) / step_t).astype(np.int64),
             ],
             axis=1,
         ),
         axis=0,
     )
-    p_lo, p_hi = _fine_index_span(cells[:, 0], step, fine, params.margin_deg)
-    t_lo, t_hi = _fine_index_span(cells[:, 1], step, fine, params.margin_deg)
+    p_lo, p_hi = _fine_index_span(cells[:, 0], step_p, fine_p, params.margin_deg)
+    t_lo, t_hi = _fine_index_span(cells[:, 1], step_t, fine_t, params.margin_deg)
     if limits is not None:
         lim_p = _limit_span(
             origin.pan_deg,
             limits.pan_min_deg - limits.slack_deg,
             limits.pan_max_deg + limits.slack_deg,
-            fine,
+            fine_p,
         )
         lim_t = _limit_span(
             origin.tilt_deg,
             limits.tilt_min_deg - limits.slack_deg,
             limits.tilt_max_deg + limits.slack_deg,
-            fine,
+            fine_t,
         )
         p_lo, p_hi = np.maximum(p_lo, lim_p[0]), np.minimum(p_hi, lim_p[1])
         t_lo, t_hi = np.maximum(t_lo, lim_t[0]), np.minimum(t_hi, lim_t[1])
@@ -286,7 +312,7 @@ def plan_windows(
     )
     claimed = np.zeros(shape, dtype=bool)
     remaining = params.budget_points
-    fine = params.fine_step_deg
+    fine_p, fine_t = params.fine_steps
     windows: list[PlannedWindow] = []
     over_budget: list[int] = []
     empty: list[int] = []
@@ -304,10 +330,13 @@ def plan_windows(
             if n < params.min_window_points:
                 skipped += 1
                 continue
-            window = ScanWindow.square(
-                (_grid(origin.pan_deg, p0 + c_lo, fine), _grid(origin.pan_deg, p0 + c_hi, fine)),
-                (_grid(origin.tilt_deg, t0 + r_lo, fine), _grid(origin.tilt_deg, t0 + r_hi, fine)),
-                fine,
+            window = ScanWindow(
+                _grid(origin.pan_deg, p0 + c_lo, fine_p),
+                _grid(origin.pan_deg, p0 + c_hi, fine_p),
+                _grid(origin.tilt_deg, t0 + r_lo, fine_t),
+                _grid(origin.tilt_deg, t0 + r_hi, fine_t),
+                fine_p,
+                fine_t,
             )
             own.append((PlannedWindow(roi.roi_id, window), (r_lo, r_hi, c_lo, c_hi)))
         n_points = sum(w.window.n_points for w, _ in own)

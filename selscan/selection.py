@@ -60,13 +60,15 @@ class ScanCloud:
     Attributes
     ----------
     step_deg : float
-        Raster step of the scan (the cell size for planning).
+        Pan step of the scan (the cell size for planning), as the head scanned it.
     pan_deg, tilt_deg : (n,) float
         Pose of every sample.
     range_m : (n,) float
         NaN where there was no return.
     points : (n, 3) float
         Scanner-frame points in metres, NaN rows for no return.
+    tilt_step_deg : float or None
+        Tilt step when it differs from the pan step; None: the same.
     """
 
     step_deg: float
@@ -74,6 +76,7 @@ class ScanCloud:
     tilt_deg: FloatArray
     range_m: FloatArray
     points: FloatArray
+    tilt_step_deg: float | None = None
 
     @property
     def valid(self) -> npt.NDArray[np.bool_]:
@@ -96,7 +99,11 @@ class MapModel:
 
 @dataclass(frozen=True)
 class SelectionRequest:
-    """Where and how finely the windows of the chosen regions are planned."""
+    """Where and how finely the windows of the chosen regions are planned.
+
+    The origin and steps are the head's effective ones (:mod:`selscan.device_grid`);
+    ``fine_tilt_step_deg`` is None when the tilt step is the pan step.
+    """
 
     origin: GridOrigin
     limits: AngularLimits | None
@@ -105,6 +112,7 @@ class SelectionRequest:
     min_window_points: int = 1
     budget_points: int | None = None
     first_roi_id: int = 0
+    fine_tilt_step_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -153,6 +161,8 @@ def plan_selected(
         margin_deg=request.margin_deg,
         min_window_points=request.min_window_points,
         budget_points=request.budget_points,
+        source_tilt_step_deg=scan.tilt_step_deg,
+        fine_tilt_step_deg=request.fine_tilt_step_deg,
     )
     return plan_windows(requests, request.origin, params, request.limits)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -43,7 +44,31 @@ def collect(session_dir: Path) -> dict[str, object]:
         "rasters_complete": sum(r["rows_done"] >= r["rows"] for r in rasters.values()),
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
+        "grid": manifest.get("grid"),
     }
+
+
+def _axis_steps(pan: float, tilt: float) -> str:
+    return f"{pan:.6g} deg" if pan == tilt else f"pan {pan:.6g} / tilt {tilt:.6g} deg"
+
+
+def grid_lines(grid: dict[str, Any], config: dict[str, Any]) -> list[str]:
+    """The effective steps and coarse window (as the head scans them) beside the config's."""
+    c, fine = grid["coarse"], config.get("fine", {})
+    coarse_cfg = config.get("coarse", {})
+    lines = [
+        f"coarse      {_axis_steps(c['pan_step_deg'], c['tilt_step_deg'])} step "
+        f"(config {coarse_cfg.get('step_deg', '?')}), pan {c['pan_deg'][0]:.6g}..."
+        f"{c['pan_deg'][1]:.6g}, tilt {c['tilt_deg'][0]:.6g}..{c['tilt_deg'][1]:.6g} deg"
+    ]
+    step, ratio = fine.get("step_deg"), fine.get("level_step_ratio")
+    for level, s in enumerate(grid["fine_steps"], start=1):
+        nominal = step * ratio ** (level - 1) if step is not None and ratio is not None else "?"
+        lines.append(
+            f"fine L{level}     {_axis_steps(s['pan_deg'], s['tilt_deg'])} step "
+            f"(config {nominal if isinstance(nominal, str) else f'{nominal:g}'})"
+        )
+    return lines
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -51,6 +76,7 @@ def handle(args: argparse.Namespace) -> int:
     from controller.cli import CliError
     from controller.errors import SessionStorageError
     from controller.exit_codes import ExitCode
+    from controller.store import SessionStore
 
     try:
         status = collect(args.session_dir)
@@ -66,6 +92,10 @@ def handle(args: argparse.Namespace) -> int:
     if status["last_error"]:
         print(f"last error  {status['last_error']}")
     print(f"device      {status['device'] or '(not connected yet)'}")
+    if status["grid"]:
+        config = SessionStore(args.session_dir).read_manifest().get("config", {})
+        for line in grid_lines(status["grid"], config):  # type: ignore[arg-type]
+            print(line)
     print(
         f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "
         f"{status['rois']} ROIs"

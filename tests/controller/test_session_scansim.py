@@ -14,6 +14,7 @@ from controller.session import driver_from_config, resume_session, start_session
 from controller.store import SessionStore
 from drivers.errors import DeviceFault, DeviceTimeoutError
 from selscan.cloud_io import read_cloud
+from selscan.device_grid import SessionGrid
 
 from session_helpers import WrappedDriver, assert_same_model, small_config  # isort: skip
 
@@ -44,6 +45,12 @@ class OnEvent:
                 self.action(self.job)
 
 
+def coarse_rays(session: Path) -> int:
+    """Rays of the coarse raster as the head scanned it (the manifest's effective window)."""
+    manifest = json.loads((session / "manifest.json").read_text())
+    return SessionGrid.from_dict(manifest["grid"]).coarse_window.n_points
+
+
 def is_fine_block(event) -> bool:
     return event["kind"] == "block" and event["key"].startswith("L1-")
 
@@ -56,7 +63,9 @@ def test_complete_session_writes_everything(reference: Path):
     assert visited[-2:] == ["merging", "done"]
     assert manifest["device"]["model"]
     assert manifest["versions"]["numpy"] == np.__version__
-    assert manifest["stages"]["coarse"]["rays"] == 25 * 22
+    # 2.0 deg is 39 positions (2.00571 deg); [-24, 24] starts at position -467 (-24.017 deg),
+    # so 24 columns fit in the window; tilt [-21, 21] from -408 (-20.983 deg): 21 rows.
+    assert manifest["stages"]["coarse"]["rays"] == 24 * 21 == coarse_rays(reference)
     assert manifest["points_coarse"] > 100
     assert manifest["points_fine"] > manifest["points_coarse"]
     assert manifest["device_seconds"] > 0
@@ -68,7 +77,8 @@ def test_complete_session_writes_everything(reference: Path):
     assert set(np.unique(level)) == {0, 1}
     fine_ids = set(np.unique(merged.attributes["roi_id"][level == 1]))
     assert fine_ids <= {r["roi_id"] for r in plan["rois"]}
-    assert set(np.unique(merged.attributes["step"])) == {2.0, 0.5}
+    res = 185.1428 / 3600
+    assert sorted(np.unique(merged.attributes["step"])) == pytest.approx([10 * res, 39 * res])
     assert (reference / "clouds" / "coarse.ply").exists()
     assert (reference / "clouds" / "level-1.ply").exists()
     events = [json.loads(line) for line in (reference / "events.jsonl").read_text().splitlines()]
@@ -83,7 +93,10 @@ def test_two_levels_rescan_each_roi_finer(tmp_path: Path):
     level1 = json.loads((out / "plans" / "level-1.json").read_text())
     level2 = json.loads((out / "plans" / "level-2.json").read_text())
     ids1 = {r["roi_id"] for r in level1["rois"]}
-    assert level2["step_deg"] == pytest.approx(0.5)
+    res = 185.1428 / 3600  # 1.0 deg is 19 positions, 0.5 deg 10 (0.514 deg)
+    assert level1["step_deg"] == pytest.approx(19 * res)
+    assert level2["step_deg"] == pytest.approx(10 * res)
+    assert level2["nominal_step_deg"] == 0.5
     assert level2["rois"], "level 2 found no ROI inside the level-1 ROIs"
     assert {r["parent"] for r in level2["rois"]} <= ids1
     assert not ({r["roi_id"] for r in level2["rois"]} & ids1)
@@ -217,10 +230,9 @@ def test_resume_of_a_done_session_changes_nothing(reference: Path):
 
 def test_point_budget_is_honoured_most_valuable_first(tmp_path: Path, reference: Path):
     full = json.loads((reference / "plans" / "level-1.json").read_text())
-    coarse_rays = 25 * 22
     best = max(full["rois"], key=lambda r: (r["value"], -r["roi_id"]))
     # Exactly enough for the most valuable ROI: it is planned first, so it is the one scanned.
-    budget = coarse_rays + best["points"]
+    budget = coarse_rays(reference) + best["points"]
     out = tmp_path / "s"
     outcome = start_session(small_config(out, budget={"points": budget}))
     assert outcome.state == "done", outcome.error
@@ -241,7 +253,7 @@ def test_device_time_budget_admits_an_roi_only_if_it_fits(
     ref = json.loads((reference / "manifest.json").read_text())
     best = json.loads((reference / "plans" / "level-1.json").read_text())["rois"][0]
     coarse_s = ref["stages"]["coarse"]["device_seconds"]
-    per_ray = coarse_s / (25 * 22)  # the planner's estimate: the coarse scan's time per ray
+    per_ray = coarse_s / coarse_rays(reference)  # the planner's estimate: coarse time per ray
     budget_s = coarse_s + per_ray * best["points"] * slack
     out = tmp_path / "s"
     outcome = start_session(small_config(out, budget={"device_seconds": budget_s}))
