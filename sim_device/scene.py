@@ -9,7 +9,10 @@ code (:mod:`sim_device.scenes`). Open3D is imported only through :mod:`selscan.o
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -173,15 +176,48 @@ def read_mesh(path: str | os.PathLike[str]) -> Mesh:
         )
     o3d = open3d()
     # Open3D reports read failures as warnings on stdout, which is the emulator's
-    # announcement channel: silence them and say what went wrong ourselves.
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+    # announcement channel, and its readers (RPly) print to the C stderr ahead of our own
+    # message: silence both, and say what went wrong ourselves, quoting the reader.
+    with (
+        o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error),
+        _captured_native_stderr() as native,
+    ):
         legacy = o3d.io.read_triangle_mesh(str(file))
     if len(legacy.vertices) == 0:
+        said = " ".join(native.text.split())
         raise MeshError(
-            f"{file}: Open3D read no vertices; the file is empty, corrupt or not a "
-            f"{file.suffix[1:].upper()} mesh"
+            f"{file}: Open3D read no vertices; the file is empty, corrupt or not a mesh in "
+            f"{file.suffix[1:].upper()} format" + (f" (the reader said: {said})" if said else "")
         )
     return Mesh.from_open3d(legacy, name=str(file))
+
+
+@dataclass
+class _NativeOutput:
+    text: str = ""
+
+
+@contextlib.contextmanager
+def _captured_native_stderr() -> Iterator[_NativeOutput]:
+    """Catch what native code writes to file descriptor 2 while the block runs.
+
+    Open3D's C readers write straight to the process's stderr, below Python's ``sys.stderr``,
+    so only swapping the descriptor itself keeps them quiet. The text is kept for the error.
+    """
+    out = _NativeOutput()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as sink:
+            os.dup2(sink.fileno(), 2)
+            try:
+                yield out
+            finally:
+                os.dup2(saved, 2)
+                sink.seek(0)
+                out.text = sink.read(4096).decode("utf-8", "replace")
+    finally:
+        os.close(saved)
 
 
 @dataclass(frozen=True)
