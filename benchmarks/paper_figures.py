@@ -20,7 +20,6 @@ training, at every size.
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import time
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results_doc import replace_section
 from paper_table1 import SCENES, smallest_ng
 
 from selscan.gng import GNGParams, train_gng
@@ -242,18 +242,6 @@ def verdict(trials: list[Trial]) -> str:
     )
 
 
-def write_section(body: str) -> None:
-    """Replace (or append) this script's section of docs/results.md, leaving the rest alone."""
-    text = RESULTS.read_text() if RESULTS.exists() else "# Results\n"
-    section = f"{HEADING}\n\n{body.strip()}\n"
-    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: section + "\n", text, count=1)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    RESULTS.write_text(text.rstrip("\n") + "\n")
-
-
 def main() -> None:
     """Measure every scene, size and seed; print the table; optionally write PNGs and docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -284,7 +272,9 @@ def main() -> None:
         plot(trials, metric, FIGURES / name)
         images.append(f"![{title}](figures/{name})")
     command = f"`.venv/bin/python benchmarks/paper_figures.py --seeds {args.seeds} --write`"
-    write_section(
+    replace_section(
+        RESULTS,
+        HEADING,
         f"Made by {command} on {time.strftime('%Y-%m-%d')} ({elapsed:.0f} s on the shared "
         f"2-core machine). Scenes: {', '.join(SCENES)} (generated, as in Table 1); for each "
         f"size and seed the three scenes are averaged (the paper's average over objects), then "
@@ -299,7 +289,7 @@ def main() -> None:
         + verdict(trials)
         + "\n\n"
         + "\n".join(images)
-        + "\n"
+        + "\n",
     )
 
 

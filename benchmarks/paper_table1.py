@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -27,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from _results_doc import replace_section
 
 from selscan.gng import GNGParams, train_gng
 from selscan.neural_gas import NGParams, train_ng
@@ -153,18 +153,6 @@ def verdict(rows: list[Row]) -> str:
     )
 
 
-def write_section(body: str) -> None:
-    """Replace (or append) this script's section of docs/results.md, leaving the rest alone."""
-    text = RESULTS.read_text() if RESULTS.exists() else "# Results\n"
-    section = f"{HEADING}\n\n{body.strip()}\n"
-    pattern = re.compile(rf"^{re.escape(HEADING)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: section + "\n", text, count=1)
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    RESULTS.write_text(text.rstrip("\n") + "\n")
-
-
 def main() -> None:
     """Measure every scene and size, print the table, optionally write it to the docs."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -185,7 +173,9 @@ def main() -> None:
     print(f"\n({elapsed:.0f} s)", file=sys.stderr)
     if args.write:
         command = "`.venv/bin/python benchmarks/paper_table1.py --write`"
-        write_section(
+        replace_section(
+            RESULTS,
+            HEADING,
             f"Made by {command} on {time.strftime('%Y-%m-%d')} ({elapsed:.0f} s on the shared "
             "2-core machine; times are the best of 3 runs). GNG: lambda=3, a_max=20, "
             "eps_b=0.2, eps_n=0.006, alpha=0.5, "
@@ -197,7 +187,7 @@ def main() -> None:
             + body
             + "\n\n"
             + verdict(rows)
-            + "\n"
+            + "\n",
         )
 
 

@@ -69,15 +69,25 @@ def test_plots_are_small_pngs(trials: list[pf.Trial], tmp_path: Path):
         assert len(data) < 80_000
 
 
-def test_write_section_replaces_only_its_own(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+def test_write_section_replaces_only_its_own(tmp_path: Path):
+    from _results_doc import replace_section
+
     results = tmp_path / "results.md"
     results.write_text(
         f"# Results\n\n## Other\n\nkeep me\n\n{pf.HEADING}\n\nold\n\n## Last\n\nme too\n"
     )
-    monkeypatch.setattr(pf, "RESULTS", results)
-    pf.write_section("new body")
+    replace_section(results, pf.HEADING, "new body")
     text = results.read_text()
     assert "old" not in text
     assert "keep me" in text
     assert "me too" in text
     assert text.index("new body") < text.index("## Last")
+
+
+def test_write_section_appends_a_missing_section(tmp_path: Path):
+    from _results_doc import replace_section
+
+    results = tmp_path / "results.md"
+    results.write_text("# Results\n\n## Other\n\nkeep me\n")
+    replace_section(results, pf.HEADING, "body")
+    assert results.read_text() == f"# Results\n\n## Other\n\nkeep me\n\n{pf.HEADING}\n\nbody\n"
