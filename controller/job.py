@@ -312,6 +312,7 @@ class ScanJob:
             rays=window.n_points,
             done_rows=data.next_row,
             done_rays=len(data),
+            done_points=int(np.isfinite(data.range_m).sum()),
         )
         self._progress = data.next_row
         attempts = 0
@@ -342,7 +343,8 @@ class ScanJob:
             for block in blocks:
                 self.store.write_chunk(key, block)
                 self._progress = int(block.row.max()) + 1
-                self.emit("block", key=key, rays=len(block), next_row=self._progress)
+                points = int(np.isfinite(block.range_m).sum())
+                self.emit("block", key=key, rays=len(block), points=points, next_row=self._progress)
                 if self._pause_requested or self._abort_requested:
                     self.driver.abort()
                     break
