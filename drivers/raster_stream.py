@@ -8,6 +8,7 @@ the driver's job (:mod:`drivers.serial_driver`).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 from collections.abc import Generator
@@ -22,17 +23,8 @@ log = logging.getLogger(__name__)
 
 
 def resumed(command: p.RasterCommand, row: int) -> p.RasterCommand:
-    """``command`` starting at ``row``."""
-    return p.RasterCommand(
-        command.pan_start,
-        command.pan_stop,
-        command.pan_step,
-        command.tilt_start,
-        command.tilt_stop,
-        command.tilt_step,
-        command.mode,
-        row,
-    )
+    """``command`` starting at ``row`` (validated again, as every ``RasterCommand`` is)."""
+    return dataclasses.replace(command, start_row=row)
 
 
 class RasterStream:
