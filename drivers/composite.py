@@ -16,8 +16,6 @@ import logging
 import threading
 import time
 from collections.abc import Generator, Iterator
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import serial
@@ -26,6 +24,7 @@ from drivers import lwnx
 from drivers import protocol as p
 from drivers.errors import DeviceConnectionError, DeviceTimeoutError, ProtocolError
 from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
+from drivers.lifecycle import ContextManagedDriver
 from drivers.raster_rows import AxisUnits, plan_raster
 from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
 from selscan.windows import ScanWindow
@@ -112,7 +111,7 @@ class LwnxRangefinder:
         return Measurement(cm / 100.0, strength, int(SampleFlags.VALID))
 
 
-class CompositeScannerDriver:
+class CompositeScannerDriver(ContextManagedDriver):
     """PTU-dialect pan-tilt (``url``) plus LWNX rangefinder (``rangefinder``) as one scanner.
 
     Parameters
@@ -164,19 +163,10 @@ class CompositeScannerDriver:
 
     # ------------------------------------------------------------------ lifecycle
 
-    def __enter__(self) -> Self:
-        if self._ptu is None:
-            self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.safe_stop()
-        self.close()
+    @property
+    def is_open(self) -> bool:
+        """Whether :meth:`open` has run and :meth:`close` has not (``with`` opens only then)."""
+        return self._ptu is not None
 
     def _link(self, index: int) -> SerialLink:
         port = self._ports[index]
