@@ -104,7 +104,7 @@ class GNGConfig(_Section):
 class RoiConfig(_Section):
     """How regions are chosen and how much border their windows get."""
 
-    strategy: str = "range_edges"
+    strategy: str = "refine_edges"
     options: dict[str, OptionValue] = Field(default_factory=dict)
     margin_deg: float = Field(default=0.5, ge=0, allow_inf_nan=False)
     min_window_points: int = Field(default=4, ge=1)
@@ -359,7 +359,7 @@ max_nodes_fraction = 0.25    # stop growing at this share of the coarse points .
 max_epochs = 20              # safety bound on passes over the cloud
 
 [roi]
-strategy = "range_edges"     # ROI rule: range_edges (default), gng_edges, paper (the paper's)
+strategy = "refine_edges"    # ROI rule: refine_edges (default), range_edges, gng_edges, paper
 options = { jump_factor = 3.0, crease_deg = 35.0 }   # per rule; docs/architecture.md lists them
 # strategy = "paper"; options = { factor = 1.0, min_nodes = 3 }
 margin_deg = 0.5             # border added around every selected cell (half a coarse step)

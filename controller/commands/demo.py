@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -58,6 +59,57 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.set_defaults(handler=handle)
 
 
+class EmulatorStartError(RuntimeError):
+    """``sim-device`` exited or closed its stdout before printing the URL(s) to open."""
+
+
+@contextlib.contextmanager
+def sim_device_process(
+    *args: str, urls: int = 1, start_timeout_s: float = 30.0
+) -> Iterator[tuple[subprocess.Popen[str], list[str]]]:
+    """Run ``python -m sim_device ARGS``; yield the process and the first ``urls`` stdout lines.
+
+    The one place that starts and stops the emulator process (the demo and the system tests
+    use it), so that none is ever left running: on leaving the block it gets SIGTERM (its
+    clean exit releases the pty), is killed if it has not gone within 10 s, and its pipes are
+    closed. The controller talks to it only through the URLs, never by importing sim_device.
+
+    Raises
+    ------
+    EmulatorStartError
+        When it prints fewer than ``urls`` lines (the message quotes the end of its stderr).
+    """
+    cmd = [sys.executable, "-m", "sim_device", *args]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        stdout = proc.stdout
+        lines = [stdout.readline().strip() if stdout else "" for _ in range(urls)]
+        if not all(lines):
+            proc.kill()
+            _, err = proc.communicate(timeout=start_timeout_s)
+            raise EmulatorStartError(
+                f"the emulator did not start ({' '.join(cmd)}): {err.strip()[-500:]}"
+            )
+        yield proc, lines
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=10)
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
 @contextlib.contextmanager
 def emulator_on_pty(scene: str, seed: int) -> Iterator[str]:
     """Run ``sim-device`` on a pty and yield the URL it prints; stop it afterwards.
@@ -70,31 +122,12 @@ def emulator_on_pty(scene: str, seed: int) -> Iterator[str]:
     from controller.cli import CliError
     from controller.exit_codes import ExitCode
 
-    cmd = [sys.executable, "-m", "sim_device", "--scene", scene, "--seed", str(seed)]
-    proc = subprocess.Popen(
-        [*cmd, "--listen", "pty"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    args = ("--scene", scene, "--seed", str(seed), "--listen", "pty")
     try:
-        url = proc.stdout.readline().strip() if proc.stdout is not None else ""
-        if not url:
-            proc.kill()
-            _, err = proc.communicate(timeout=30)
-            raise CliError(
-                f"the emulator did not start ({' '.join(cmd)}): {err.strip()[-500:]}",
-                ExitCode.DEVICE,
-            )
-        yield url
-    finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
+        with sim_device_process(*args) as (_, (url,)):
+            yield url
+    except EmulatorStartError as err:  # only the start raises it: the session never does
+        raise CliError(str(err), ExitCode.DEVICE) from err
 
 
 def demo_config(scene: str, url: str, out: Path) -> dict[str, Any]:

@@ -22,7 +22,7 @@ def test_example_validates_and_is_commented(tmp_path):
     config = load_config(path)
     assert config.gng.lam == 3
     assert config.gng.a_max == 20
-    assert config.roi.strategy == "range_edges"
+    assert config.roi.strategy == "refine_edges"
     assert EXAMPLE_TOML.count("#") > 20
 
 

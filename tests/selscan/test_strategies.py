@@ -25,7 +25,7 @@ from selscan.strategies.range_image import range_image
 
 STEP = 1.0
 FINE = 0.25
-RULES = ["range_edges", "gng_edges"]
+RULES = ["range_edges", "gng_edges", "refine_edges"]
 RangeOf = Callable[[np.ndarray], np.ndarray]  # beam directions (n, 3) -> ranges (n,)
 
 
@@ -122,7 +122,7 @@ def test_bad_options_are_named(rule: str):
 def test_default_config_strategy_is_a_cell_rule():
     from controller.config import SessionConfig
 
-    assert SessionConfig().roi.strategy == "range_edges"
+    assert SessionConfig().roi.strategy == "refine_edges"
 
 
 @pytest.mark.parametrize(
@@ -333,7 +333,7 @@ def test_default_rule_beats_uniform_at_equal_points_on_the_door(tmp_path):
             "output": {"dir": str(tmp_path / "s")},
         }
     )
-    assert config.roi.strategy == "range_edges"
+    assert config.roi.strategy == "refine_edges"
     outcome = start_session(config)
     assert outcome.error is None, outcome.error
     selective = read_cloud(tmp_path / "s" / "merged.ply").points

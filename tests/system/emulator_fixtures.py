@@ -7,10 +7,7 @@ killed) in ``finally`` blocks, so a failing test leaves nothing behind.
 from __future__ import annotations
 
 import contextlib
-import os
-import signal
 import subprocess
-import sys
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from controller.commands import demo
 from selscan.o3d import open3d
 from sim_device.faults import FaultConfig, FaultInjector
 from sim_device.link import DeviceLink
@@ -101,34 +99,14 @@ def emulator(
 
 @contextlib.contextmanager
 def sim_device_process(*args: str) -> Iterator[tuple[subprocess.Popen[str], list[str]]]:
-    """``python -m sim_device ARGS``; yields the process and its first stdout lines (URLs)."""
+    """``python -m sim_device ARGS``; yields the process and its first stdout lines (URLs).
+
+    Started and stopped by the demo's own helper (``controller.commands.demo``), so tests and
+    ``selscan demo`` tear the process down the same way.
+    """
     wanted = 2 if "--rangefinder-listen" in args else 1
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_device", *args],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    try:
-        assert proc.stdout is not None
-        lines = [proc.stdout.readline().strip() for _ in range(wanted)]
-        if not all(lines):
-            proc.kill()
-            _, err = proc.communicate(timeout=10)
-            raise AssertionError(f"sim-device did not start: {err}")
+    with demo.sim_device_process(*args, urls=wanted, start_timeout_s=10) as (proc, lines):
         yield proc, lines
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
 
 
 def distances_to_scene(points: npt.NDArray[np.float64], scene: str) -> npt.NDArray[np.float64]:
