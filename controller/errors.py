@@ -4,6 +4,7 @@
 
     ControllerError(Exception)
     ├── ConfigError(ValueError)          an impossible or unknown configuration value
+    │   └── EmptyScanError               the coarse window held (almost) no returns
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
     │   └── NotASessionError             the directory holds no (readable) session
     └── SessionAborted                   the operator aborted; the session can be resumed
@@ -18,6 +19,14 @@ class ControllerError(Exception):
 
 class ConfigError(ControllerError, ValueError):
     """A configuration that cannot run; the message names the key and what to do."""
+
+
+class EmptyScanError(ConfigError):
+    """The coarse scan got too few returns to model: the window misses the object.
+
+    A configuration error (exit code 2) rather than a device one: the head worked, the window
+    points it at nothing, and resuming would scan the same window again.
+    """
 
 
 class SessionStorageError(ControllerError, OSError):

@@ -27,7 +27,7 @@ import numpy as np
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
-from controller.errors import ConfigError, SessionAborted
+from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
 from controller.store import RasterData, SessionStore, window_from_dict
@@ -55,6 +55,8 @@ RECOVERABLE: tuple[type[Exception], ...] = (
     DeviceFault,
 )
 MIN_MODEL_POINTS = 20
+MIN_COARSE_POINTS = 3
+"""Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
 T = TypeVar("T")
 
 
@@ -89,6 +91,25 @@ class SessionTotals:
     merged_points: int = 0
     merged_path: str | None = None
     per_level: dict[int, dict[str, int]] = field(default_factory=dict)
+
+
+def empty_coarse_message(
+    pan_deg: Sequence[float], tilt_deg: Sequence[float], scanned: ScanWindow, points: int, rays: int
+) -> str:
+    """What to tell the operator when the coarse window returned (almost) nothing.
+
+    ``pan_deg`` and ``tilt_deg`` are the window as configured, ``scanned`` as the head scanned it
+    (snapped to its positions).
+    """
+    return (
+        f"the coarse scan got {points} return(s) from {rays} rays in the window pan "
+        f"{pan_deg[0]:g}:{pan_deg[1]:g}, tilt {tilt_deg[0]:g}:{tilt_deg[1]:g} deg (scanned as "
+        f"pan {scanned.pan_min_deg:.4g}..{scanned.pan_max_deg:.4g}, tilt "
+        f"{scanned.tilt_min_deg:.4g}..{scanned.tilt_max_deg:.4g}); at least {MIN_COARSE_POINTS} "
+        "are needed to model the object. The window misses it: aim the head at the object, or "
+        "check the window (coarse.pan_deg/tilt_deg, --pan/--tilt) and that the object is within "
+        "range, then start a new session (resuming would scan the same window again)"
+    )
 
 
 def raster_key(level: int, roi_id: int, window_index: int) -> str:
@@ -376,6 +397,13 @@ class ScanJob:
             points=self.totals.points_coarse,
             device_seconds=data.device_seconds,
         )
+        if self.totals.points_coarse < MIN_COARSE_POINTS:
+            c = self.config.coarse
+            raise EmptyScanError(
+                empty_coarse_message(
+                    c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, len(data)
+                )
+            )
 
     # ----------------------------------------------------------------- levels
     def _levels(self) -> None:
