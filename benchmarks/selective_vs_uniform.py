@@ -66,6 +66,16 @@ TAU = 0.0025
 MESH_SIZE_M, MESH_DISTANCE_M = 0.4, 0.6
 NOISE_LEVELS = {"tau": "0.2,0", "default": "0.5,100"}
 DEFAULT_STRATEGY = "gng_edges"
+#: The rules compared by default: one fine level, then the two-level plan of each cell rule.
+DEFAULT_RULES = (
+    "paper",
+    "range_edges",
+    "gng_edges",
+    "refine_edges",
+    "range_edges@2",
+    "gng_edges@2",
+    "refine_edges@2",
+)
 
 
 #: The emulated head's axis resolution (185.1428 arc-seconds, a common PTU figure): steps are
@@ -207,24 +217,55 @@ def selective(
     setup: Setup,
     cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]],
 ) -> Acquired:
-    """One fine level of ``strategy`` on ``model``, merged with the coarse cloud."""
+    """The fine levels of ``strategy`` on ``model``, merged with the coarse cloud.
+
+    ``NAME`` is one fine level at the fine step; ``NAME@K`` is two: the first at ``K`` x the
+    fine step on the rule's cells of the coarse scan, the second at the fine step on the
+    rule's cells of the first level's cloud, with the same margin as the first (as a session
+    with ``levels = 2`` plans; ``NAME@KmF``: ``F`` x the first level's step instead).
+    """
     origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
-    request = SelectionRequest(origin, scanner.limits, setup.fine_step, setup.margin, 4)
-    name, options = parse_spec(strategy)
-    selection = make_strategy(name, options).select(coarse, model, request)
-    windows = tuple(w.window for w in selection.plan.windows)
-    if windows not in cache:
-        cache[windows] = [scanner.raster(w) for w in windows]
-    fine = cache[windows]
+    spec, _, ratio = strategy.partition("@")
+    name, options = parse_spec(spec)
+    rule = make_strategy(name, options)
+    factor, _, cells = ratio.partition("m")
+    steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
+    second = float(cells) * steps[0] if cells else setup.margin
+    margins = [setup.margin] if not ratio else [setup.margin, second]
     parts = [LevelCloud(0, -1, coarse.step_deg, coarse.pan_deg, coarse.tilt_deg, coarse.points, ())]
-    parts += [
-        LevelCloud(1, 0, setup.fine_step, c.pan_deg, c.tilt_deg, c.points, (w,))
-        for (c, _), w in zip(fine, windows, strict=True)
-    ]
+    rays, seconds = coarse_cost
+    source = coarse
+    for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
+        request = SelectionRequest(origin, scanner.limits, step, margin, 4)
+        windows = tuple(w.window for w in rule.select(source, model, request).plan.windows)
+        if windows not in cache:
+            cache[windows] = [scanner.raster(w) for w in windows]
+        fine = cache[windows]
+        parts += [
+            LevelCloud(level, 0, step, c.pan_deg, c.tilt_deg, c.points, (w,))
+            for (c, _), w in zip(fine, windows, strict=True)
+        ]
+        rays += sum(w.n_points for w in windows)
+        seconds += sum(s for _, s in fine)
+        source = union_cloud([c for c, _ in fine], step)
+        if source.pan_deg.size == 0:
+            break
     merged = merge_clouds(parts, "replace")
-    rays = coarse_cost[0] + sum(w.n_points for w in windows)
-    seconds = coarse_cost[1] + sum(s for _, s in fine)
     return Acquired(merged.points, rays, seconds)
+
+
+def union_cloud(clouds: Sequence[ScanCloud], step: float) -> ScanCloud:
+    """The windows of one level as one scan (they share the level's grid)."""
+    if not clouds:
+        empty = np.zeros(0)
+        return ScanCloud(step, empty, empty, empty, np.zeros((0, 3)))
+    return ScanCloud(
+        step,
+        np.concatenate([c.pan_deg for c in clouds]),
+        np.concatenate([c.tilt_deg for c in clouds]),
+        np.concatenate([c.range_m for c in clouds]),
+        np.concatenate([c.points for c in clouds]),
+    )
 
 
 def parse_spec(spec: str) -> tuple[str, dict[str, object]]:
@@ -329,7 +370,7 @@ def run_object(
             for strategy in strategies:
                 if map_name == "NG" and not flags.ng:
                     continue
-                if map_name == "NG" and strategy.startswith("range_edges"):
+                if map_name == "NG" and strategy.startswith(("range_edges", "refine_edges")):
                     continue  # it reads no map: the same windows as with GNG
                 sel = selective(
                     scanner, coarse, (window.n_points, coarse_s), model, strategy, setup, cache
@@ -467,7 +508,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--noise", default="tau,default", help="noise levels: tau, default")
     parser.add_argument(
         "--strategies",
-        default="paper;range_edges;gng_edges",
+        default=";".join(DEFAULT_RULES),
         help="strategies to compare, ';'-separated, each NAME or NAME:key=value,...",
     )
     parser.add_argument("--max-samples", type=int, help="cap on the ground-truth sample")
@@ -486,7 +527,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     register_url_handler()
     strategies = [s for s in args.strategies.split(";") if s]
     for spec in strategies:
-        if parse_spec(spec)[0] not in available_strategies():
+        if parse_spec(spec.partition("@")[0])[0] not in available_strategies():
             parser.error(f"unknown strategy {spec!r}; known: {', '.join(available_strategies())}")
     flags = RunFlags(not args.no_uniform, not args.no_ng)
     only = [o for o in args.objects.split(",") if o]
@@ -533,10 +574,16 @@ TARGETS = (
     "completeness at tau = 0.25 % D beats the uniform scan's by at least 5 points on most "
     "objects; (2) it reaches the dense scan's feature completeness, within 3 points, with at "
     "most half of the dense scan's points. Both are checked below for every rule and object. "
-    "The default rule of `selscan run` is `range_edges`; `paper` is the paper's rule, "
-    'faithful (`docs/architecture.md`, "ROI strategies"). A uniform raster\'s feature '
+    "The default rule of `selscan run` is `refine_edges` (on a coarse scan it flags exactly "
+    "`range_edges`' cells; on a fine level's cloud it still finds creases); `paper` is the "
+    "paper's rule, faithful (`docs/architecture.md`, \"ROI strategies\"). A uniform raster's "
+    "feature "
     "completeness swings with the phase of its step against the features, so read a rule's "
-    "gain over several objects, not one."
+    "gain over several objects, not one. `RULE@2` is a two-level plan: the first fine level "
+    "at twice the fine step on the rule's cells of the coarse scan, the second at the fine "
+    "step on the rule's cells of the first level's cloud, the same margin at both (a session "
+    "with `levels = 2`, `fine.step_deg` twice the fine step, `level_step_ratio = 0.5`); its "
+    "points, rays and device seconds count both levels."
 )
 
 
