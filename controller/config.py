@@ -2,7 +2,8 @@
 
 Every section forbids unknown keys, so a typo is an error naming the key rather than a setting
 silently ignored. Checks that need the device (the coarse window against its travel limits) run
-in :func:`check_against_device`, after identification and before the first move.
+in :func:`check_against_device`, after identification and before the first move; it also snaps
+the steps and the coarse window to the head's positions (the values here stay as given).
 """
 
 from __future__ import annotations
@@ -344,7 +345,7 @@ url = "/dev/ttyUSB0"         # any pyserial URL: /dev/ttyUSB0, socket://127.0.0.
 [coarse]
 pan_deg = [-20.0, 20.0]      # inclusive window, checked against the device's limits
 tilt_deg = [-15.0, 15.0]
-step_deg = 1.0
+step_deg = 1.0               # snapped to whole head positions: 0.977 deg (19) on a PTU-D46
 
 [gng]                        # the paper's settings (Cretu, Petriu, Payeur 2008)
 eps_b = 0.05

@@ -58,7 +58,7 @@ def grid_lines(grid: dict[str, Any], config: dict[str, Any]) -> list[str]:
     coarse_cfg = config.get("coarse", {})
     lines = [
         f"coarse      {_axis_steps(c['pan_step_deg'], c['tilt_step_deg'])} step "
-        f"(config {coarse_cfg.get('step_deg', '?')}), pan {c['pan_deg'][0]:.6g}..."
+        f"(config {coarse_cfg.get('step_deg', '?')}), pan {c['pan_deg'][0]:.6g}.."
         f"{c['pan_deg'][1]:.6g}, tilt {c['tilt_deg'][0]:.6g}..{c['tilt_deg'][1]:.6g} deg"
     ]
     step, ratio = fine.get("step_deg"), fine.get("level_step_ratio")

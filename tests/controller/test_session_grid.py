@@ -183,3 +183,15 @@ class _AbortAfterCoarse:
     def on_job_event(self, event) -> None:
         if event["kind"] == "stage_summary" and event["stage"] == "coarse":
             self.job.request_abort()
+
+
+def test_status_shows_the_effective_steps_beside_the_config(session: Path, capsys):
+    from controller.cli import main
+
+    assert main(["status", str(session)]) == 0
+    out = capsys.readouterr().out
+    assert f"coarse      {19 * RES:.6g} deg step (config 1.0)" in out
+    assert f"fine L1     {10 * RES:.6g} deg step (config 0.5)" in out
+    assert main(["status", str(session), "--json"]) == 0
+    status = json.loads(capsys.readouterr().out)
+    assert status["grid"]["coarse"]["pan_step_deg"] == pytest.approx(19 * RES)
