@@ -34,6 +34,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from selscan._graph_rows import row_drop, row_find
+
 # Kernel return codes.
 DONE = 0  # processed every signal asked for
 MAX_NODES = 1  # the map reached max_nodes (after finishing that signal)
@@ -206,6 +208,30 @@ def _box_bound(r, c0, c1, c2, x0, x1, x2, glo, gh, gdim):  # type: ignore[no-unt
     return bound
 
 
+@nb.njit(cache=True, inline="always")
+def _walk_cell(node, w, x0, x1, x2, d1, b1, d2, b2):  # type: ignore[no-untyped-def]
+    """Update the nearest two ``(d1, b1, d2, b2)`` with one cell's chain from ``node`` on.
+
+    A cell's nodes are chained through ``w[:, 3]`` (-1 ends the chain). Ties go to the lower
+    node index, so the result does not depend on the order cells are visited in.
+    """
+    while node >= 0:
+        dx = x0 - w[node, 0]
+        dy = x1 - w[node, 1]
+        dz = x2 - w[node, 2]
+        dd = dx * dx + dy * dy + dz * dz
+        if dd < d1 or (dd == d1 and node < b1):
+            d2 = d1
+            b2 = b1
+            d1 = dd
+            b1 = node
+        elif dd < d2 or (dd == d2 and node < b2):
+            d2 = dd
+            b2 = node
+        node = int(w[node, 3])
+    return d1, b1, d2, b2
+
+
 @nb.njit(cache=True)
 def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ignore[no-untyped-def]
     """Exact two nearest nodes of x: (s1, s2, squared distance to s1), ties to the lower index.
@@ -260,21 +286,7 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ign
     for j in range(m):
         if sc_gap[j] > d2:
             break
-        node = sc_node[j]
-        while node >= 0:
-            dx = x0 - w[node, 0]
-            dy = x1 - w[node, 1]
-            dz = x2 - w[node, 2]
-            dd = dx * dx + dy * dy + dz * dz
-            if dd < d1 or (dd == d1 and node < b1):
-                d2 = d1
-                b2 = b1
-                d1 = dd
-                b1 = node
-            elif dd < d2 or (dd == d2 and node < b2):
-                d2 = dd
-                b2 = node
-            node = int(w[node, 3])
+        d1, b1, d2, b2 = _walk_cell(sc_node[j], w, x0, x1, x2, d1, b1, d2, b2)
     r = 1
     while True:
         bound = _box_bound(r, c0, c1, c2, x0, x1, x2, glo, gh, gdim)
@@ -310,45 +322,17 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ign
                     if i2 >= 0:
                         g2 = _gap(i2, c2, x2, glo[2], gh, margin)
                         if s1 + g2 * g2 <= d2:
-                            node = head[base + i2]
-                            while node >= 0:
-                                dx = x0 - w[node, 0]
-                                dy = x1 - w[node, 1]
-                                dz = x2 - w[node, 2]
-                                dd = dx * dx + dy * dy + dz * dz
-                                if dd < d1 or (dd == d1 and node < b1):
-                                    d2 = d1
-                                    b2 = b1
-                                    d1 = dd
-                                    b1 = node
-                                elif dd < d2 or (dd == d2 and node < b2):
-                                    d2 = dd
-                                    b2 = node
-                                node = int(w[node, 3])
+                            d1, b1, d2, b2 = _walk_cell(
+                                head[base + i2], w, x0, x1, x2, d1, b1, d2, b2
+                            )
                     i2 += step
     return b1, b2, d1
 
 
 @nb.njit(cache=True)
-def _row_find(nbr, deg, u, v):  # type: ignore[no-untyped-def]
-    for j in range(deg[u]):
-        if nbr[u, j] == v:
-            return j
-    return -1
-
-
-@nb.njit(cache=True)
-def _row_drop(nbr, nage, deg, u, j):  # type: ignore[no-untyped-def]
-    last = deg[u] - 1
-    nbr[u, j] = nbr[u, last]
-    nage[u, j] = nage[u, last]
-    deg[u] = last
-
-
-@nb.njit(cache=True)
 def _edge_remove(nbr, nage, deg, u, v):  # type: ignore[no-untyped-def]
-    _row_drop(nbr, nage, deg, u, _row_find(nbr, deg, u, v))
-    _row_drop(nbr, nage, deg, v, _row_find(nbr, deg, v, u))
+    row_drop(nbr, nage, deg, u, row_find(nbr, deg, u, v))
+    row_drop(nbr, nage, deg, v, row_find(nbr, deg, v, u))
 
 
 @nb.njit(cache=True)
@@ -386,7 +370,7 @@ def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, nce
             nbr[k, j] = nbr[last, j]
             nage[k, j] = nage[last, j]
             o = nbr[last, j]
-            nbr[o, _row_find(nbr, deg, o, last)] = k
+            nbr[o, row_find(nbr, deg, o, last)] = k
         deg[k] = d
         p = prv[last]
         q = int(nxt[last])
@@ -478,7 +462,7 @@ def run_gng(  # type: ignore[no-untyped-def]
             return NEED_NODES, pos
         x = points[order[pos]]
         s1, s2, d1 = nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap)
-        j12 = _row_find(nbr, deg, s1, s2)
+        j12 = row_find(nbr, deg, s1, s2)
         if j12 < 0 and (deg[s1] >= width or deg[s2] >= width):
             return NEED_WIDTH, pos
         # Step 3: age the winner's edges. An edge ages whenever either end wins, so its age is
@@ -506,7 +490,7 @@ def run_gng(  # type: ignore[no-untyped-def]
         stamp = wins[s1] + wins[s2]
         if j12 >= 0:
             nage[s1, j12] = stamp
-            nage[s2, _row_find(nbr, deg, s2, s1)] = stamp
+            nage[s2, row_find(nbr, deg, s2, s1)] = stamp
         else:
             _edge_add(nbr, nage, deg, s1, s2, stamp)
         # Step 7: only the winner's edges aged, so only they can exceed a_max.

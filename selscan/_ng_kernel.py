@@ -16,6 +16,8 @@ import math
 import numba as nb
 import numpy as np
 
+from selscan._graph_rows import edge_drop_at, row_find
+
 DONE = 0
 NEED_WIDTH = 3
 H_MIN = 1e-5
@@ -93,28 +95,6 @@ def _select_nearest(dist, k, cand):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def _row_find(nbr, deg, u, v):  # type: ignore[no-untyped-def]
-    for j in range(deg[u]):
-        if nbr[u, j] == v:
-            return j
-    return -1
-
-
-@nb.njit(cache=True)
-def _edge_remove_at(nbr, stamp, deg, u, j):  # type: ignore[no-untyped-def]
-    v = nbr[u, j]
-    last = deg[u] - 1
-    nbr[u, j] = nbr[u, last]
-    stamp[u, j] = stamp[u, last]
-    deg[u] = last
-    jv = _row_find(nbr, deg, v, u)
-    lv = deg[v] - 1
-    nbr[v, jv] = nbr[v, lv]
-    stamp[v, jv] = stamp[v, lv]
-    deg[v] = lv
-
-
-@nb.njit(cache=True)
 def run_ng(  # type: ignore[no-untyped-def]
     points, order, pos, end, t_done, t_max,
     w, wins, nbr, stamp, deg,
@@ -146,7 +126,7 @@ def run_ng(  # type: ignore[no-untyped-def]
         size = _select_nearest(dist, k, cand)
         s1 = cand[0]
         s2 = cand[1]
-        j12 = _row_find(nbr, deg, s1, s2)
+        j12 = row_find(nbr, deg, s1, s2)
         if j12 < 0 and (deg[s1] >= width or deg[s2] >= width):
             return NEED_WIDTH, pos
         for rank in range(size):
@@ -159,7 +139,7 @@ def run_ng(  # type: ignore[no-untyped-def]
         st = wins[s1] + wins[s2]
         if j12 >= 0:
             stamp[s1, j12] = st
-            stamp[s2, _row_find(nbr, deg, s2, s1)] = st
+            stamp[s2, row_find(nbr, deg, s2, s1)] = st
         else:
             nbr[s1, deg[s1]] = s2
             stamp[s1, deg[s1]] = st
@@ -170,7 +150,7 @@ def run_ng(  # type: ignore[no-untyped-def]
         for j in range(deg[s1] - 1, -1, -1):
             o = nbr[s1, j]
             if wins[s1] + wins[o] - stamp[s1, j] > life:
-                _edge_remove_at(nbr, stamp, deg, s1, j)
+                edge_drop_at(nbr, stamp, deg, s1, j)
         t += 1
         pos += 1
     return DONE, pos
