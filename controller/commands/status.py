@@ -21,9 +21,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def collect(session_dir: Path) -> dict[str, object]:
-    """The status of a session: result keys plus the run history and raster progress."""
+    """The status of a session: result keys plus the run history and raster progress.
+
+    Points and ROIs are counted from the stored rasters and plans, not taken from the
+    manifest's totals, which a run writes only when it ends (an interrupted one has none).
+    """
     from controller.session import result_from_manifest
     from controller.store import SessionStore
+    from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
     if not (session_dir / "manifest.json").exists():
@@ -36,8 +41,14 @@ def collect(session_dir: Path) -> dict[str, object]:
             data = store.read_raster(sub.name)
             rasters[sub.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
     last_run = manifest.get("runs", [{}])[-1]
+    counts = stored_counts(store)
     return {
         **result_from_manifest(store),
+        "points_coarse": counts.points_coarse,
+        "points_fine": counts.points_fine,
+        "points_total": counts.points_total,
+        "rois": counts.rois,
+        "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
         "device": manifest.get("device", {}).get("model"),
@@ -98,7 +109,7 @@ def handle(args: argparse.Namespace) -> int:
             print(line)
     print(
         f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "
-        f"{status['rois']} ROIs"
+        f"{status['rois']} ROIs ({status['rays']} rays stored)"
     )
     print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
     for key in partial:
