@@ -20,6 +20,7 @@ from controller.errors import ConfigError
 from drivers.interface import DeviceInfo
 from selscan.device_grid import SessionGrid, session_grid
 from selscan.gng import GNGParams
+from selscan.normalize import Normalization
 from selscan.selection import available_strategies, make_strategy
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -59,25 +60,49 @@ class CoarseConfig(_Section):
         return value
 
 
-class GNGConfig(_Section):
-    """GNG parameters (the paper's by default) and its stopping rule."""
+_GNG_DEFAULTS = GNGParams()
 
-    eps_b: PositiveFloat = 0.05
-    eps_n: float = Field(default=0.0006, ge=0, le=1)
-    lam: int = Field(default=3, ge=1)
-    a_max: int = Field(default=20, ge=0)
-    alpha: float = Field(default=0.5, gt=0, le=1)
-    d: float = Field(default=0.995, gt=0, le=1)
+
+class GNGConfig(_Section):
+    """GNG parameters and the stopping rule; defaults from :class:`selscan.gng.GNGParams`.
+
+    One source of defaults, so a session and ``selscan model`` train the same map on the same
+    cloud. Provenance, stated as it is: the paper (Cretu, Petriu, Payeur 2008) gives only
+    lambda = 3 and a_max = 20. eps_b = 0.2, eps_n = 0.006, alpha = 0.5 and d = 0.995 are the
+    library's defaults: ``notes/gng.md`` records eps_b and eps_n as MDP's
+    ``GrowingNeuralGasNode`` defaults, and :mod:`selscan.gng` attributes the set to Fritzke
+    (1995); they are not the paper's. The earlier prototype (``notes/selection.md``) used
+    eps_b = 0.05, eps_n = 0.0006 under the label "paper settings", which the paper does not give.
+
+    The size cap (``max_nodes_fraction``, ``max_nodes``) and ``max_epochs`` are the session's
+    own: the library's default (one pass) suits a single cloud, a session wants a bound.
+    ``target_error`` is in the cloud's own units (metres), as ``selscan model --target-error``:
+    :meth:`params` converts it with the cloud's normalisation before training.
+    """
+
+    eps_b: float = Field(default=_GNG_DEFAULTS.eps_b, gt=0, le=1)
+    eps_n: float = Field(default=_GNG_DEFAULTS.eps_n, ge=0, le=1)
+    lam: int = Field(default=_GNG_DEFAULTS.lam, ge=1)
+    a_max: int = Field(default=_GNG_DEFAULTS.a_max, ge=0)
+    alpha: float = Field(default=_GNG_DEFAULTS.alpha, gt=0, le=1)
+    d: float = Field(default=_GNG_DEFAULTS.d, gt=0, le=1)
     max_nodes_fraction: float | None = Field(default=0.25, gt=0, le=1)
     max_nodes: int | None = Field(default=None, ge=3)
     target_error: PositiveFloat | None = None
     max_epochs: int | None = Field(default=20, ge=1)
 
-    def params(self, n_points: int) -> GNGParams:
-        """The :class:`GNGParams` for a cloud of ``n_points`` (the size rule made absolute)."""
+    def params(self, n_points: int, normalization: Normalization | None = None) -> GNGParams:
+        """The :class:`GNGParams` for a cloud of ``n_points`` (the size rule made absolute).
+
+        ``normalization`` is the one the cloud is trained in: ``target_error`` (metres) becomes
+        normalised units with it. Without one (validation only) it is passed on unconverted.
+        """
         caps = [c for c in (self.max_nodes,) if c is not None]
         if self.max_nodes_fraction is not None:
             caps.append(max(3, math.ceil(self.max_nodes_fraction * n_points)))
+        target = self.target_error
+        if target is not None and normalization is not None:
+            target = float(normalization.unscale_length(target))
         return GNGParams(
             eps_b=self.eps_b,
             eps_n=self.eps_n,
@@ -86,7 +111,7 @@ class GNGConfig(_Section):
             alpha=self.alpha,
             d=self.d,
             max_nodes=min(caps) if caps else None,
-            target_error=self.target_error,
+            target_error=target,
             max_epochs=self.max_epochs,
         )
 
@@ -347,16 +372,16 @@ pan_deg = [-20.0, 20.0]      # inclusive window, checked against the device's li
 tilt_deg = [-15.0, 15.0]
 step_deg = 1.0               # snapped to whole head positions: 0.977 deg (19) on a PTU-D46
 
-[gng]                        # the paper's settings (Cretu, Petriu, Payeur 2008)
-eps_b = 0.05
-eps_n = 0.0006
-lam = 3
-a_max = 20
-alpha = 0.5
-d = 0.995
+[gng]                        # defaults of selscan.gng.GNGParams, as `selscan model` uses
+lam = 3                      # the paper's (Cretu, Petriu, Payeur 2008): signals per insertion
+a_max = 20                   # the paper's: maximum edge age
+eps_b = 0.2                  # not in the paper: the library's (MDP's) winner step
+eps_n = 0.006                # ... and neighbour step
+alpha = 0.5                  # error factor at an insertion
+d = 0.995                    # error factor per signal
 max_nodes_fraction = 0.25    # stop growing at this share of the coarse points ...
 # max_nodes = 500            # ... or at this many nodes (the smaller cap wins)
-# target_error = 0.05        # ... or when the mean quantisation error (normalised) is this low
+# target_error = 0.002       # ... or at this mean quantisation error, in metres (cloud units)
 max_epochs = 20              # safety bound on passes over the cloud
 
 [roi]

@@ -443,7 +443,7 @@ class ScanJob:
             norm = fit_normalization(pts)
             rng = np.random.default_rng([self.config.seed, level, src.roi_id + 1])
             started = time.perf_counter()
-            nm = train_gng(norm.apply(pts), self.config.gng.params(int(valid.size)), rng)
+            nm = train_gng(norm.apply(pts), self.config.gng.params(int(valid.size), norm), rng)
             self.store.write_model(key, nm, norm, valid)
             models[src.roi_id] = MapModel(nm, norm, valid)
             self.emit(
