@@ -11,6 +11,11 @@ the end.
 
     .venv/bin/python benchmarks/soak.py                 # 400 fine windows
     .venv/bin/python benchmarks/soak.py --windows 60    # a short run
+    .venv/bin/python benchmarks/soak.py --one-session   # one long session, hundreds of ROIs
+
+``--one-session`` runs a single long session instead: the paper's ROI rule (which finds many
+small regions) over two levels, so that one session plans and scans hundreds of ROIs under the
+same faults, with memory and descriptors read before and after it.
 """
 
 from __future__ import annotations
@@ -114,13 +119,52 @@ def session(work: Path, i: int, faults: str) -> tuple[Path, int, int, int, float
     return out, int(outcome.result["rois"]), windows, retries, time.perf_counter() - start
 
 
+def one_long_session(levels: int) -> int:
+    """One session with hundreds of ROIs under faults; memory and descriptors around it."""
+    work = Path(tempfile.mkdtemp(prefix="selscan-soak-"))
+    name = "soak-long"
+    url = f"scansim://{name}?scene=door&seed=3&noise=0.5,100&{FAULTS}"
+    cfg = config(work / name, url, seed=5).model_dump()
+    cfg["levels"] = levels
+    cfg["coarse"]["step_deg"] = 1.0
+    cfg["roi"] = {"strategy": "paper", "options": {"min_nodes": 2}, "margin_deg": 0.5}
+    session(work, 0, "")  # warm-up: open3d, the scene and the compiled kernels load here
+    recoveries()
+    start_rss, start_fds = rss_mb(), open_fds()
+    began = time.perf_counter()
+    try:
+        outcome = start_session(validate_config(cfg), driver_factory=factory)
+    finally:
+        release(name)
+    try:
+        if outcome.state != "done":
+            print(f"the session ended {outcome.state}: {outcome.error}", file=sys.stderr)
+            return 1
+        windows = sum(1 for d in (work / name / "rasters").iterdir() if d.name.startswith("L"))
+        print(f"one session, {levels} levels: {outcome.result['rois']} ROIs in {windows} fine "
+              f"windows, {outcome.result['points_total']} points, {recoveries()} recoveries, "
+              f"wall {time.perf_counter() - began:.1f} s")  # fmt: skip
+        print(f"RSS before {start_rss:.1f} MiB, after {rss_mb():.1f} MiB, "
+              f"peak {peak_rss_mb():.1f} MiB")  # fmt: skip
+        print(f"open file descriptors before {start_fds}, after {open_fds()}")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--windows", type=int, default=400, help="stop after this many fine-scanned windows"
     )
+    parser.add_argument(
+        "--one-session", action="store_true", help="one long session with hundreds of ROIs"
+    )
+    parser.add_argument("--levels", type=int, default=2, help="levels of --one-session")
     args = parser.parse_args(argv)
     register_url_handler()
+    if args.one_session:
+        return one_long_session(args.levels)
     work = Path(tempfile.mkdtemp(prefix="selscan-soak-"))
     try:
         reference, _, _, _, _ = session(work, 0, "")
