@@ -88,7 +88,6 @@ from drivers.wire_replies import (
 from drivers.wire_units import (
     ARCSEC_PER_DEGREE,
     BAUD_RATES,
-    DEFAULTS,
     HOST_ASSUMES,
     MAX_RANGE_UNITS,
     MAX_TOKEN_CHARS,
@@ -106,7 +105,6 @@ __all__ = [
     "ARCSEC_PER_DEGREE",
     "BAUD_RATES",
     "CRC",
-    "DEFAULTS",
     "DELIMITERS",
     "END_PAYLOAD",
     "EVENT_PAYLOAD",

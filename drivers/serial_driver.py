@@ -21,8 +21,6 @@ import threading
 import time
 from collections.abc import Generator, Iterator
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import numpy.typing as npt
@@ -37,6 +35,7 @@ from drivers.errors import (
     ScannerError,
 )
 from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
+from drivers.lifecycle import ContextManagedDriver
 from drivers.raster_rows import AxisUnits, plan_raster
 from drivers.raster_stream import RasterStream
 from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
@@ -74,7 +73,7 @@ class Motion:
         )
 
 
-class SerialScannerDriver:
+class SerialScannerDriver(ContextManagedDriver):
     """A :class:`~drivers.interface.ScannerDriver` for the selscan head over pyserial.
 
     Parameters
@@ -102,7 +101,7 @@ class SerialScannerDriver:
         self,
         port: str | serial.SerialBase,
         *,
-        baudrate: int = p.DEFAULTS.baud,
+        baudrate: int = p.HOST_ASSUMES.baud,
         link_baud: int | None = None,
         mode: p.RasterMode = p.RasterMode.STOP_AND_SHOOT,
         beam_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
@@ -125,7 +124,7 @@ class SerialScannerDriver:
         self._info: DeviceInfo | None = None
         self._pan: AxisUnits | None = None
         self._tilt: AxisUnits | None = None
-        self._motion = Motion(p.DEFAULTS.speed_pos_s, p.DEFAULTS.speed_pos_s, 2000, 2000)
+        self._motion = Motion(p.HOST_ASSUMES.speed_pos_s, p.HOST_ASSUMES.speed_pos_s, 2000, 2000)
         self._pos = (0, 0)
         self._laser_on = False
         self._abort = threading.Event()
@@ -138,19 +137,10 @@ class SerialScannerDriver:
 
     # ------------------------------------------------------------------ lifecycle
 
-    def __enter__(self) -> Self:
-        if self._link is None:
-            self.open()
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.safe_stop()
-        self.close()
+    @property
+    def is_open(self) -> bool:
+        """Whether the link is open (``with driver:`` opens it only if not)."""
+        return self._link is not None
 
     def open(self) -> DeviceInfo:
         """Open the link, force terse mode and echo off, drain, read identity and limits."""
@@ -174,7 +164,7 @@ class SerialScannerDriver:
                         f"no selscan head answers on {self._port_arg} at "
                         f"{' or '.join(map(str, rates))} baud ({err}): check that the head is "
                         f"on and cabled, that the port's rate is the head's (driver option "
-                        f"baudrate; a head powers up at {p.DEFAULTS.baud}) and that this port "
+                        f"baudrate; a head powers up at {p.HOST_ASSUMES.baud}) and that this port "
                         "is the head's, not another device's"
                     ) from err
                 log.info("no answer at %d baud, trying %s", baud, self.link_baud)
@@ -469,11 +459,11 @@ class SerialScannerDriver:
         cols = command.cols
         motion = self._motion
         if command.mode & p.RasterMode.CONTINUOUS:
-            interval = max(command.pan_step / motion.pan_speed, p.DEFAULTS.measure_s)
+            interval = max(command.pan_step / motion.pan_speed, p.HOST_ASSUMES.measure_s)
             row_s = cols * interval
         else:
-            per_point = motion.move_s(command.pan_step, 0) + p.DEFAULTS.settle_s
-            row_s = cols * (per_point + p.DEFAULTS.measure_s)
+            per_point = motion.move_s(command.pan_step, 0) + p.HOST_ASSUMES.settle_s
+            row_s = cols * (per_point + p.HOST_ASSUMES.measure_s)
         row_s += motion.move_s(command.pan_stop - command.pan_start, command.tilt_step)
         if first:
             start = (command.pan_start - self._pos[0], command.tilt_start - self._pos[1])

@@ -46,7 +46,6 @@ class HostAssumptions:
 
 
 HOST_ASSUMES: Final = HostAssumptions()
-DEFAULTS: Final = HOST_ASSUMES  # the older name, still used by drivers/serial_driver.py
 
 
 def degrees_from_positions(
