@@ -16,43 +16,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from selscan.selection import MapModel, ScanCloud, Selection, SelectionRequest
-from selscan.strategies.cell_regions import cell_selection
-from selscan.strategies.range_cues import RangeCueParams, range_cues
+from selscan.strategies.range_cue_options import RangeCueOptions
+from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import range_image
 from selscan.strategies.scaled_creases import scaled_crease_cells
 
 
 @dataclass(frozen=True)
-class RefineEdgesStrategy:
-    """``range_edges`` with noise-safe crease baselines (options as ``range_edges``, plus
-    ``max_scale``: the longest crease baseline, in cells)."""
+class RefineEdgesStrategy(RangeCueOptions):
+    """``range_edges`` with noise-safe crease baselines (options as :class:`RangeCueOptions`,
+    plus ``max_scale``: the longest crease baseline, in cells)."""
 
-    jump_factor: float = 3.0
-    crease_deg: float = 35.0
-    noise_factor: float = 3.0
-    silhouettes: bool = True
-    range_noise_m: float = 0.0005
     max_scale: int = 4
-    grow_cells: int = 0
-    min_cells: int = 1
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
-        self.cue_params()
+        super().__post_init__()
         if self.max_scale < 1:
             raise ValueError(f"max_scale must be at least 1 cell, got {self.max_scale}")
-        if self.grow_cells < 0 or self.min_cells < 1:
-            raise ValueError("grow_cells must be >= 0 and min_cells >= 1")
-
-    def cue_params(self) -> RangeCueParams:
-        """The cue thresholds of this strategy."""
-        return RangeCueParams(
-            self.jump_factor,
-            self.crease_deg,
-            self.noise_factor,
-            self.silhouettes,
-            self.range_noise_m,
-        )
 
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
@@ -64,12 +45,4 @@ class RefineEdgesStrategy:
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
         info = {"cues": counts, "crease_baseline_cells": scale}
-        return cell_selection(
-            scan,
-            image,
-            flagged,
-            request,
-            info,
-            grow_cells=self.grow_cells,
-            min_cells=self.min_cells,
-        )
+        return self.plan_cells(scan, image, flagged, request, info)
