@@ -126,7 +126,7 @@ def one_long_session(levels: int) -> int:
     url = f"scansim://{name}?scene=door&seed=3&noise=0.5,100&{FAULTS}"
     cfg = config(work / name, url, seed=5).model_dump()
     cfg["levels"] = levels
-    cfg["coarse"]["step_deg"] = 1.0
+    cfg["coarse"]["step_deg"] = 0.8
     cfg["roi"] = {"strategy": "paper", "options": {"min_nodes": 2}, "margin_deg": 0.5}
     session(work, 0, "")  # warm-up: open3d, the scene and the compiled kernels load here
     recoveries()
