@@ -119,12 +119,13 @@ def plain_ng(points: np.ndarray, params: NGParams, rng: np.random.Generator) -> 
     return NeuralMap(w, empty, np.zeros(0, np.int64), np.zeros(len(w)), n, 1.0, seconds, "plain")
 
 
-def case_mdp6k(quick: bool, repeats: int) -> None:
-    """Fritzke/MDP settings to 1,400 nodes: speed, ratio and graph identity."""
-    _, pts_n, norm = cloud(6000, 1)
-    params = GNGParams(lam=100, a_max=50, eps_b=0.2, eps_n=0.006, max_nodes=1400)
+def compare_with_reference(
+    title: str, points: int, seed: int, params: GNGParams, quick: bool, repeats: int
+) -> None:
+    """The project's GNG beside the plain reference on one cloud: speed, ratio, graph identity."""
+    _, pts_n, norm = cloud(points, seed)
     proj = best_of(repeats, "selscan train_gng", lambda: train_gng(pts_n, params, rng(0)))
-    print("\n### 6,000 points, lambda=100, a_max=50, eps_b=0.2, eps_n=0.006, to 1,400 nodes\n")
+    print(f"\n### {title}\n")
     print(HEADER)
     print(row(proj, pts_n, norm))
     if quick:
@@ -138,22 +139,18 @@ def case_mdp6k(quick: bool, repeats: int) -> None:
     )
 
 
+def case_mdp6k(quick: bool, repeats: int) -> None:
+    """Fritzke/MDP settings to 1,400 nodes: speed, ratio and graph identity."""
+    params = GNGParams(lam=100, a_max=50, eps_b=0.2, eps_n=0.006, max_nodes=1400)
+    title = "6,000 points, lambda=100, a_max=50, eps_b=0.2, eps_n=0.006, to 1,400 nodes"
+    compare_with_reference(title, 6000, 1, params, quick, repeats)
+
+
 def case_paper(quick: bool, repeats: int) -> None:
     """The paper's settings, one pass over 6,113 points."""
-    _, pts_n, norm = cloud(6113, 2)
     params = GNGParams(lam=3, a_max=20, max_epochs=1)
-    proj = best_of(repeats, "selscan train_gng", lambda: train_gng(pts_n, params, rng(0)))
-    print("\n### Paper settings (lambda=3, a_max=20), one pass over 6,113 points\n")
-    print(HEADER)
-    print(row(proj, pts_n, norm))
-    if quick:
-        return
-    ref = timed("plain reference", lambda: reference_train_gng(pts_n, params, rng(0)))
-    print(row(ref, pts_n, norm))
-    print(
-        f"\nratio: {ref.wall_s / proj.wall_s:.0f}x; identical graphs: "
-        f"{same_graph(proj.result, ref.result)}"
-    )
+    title = "Paper settings (lambda=3, a_max=20), one pass over 6,113 points"
+    compare_with_reference(title, 6113, 2, params, quick, repeats)
 
 
 def case_1m(repeats: int) -> None:
