@@ -25,9 +25,28 @@ H_MIN = 1e-5
 
 
 @nb.njit(cache=True)
-def _heap_worse(d, idx, a, b):  # type: ignore[no-untyped-def]
-    """True when candidate a ranks after b: farther, or as far with a higher index."""
-    return d[a] > d[b] or (d[a] == d[b] and idx[a] > idx[b])
+def _sift_down_from_root(cand, dist, item, size):  # type: ignore[no-untyped-def]
+    """Put ``item`` at the root of the max-heap cand[:size] and sift it down to its place.
+
+    The heap is ordered worst on top: farther first, as far with the higher index first.
+    """
+    j = 0
+    while True:
+        c = 2 * j + 1
+        if c >= size:
+            break
+        r = c + 1
+        cc = cand[c]
+        if r < size:
+            cr = cand[r]
+            if dist[cr] > dist[cc] or (dist[cr] == dist[cc] and cr > cc):
+                c = r
+                cc = cr
+        if dist[cc] < dist[item] or (dist[cc] == dist[item] and cc < item):
+            break
+        cand[j] = cc
+        j = c
+    cand[j] = item
 
 
 @nb.njit(cache=True)
@@ -52,45 +71,13 @@ def _select_nearest(dist, k, cand):  # type: ignore[no-untyped-def]
         else:
             top = cand[0]
             if di < dist[top] or (di == dist[top] and i < top):
-                j = 0
-                while True:
-                    c = 2 * j + 1
-                    if c >= size:
-                        break
-                    r = c + 1
-                    cc = cand[c]
-                    if r < size:
-                        cr = cand[r]
-                        if dist[cr] > dist[cc] or (dist[cr] == dist[cc] and cr > cc):
-                            c = r
-                            cc = cr
-                    if dist[cc] < di or (dist[cc] == di and cc < i):
-                        break
-                    cand[j] = cc
-                    j = c
-                cand[j] = i
+                _sift_down_from_root(cand, dist, i, size)
     # Heap-sort in place: repeatedly move the worst to the end.
     for end in range(size - 1, 0, -1):
         worst = cand[0]
         last = cand[end]
         cand[end] = worst
-        j = 0
-        while True:
-            c = 2 * j + 1
-            if c >= end:
-                break
-            r = c + 1
-            cc = cand[c]
-            if r < end:
-                cr = cand[r]
-                if dist[cr] > dist[cc] or (dist[cr] == dist[cc] and cr > cc):
-                    c = r
-                    cc = cr
-            if dist[cc] < dist[last] or (dist[cc] == dist[last] and cc < last):
-                break
-            cand[j] = cc
-            j = c
-        cand[j] = last
+        _sift_down_from_root(cand, dist, last, end)
     return size
 
 
