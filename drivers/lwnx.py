@@ -21,12 +21,11 @@ import struct
 from dataclasses import dataclass
 from typing import Final
 
-from drivers.protocol import crc16_xmodem
+from drivers.resync import CRC, StartByteDecoder, crc16_xmodem
 
 START_BYTE: Final = 0xAA
 MAX_PAYLOAD: Final = 1023  # id + data
 _HEAD = struct.Struct("<BHB")  # start, flags, id
-_CRC = struct.Struct("<H")
 
 
 class Command(enum.IntEnum):
@@ -88,7 +87,7 @@ def encode_packet(packet: Packet) -> bytes:
         raise ValueError(f"LWNX payload must be 1..{MAX_PAYLOAD} bytes with a byte-sized id")
     flags = (length << 6) | (1 if packet.write else 0)
     body = _HEAD.pack(START_BYTE, flags, packet.command) + packet.data
-    return body + _CRC.pack(crc16_xmodem(body))
+    return body + CRC.pack(crc16_xmodem(body))
 
 
 def read_request(command: int) -> bytes:
@@ -101,17 +100,11 @@ def write_request(command: int, data: bytes) -> bytes:
     return encode_packet(Packet(command, data, write=True))
 
 
-class PacketDecoder:
+class PacketDecoder(StartByteDecoder[Packet]):
     """Incremental LWNX decoder: resync on 0xAA, sane length, valid CRC, dropped bytes counted."""
 
-    def __init__(self) -> None:
-        self._buffer = bytearray()
-        self.dropped_bytes = 0
-        self.crc_errors = 0
-
-    def feed(self, data: bytes) -> None:
-        """Append received bytes."""
-        self._buffer += data
+    START_BYTE = START_BYTE
+    HEADER_SIZE = _HEAD.size
 
     def decode(self, data: bytes = b"") -> list[Packet]:
         """Append ``data`` and return every complete valid packet."""
@@ -123,36 +116,18 @@ class PacketDecoder:
 
     def next_packet(self) -> Packet | None:
         """The next valid packet, or None until more bytes arrive."""
-        buffer = self._buffer
-        while True:
-            start = buffer.find(START_BYTE)
-            if start < 0:
-                self._drop(len(buffer))
-                return None
-            self._drop(start)
-            if len(buffer) < _HEAD.size:
-                return None
-            _, flags, command = _HEAD.unpack_from(buffer)
-            length = flags >> 6
-            if not 1 <= length <= MAX_PAYLOAD or flags & 0x3E:
-                self._drop(1)  # reserved bits set or an impossible length: not a packet
-                continue
-            end = 3 + length
-            if len(buffer) < end + _CRC.size:
-                return None
-            (crc,) = _CRC.unpack_from(buffer, end)
-            if crc != crc16_xmodem(buffer[:end]):
-                self.crc_errors += 1
-                self._drop(1)
-                continue
-            packet = Packet(command, bytes(buffer[4:end]), bool(flags & 1))
-            del buffer[: end + _CRC.size]
-            return packet
+        return self._next_unit()
 
-    def _drop(self, count: int) -> None:
-        if count:
-            del self._buffer[:count]
-            self.dropped_bytes += count
+    def _unit_end(self, buffer: bytearray) -> int | None:
+        flags: int = _HEAD.unpack_from(buffer)[1]
+        length = flags >> 6
+        if not 1 <= length <= MAX_PAYLOAD or flags & 0x3E:
+            return None  # reserved bits set or an impossible length: not a packet
+        return 3 + length
+
+    def _decode_unit(self, buffer: bytearray, end: int) -> Packet:
+        _, flags, command = _HEAD.unpack_from(buffer)
+        return Packet(command, bytes(buffer[_HEAD.size : end]), bool(flags & 1))
 
 
 def parse_text(data: bytes) -> str:

@@ -18,11 +18,13 @@ Three layers:
   :func:`crc16_xmodem`.
 
 The code lives in four small modules (``wire_units``: units, defaults, timing, error codes;
-``wire_commands``; ``wire_replies``; ``wire_frames``); import it from here.
+``wire_commands``; ``wire_replies``; ``wire_frames``), with the start-byte resync and the CRC in
+``resync``, shared with the LWNX codec; import it from here.
 """
 
 from __future__ import annotations
 
+from drivers.resync import CRC, crc16_xmodem
 from drivers.wire_commands import (
     ALL_OPS,
     DELIMITERS,
@@ -39,7 +41,6 @@ from drivers.wire_commands import (
     parse_command,
 )
 from drivers.wire_frames import (
-    CRC,
     END_PAYLOAD,
     EVENT_PAYLOAD,
     FRAME_OVERHEAD,
@@ -60,7 +61,6 @@ from drivers.wire_frames import (
     FrameType,
     ReplyFrame,
     SampleFrame,
-    crc16_xmodem,
     encode_frame,
     points_per_second,
     sample_frame,

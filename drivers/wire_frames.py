@@ -5,7 +5,6 @@ Part of the wire codec re-exported by :mod:`drivers.protocol`.
 
 from __future__ import annotations
 
-import binascii
 import enum
 import struct
 from dataclasses import dataclass, field
@@ -14,6 +13,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
+from drivers.resync import CRC, StartByteDecoder, crc16_xmodem
 from drivers.wire_replies import printable_ascii
 from drivers.wire_units import MAX_RANGE_UNITS
 
@@ -23,7 +23,6 @@ from drivers.wire_units import MAX_RANGE_UNITS
 
 START_BYTE: Final = 0xAA
 HEADER = struct.Struct("<BHBH")  # start, payload length, type, sequence number
-CRC = struct.Struct("<H")
 SAMPLE_HEADER = struct.Struct("<HHHHiii")  # scan_id, row, first_col, count, tilt, pan0, dpan
 END_PAYLOAD = struct.Struct("<HIHB")  # scan_id, count, next_row, status
 EVENT_PAYLOAD = struct.Struct("<HBBi")  # scan_id, code, axis, position
@@ -66,11 +65,6 @@ class EventAxis(enum.IntEnum):
     NONE = 0
     PAN = 1
     TILT = 2
-
-
-def crc16_xmodem(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
-    """CRC-16/XMODEM (poly 0x1021, init 0, no reflection): ``b"123456789"`` gives 0x31C3."""
-    return binascii.crc_hqx(data, crc)
 
 
 def _checked_ints(values: npt.ArrayLike, what: str, top: int) -> npt.NDArray[np.int64]:
@@ -287,7 +281,7 @@ def _decode_payload(kind: int, seq: int, payload: bytes) -> Frame | None:
     return ReplyFrame(seq, payload.decode("ascii"))
 
 
-class FrameDecoder:
+class FrameDecoder(StartByteDecoder[Frame]):
     """Incremental frame decoder that resynchronises after garbage (the LWNX rule).
 
     It searches for the start byte, accepts a frame only when its type is known, its length
@@ -295,15 +289,12 @@ class FrameDecoder:
     again. Dropped bytes are counted, never silently lost.
     """
 
-    def __init__(self) -> None:
-        self._buffer = bytearray()
-        self.dropped_bytes = 0
-        self.crc_errors = 0
-        self.frames_decoded = 0
+    START_BYTE = START_BYTE
+    HEADER_SIZE = HEADER.size
 
-    def feed(self, data: bytes | bytearray | memoryview) -> None:
-        """Append received bytes."""
-        self._buffer += data
+    def __init__(self) -> None:
+        super().__init__()
+        self.frames_decoded = 0
 
     def decode(self, data: bytes | bytearray | memoryview = b"") -> list[Frame]:
         """Append ``data`` and return the frames now complete, up to and including an END.
@@ -321,39 +312,18 @@ class FrameDecoder:
 
     def next_frame(self) -> Frame | None:
         """The next complete valid frame, or None until more bytes arrive."""
-        buffer = self._buffer
-        while True:
-            start = buffer.find(START_BYTE)
-            if start < 0:
-                self._drop(len(buffer))
-                return None
-            self._drop(start)
-            if len(buffer) < HEADER.size:
-                return None
-            _, length, kind, seq = HEADER.unpack_from(buffer)
-            if not _length_is_sane(kind, length):
-                self._drop(1)
-                continue
-            end = HEADER.size + length
-            if len(buffer) < end + CRC.size:
-                return None
-            (crc,) = CRC.unpack_from(buffer, end)
-            if crc != crc16_xmodem(buffer[:end]):
-                self.crc_errors += 1
-                self._drop(1)
-                continue
-            frame = _decode_payload(kind, seq, bytes(buffer[HEADER.size : end]))
-            if frame is None:
-                self._drop(1)
-                continue
-            del buffer[: end + CRC.size]
+        frame = self._next_unit()
+        if frame is not None:
             self.frames_decoded += 1
-            return frame
+        return frame
 
-    def _drop(self, count: int) -> None:
-        if count:
-            del self._buffer[:count]
-            self.dropped_bytes += count
+    def _unit_end(self, buffer: bytearray) -> int | None:
+        _, length, kind, _ = HEADER.unpack_from(buffer)
+        return HEADER.size + length if _length_is_sane(kind, length) else None
+
+    def _decode_unit(self, buffer: bytearray, end: int) -> Frame | None:
+        _, _, kind, seq = HEADER.unpack_from(buffer)
+        return _decode_payload(kind, seq, bytes(buffer[HEADER.size : end]))
 
     @property
     def buffered(self) -> int:
