@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, Unpack
 
 from controller.config import SessionConfig, validate_config
 from controller.errors import ConfigError, NotASessionError, SessionAborted, SessionStorageError
@@ -128,29 +128,39 @@ def result_from_manifest(store: SessionStore) -> dict[str, Any]:
     }
 
 
+class SessionHooks(TypedDict, total=False):
+    """The keywords :func:`start_session` and :func:`resume_session` share, all optional.
+
+    driver_factory
+        Builds the (unopened) driver from the session's config; :func:`driver_from_config`
+        by default. Tests pass a factory to inject faults or count connections.
+    listeners
+        Told of every job event (the progress display, tests).
+    pause_prompt
+        Asked when the operator pauses whether to go on (True) or abort; None goes on.
+    on_job
+        Called with the :class:`ScanJob` before it runs (to attach operator interrupts).
+    """
+
+    driver_factory: DriverFactory
+    listeners: Sequence[JobListener]
+    pause_prompt: Callable[[], bool] | None
+    on_job: Callable[[ScanJob], None] | None
+
+
+def _driver(config: SessionConfig, hooks: SessionHooks) -> ScannerDriver:
+    return hooks.get("driver_factory", driver_from_config)(config)
+
+
 def _execute(
-    config: SessionConfig,
-    store: SessionStore,
-    driver: ScannerDriver,
-    *,
-    listeners: Sequence[JobListener],
-    pause_prompt: Callable[[], bool] | None,
-    on_job: Callable[[ScanJob], None] | None,
+    config: SessionConfig, store: SessionStore, driver: ScannerDriver, hooks: SessionHooks
 ) -> SessionOutcome:
     with store.lock():
-        return _execute_locked(
-            config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
-        )
+        return _execute_locked(config, store, driver, hooks)
 
 
 def _execute_locked(
-    config: SessionConfig,
-    store: SessionStore,
-    driver: ScannerDriver,
-    *,
-    listeners: Sequence[JobListener],
-    pause_prompt: Callable[[], bool] | None,
-    on_job: Callable[[ScanJob], None] | None,
+    config: SessionConfig, store: SessionStore, driver: ScannerDriver, hooks: SessionHooks
 ) -> SessionOutcome:
     same_device = SameDeviceCheck(store.read_manifest().get("device"))  # before it is replaced
     recorder = SessionRecorder(store, device_url=config.driver.url)
@@ -159,10 +169,10 @@ def _execute_locked(
         store,
         driver,
         machine_listeners=[recorder],
-        listeners=[same_device, recorder, *listeners],
-        pause_prompt=pause_prompt,
+        listeners=[same_device, recorder, *hooks.get("listeners", ())],
+        pause_prompt=hooks.get("pause_prompt"),
     )
-    if on_job is not None:
+    if (on_job := hooks.get("on_job")) is not None:
         on_job(job)
     error: BaseException | None = None
     try:
@@ -192,12 +202,9 @@ def start_session(
     config: SessionConfig,
     *,
     session_dir: Path | None = None,
-    driver_factory: DriverFactory = driver_from_config,
-    listeners: Sequence[JobListener] = (),
-    pause_prompt: Callable[[], bool] | None = None,
-    on_job: Callable[[ScanJob], None] | None = None,
+    **hooks: Unpack[SessionHooks],
 ) -> SessionOutcome:
-    """Create a session directory and run the session in it.
+    """Create a session directory and run the session in it (``hooks``: :class:`SessionHooks`).
 
     Raises
     ------
@@ -205,28 +212,25 @@ def start_session(
         Before anything is written or moved (bad driver settings, unusable directory).
     """
     root = session_dir or (Path(config.output.dir) if config.output.dir else default_session_dir())
-    driver = driver_factory(config)
+    driver = _driver(config, hooks)
     data = config.model_dump(mode="json")
     store = SessionStore.create(
         root,
         {"created": now_iso(), "state": "idle", "config": data,
          "config_digests": config_digests(data)},
     )  # fmt: skip
-    return _execute(
-        config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
-    )
+    return _execute(config, store, driver, hooks)
 
 
 def resume_session(
     session_dir: Path,
     *,
     device_url: str | None = None,
-    driver_factory: DriverFactory = driver_from_config,
-    listeners: Sequence[JobListener] = (),
-    pause_prompt: Callable[[], bool] | None = None,
-    on_job: Callable[[ScanJob], None] | None = None,
+    **hooks: Unpack[SessionHooks],
 ) -> SessionOutcome:
     """Continue a session from what its directory holds (optionally at a new device URL).
+
+    ``hooks`` are those of :func:`start_session` (:class:`SessionHooks`).
 
     Raises
     ------
@@ -245,10 +249,8 @@ def resume_session(
     if manifest.get("state") == "done":
         with store.lock():  # nothing to run; the lock still clears what a killed run left
             return SessionOutcome("done", result_from_manifest(store), None, store)
-    driver = driver_factory(config)
+    driver = _driver(config, hooks)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")
         store.write_manifest(manifest)
-    return _execute(
-        config, store, driver, listeners=listeners, pause_prompt=pause_prompt, on_job=on_job
-    )
+    return _execute(config, store, driver, hooks)
