@@ -26,7 +26,7 @@ import os
 import re
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import IO, Any
 
@@ -43,7 +43,7 @@ MANIFEST = "manifest.json"
 EVENTS = "events.jsonl"
 FORMAT = "selscan-session/1"
 _CHUNK = re.compile(r"^rows-(\d{5,})-(\d{5,})\.npz$")
-_BLOCK_FIELDS = ("row", "col", "pan_deg", "tilt_deg", "range_m", "strength", "flags")
+_BLOCK_FIELDS = tuple(f.name for f in fields(SampleBlock))
 
 
 def _fsync_dir(path: Path) -> None:
@@ -108,17 +108,14 @@ def window_from_dict(d: dict[str, Any]) -> ScanWindow:
 
 
 @dataclass(frozen=True)
-class RasterData:
-    """The rows of one raster on disk, in row order; arrays as in :class:`SampleBlock`."""
+class RasterData(SampleBlock):
+    """The rows of one raster on disk, in row order: one :class:`SampleBlock` of them all.
+
+    Beside the sample arrays it holds the raster's window, the first row not yet on disk
+    (``next_row``, where a resume continues), the device time stored and the chunk count.
+    """
 
     window: ScanWindow
-    row: npt.NDArray[np.int32]
-    col: npt.NDArray[np.int32]
-    pan_deg: npt.NDArray[np.float64]
-    tilt_deg: npt.NDArray[np.float64]
-    range_m: npt.NDArray[np.float64]
-    strength: npt.NDArray[np.uint16]
-    flags: npt.NDArray[np.uint16]
     next_row: int
     device_seconds: float
     chunks: int
@@ -127,9 +124,6 @@ class RasterData:
     def complete(self) -> bool:
         """Every row of the window is on disk."""
         return self.next_row >= self.window.n_rows
-
-    def __len__(self) -> int:
-        return int(self.range_m.shape[0])
 
 
 class SessionStore:
@@ -362,7 +356,7 @@ class SessionStore:
             for name in _BLOCK_FIELDS
         }
         return RasterData(
-            window, **arrays, next_row=next_row, device_seconds=seconds, chunks=len(chunks)
+            **arrays, window=window, next_row=next_row, device_seconds=seconds, chunks=len(chunks)
         )
 
     def has_raster(self, key: str) -> bool:
