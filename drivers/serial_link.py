@@ -90,6 +90,9 @@ def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
     DeviceConnectionError
         If pyserial cannot open it; the message names the URL and what to check.
     """
+    # pyserial's rfc2217:// client refuses any write_timeout (NotImplementedError at open);
+    # there the 5 s timeout of its own socket bounds a write instead.
+    rfc2217 = url.lower().startswith("rfc2217://")
     try:
         # exclusive: an flock on a device node, so a second selscan (or any program that
         # locks, as pyserial's do) on the same port is refused instead of sharing the head.
@@ -97,7 +100,7 @@ def open_port(url: str, baudrate: int, timeouts: Timeouts) -> serial.SerialBase:
             url,
             baudrate=baudrate,
             timeout=timeouts.poll_s,
-            write_timeout=timeouts.write_s,
+            write_timeout=None if rfc2217 else timeouts.write_s,
             exclusive=True,
         )
     except (serial.SerialException, OSError, ValueError) as err:
