@@ -223,11 +223,12 @@ def selective(
     fine step on the rule's cells of the coarse scan, the second at the fine step on the
     rule's cells of the first level's cloud, with the same margin as the first (as a session
     with ``levels = 2`` plans; ``NAME@KmF``: ``F`` x the first level's step instead).
+    ``A|B@K`` selects with rule ``A`` on the coarse scan and ``B`` on the first level (each
+    ``name`` or ``name:key=value,...``); a session uses one rule at every level.
     """
     origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
     spec, _, ratio = strategy.partition("@")
-    name, options = parse_spec(spec)
-    rule = make_strategy(name, options)
+    rules = [make_strategy(*parse_spec(part)) for part in spec.split("|")]
     factor, _, cells = ratio.partition("m")
     steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
     second = float(cells) * steps[0] if cells else setup.margin
@@ -237,6 +238,7 @@ def selective(
     source = coarse
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
         request = SelectionRequest(origin, scanner.limits, step, margin, 4)
+        rule = rules[min(level, len(rules)) - 1]
         windows = tuple(w.window for w in rule.select(source, model, request).plan.windows)
         if windows not in cache:
             cache[windows] = [scanner.raster(w) for w in windows]
@@ -409,6 +411,11 @@ def verdict(result: ObjectResult, strategy: str, map_name: str = "GNG") -> tuple
     return text, t1, t2
 
 
+def md_cell(text: str) -> str:
+    """``text`` safe in a markdown table cell (a per-level rule ``A|B`` holds a bar)."""
+    return text.replace("|", "\\|")
+
+
 def table(results: Sequence[ObjectResult]) -> list[str]:
     """The markdown table of every row."""
     lines = [
@@ -418,7 +425,8 @@ def table(results: Sequence[ObjectResult]) -> list[str]:
     for res in results:
         for r in res.rows:
             lines.append(
-                f"| {res.name} | {r.label} | {r.points:,} | {r.rays:,} | {r.seconds:.1f} | "
+                f"| {res.name} | {md_cell(r.label)} | {r.points:,} | {r.rays:,} | "
+                f"{r.seconds:.1f} | "
                 f"{r.completeness:.1f} | {r.feature_completeness:.1f} | {r.fdr:.2f} |"
             )
     return lines
@@ -483,7 +491,8 @@ def summary(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[
             ]
             shares = [r.row(label).points / r.row("dense uniform").points for r in have]
             lines.append(
-                f"| `{strategy}` ({map_name}) | {sum(f[1] for f in flags)} of {len(have)} | "
+                f"| `{md_cell(strategy)}` ({map_name}) | "
+                f"{sum(f[1] for f in flags)} of {len(have)} | "
                 f"{sum(f[2] for f in flags)} of {len(have)} | {np.median(gains):+.1f} | "
                 f"{100 * np.median(shares):.0f} % |"
             )
@@ -512,22 +521,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="strategies to compare, ';'-separated, each NAME or NAME:key=value,...",
     )
     parser.add_argument("--max-samples", type=int, help="cap on the ground-truth sample")
-    parser.add_argument("--margin", type=float, help="margin around each cell, degrees")
+    margin = parser.add_mutually_exclusive_group()
+    margin.add_argument("--margin", type=float, help="margin around each cell, degrees")
+    margin.add_argument(
+        "--margin-pos", type=int, help="margin in head positions (default 5; exact, unlike degrees)"
+    )
+    parser.add_argument(
+        "--coarse-pos", type=int, default=10, help="coarse step in head positions (default 10)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=7, help="seed of the noise and the maps (default 7)"
+    )
     parser.add_argument("--no-uniform", action="store_true", help="skip equal-count uniforms")
     parser.add_argument("--no-ng", action="store_true", help="skip the NG selector")
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
     args = parser.parse_args(argv)
-    setup = Setup(max_samples=200_000) if args.quick else Setup()
-    if args.max_samples or args.margin is not None:
-        setup = Setup(
-            margin=args.margin if args.margin is not None else setup.margin,
-            max_samples=args.max_samples or setup.max_samples,
-        )
+    default = Setup()
+    setup = Setup(
+        coarse_pos=args.coarse_pos,
+        margin=(
+            args.margin
+            if args.margin is not None
+            else default.margin
+            if args.margin_pos is None
+            else args.margin_pos * RESOLUTION_DEG
+        ),
+        seed=args.seed,
+        max_samples=args.max_samples or (200_000 if args.quick else default.max_samples),
+    )
+    if not setup.fine_pos < setup.coarse_pos:
+        parser.error(f"--coarse-pos must exceed the fine step's {setup.fine_pos} positions")
     register_url_handler()
     strategies = [s for s in args.strategies.split(";") if s]
     for spec in strategies:
-        if parse_spec(spec.partition("@")[0])[0] not in available_strategies():
+        if any(
+            parse_spec(part)[0] not in available_strategies()
+            for part in spec.partition("@")[0].split("|")
+        ):
             parser.error(f"unknown strategy {spec!r}; known: {', '.join(available_strategies())}")
     flags = RunFlags(not args.no_uniform, not args.no_ng)
     only = [o for o in args.objects.split(",") if o]
@@ -560,6 +591,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         command += f" --objects {args.objects}"
     if args.noise != "tau,default":
         command += f" --noise {args.noise}"
+    for flag, value, usual in (
+        ("--coarse-pos", args.coarse_pos, default.coarse_pos),
+        ("--seed", args.seed, default.seed),
+    ):
+        if value != usual:
+            command += f" {flag} {value}"
+    if args.margin is not None:
+        command += f" --margin {args.margin:g}"
+    if args.margin_pos is not None:
+        command += f" --margin-pos {args.margin_pos}"
+    if args.strategies != ";".join(DEFAULT_RULES):
+        command += f" --strategies '{args.strategies}'"
     elapsed = time.perf_counter() - started
     text = "\n".join([SECTION, "", TARGETS, "", intro(setup, command, elapsed), *sections, ""])
     text += "\n"
@@ -592,7 +635,8 @@ def intro(setup: Setup, command: str, elapsed: float) -> str:
     return (
         f"Made by `{command}` ({elapsed / 60:.0f} min on this machine). Coarse raster "
         f"{setup.coarse_step:.4f} deg, fine step {setup.fine_step:.4f} deg, margin "
-        f"{setup.margin:.4f} deg: 10, 2 and 5 positions of the head's {RESOLUTION_DEG:.4f} deg "
+        f"{setup.margin:.4f} deg: {setup.coarse_pos}, {setup.fine_pos} and "
+        f"{setup.margin / RESOLUTION_DEG:.3g} positions of the head's {RESOLUTION_DEG:.4f} deg "
         "axes (the driver rounds a step to whole positions). One fine level (two for `RULE@2`), "
         "merge rule "
         "`replace`. Built-in scenes as generated; shared meshes placed at "
