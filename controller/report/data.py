@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.errors import SessionStorageError
-from controller.store import FORMAT, SessionStore
+from controller.errors import NotASessionError, SessionStorageError
+from controller.store import SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.roi import RoiDetection, detect_regions
@@ -82,15 +82,13 @@ def load_session(root: Path) -> SessionView:
             f"{root}: not a selscan session (no manifest.json); give a directory made by "
             "`selscan run` or `selscan demo`"
         )
-    # not SessionStore.open: it deletes leftover temporary files, which in a session still
-    # running in another process are the files being written
-    store = SessionStore(root)
+    # SessionStore.open only reads (temporary files are cleaned by lock(), which the report
+    # never takes: in a session still running elsewhere they are the files being written)
+    try:
+        store = SessionStore.open(root)
+    except NotASessionError as err:
+        raise ReportInputError(str(err)) from err
     manifest = store.read_manifest()
-    if manifest.get("format") != FORMAT:
-        raise ReportInputError(
-            f"{root / 'manifest.json'}: not a selscan session manifest (format "
-            f"{manifest.get('format')!r}, expected {FORMAT!r})"
-        )
     offset = _beam_offset(manifest)
     if not store.has_raster("coarse"):
         raise ReportInputError(
