@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from controller.commands._angles import min_max
 from controller.exit_codes import ExitCode
 
 if TYPE_CHECKING:
@@ -64,9 +65,8 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
     """``MIN:MAX`` in degrees."""
     from controller.cli import CliError
 
-    parts = text.split(":")
     try:
-        low, high = (float(v) for v in parts)
+        low, high = min_max(text)
     except ValueError:
         raise CliError(f"--{what} must be MIN:MAX in degrees, e.g. --{what}=-10:10") from None
     if not low <= high:

@@ -6,15 +6,13 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from controller.commands._angles import min_max
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
 
 
 def _range(text: str) -> tuple[float, float]:
-    lo, sep, hi = text.partition(":")
     try:
-        if not sep:
-            raise ValueError
-        return float(lo), float(hi)
+        return min_max(text)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"expected MIN:MAX in degrees, e.g. -20:20; got {text!r}"
