@@ -82,6 +82,8 @@ DEFAULT_RULES = (
 #: whole numbers of positions, since the driver rounds a step to whole positions and keeps the
 #: row and column counts (a 0.5 deg step would really be 0.514 deg).
 RESOLUTION_DEG = 185.1428 / 3600
+#: Margin around each cell in head positions: half a coarse step.
+MARGIN_POS = 5
 
 
 @dataclass(frozen=True)
@@ -90,7 +92,7 @@ class Setup:
 
     coarse_pos: int = 10
     fine_pos: int = 2
-    margin: float = 5 * RESOLUTION_DEG
+    margin: float = MARGIN_POS * RESOLUTION_DEG
     seed: int = 7
     max_samples: int = 1_000_000
 
@@ -524,7 +526,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     margin = parser.add_mutually_exclusive_group()
     margin.add_argument("--margin", type=float, help="margin around each cell, degrees")
     margin.add_argument(
-        "--margin-pos", type=int, help="margin in head positions (default 5; exact, unlike degrees)"
+        "--margin-pos",
+        type=int,
+        default=MARGIN_POS,
+        help=f"margin in head positions (default {MARGIN_POS}; exact, unlike degrees)",
     )
     parser.add_argument(
         "--coarse-pos", type=int, default=10, help="coarse step in head positions (default 10)"
@@ -540,13 +545,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     default = Setup()
     setup = Setup(
         coarse_pos=args.coarse_pos,
-        margin=(
-            args.margin
-            if args.margin is not None
-            else default.margin
-            if args.margin_pos is None
-            else args.margin_pos * RESOLUTION_DEG
-        ),
+        margin=args.margin if args.margin is not None else args.margin_pos * RESOLUTION_DEG,
         seed=args.seed,
         max_samples=args.max_samples or (200_000 if args.quick else default.max_samples),
     )
@@ -594,13 +593,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for flag, value, usual in (
         ("--coarse-pos", args.coarse_pos, default.coarse_pos),
         ("--seed", args.seed, default.seed),
+        ("--margin-pos", args.margin_pos, MARGIN_POS),
     ):
         if value != usual:
             command += f" {flag} {value}"
     if args.margin is not None:
         command += f" --margin {args.margin:g}"
-    if args.margin_pos is not None:
-        command += f" --margin-pos {args.margin_pos}"
     if args.strategies != ";".join(DEFAULT_RULES):
         command += f" --strategies '{args.strategies}'"
     elapsed = time.perf_counter() - started
