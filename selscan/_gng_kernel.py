@@ -34,7 +34,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from selscan._graph_rows import row_drop, row_find
+from selscan._graph_rows import edge_add, row_drop, row_find
 
 # Kernel return codes.
 DONE = 0  # processed every signal asked for
@@ -336,16 +336,6 @@ def _edge_remove(nbr, nage, deg, u, v):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def _edge_add(nbr, nage, deg, u, v, stamp):  # type: ignore[no-untyped-def]
-    nbr[u, deg[u]] = v
-    nage[u, deg[u]] = stamp
-    deg[u] += 1
-    nbr[v, deg[v]] = u
-    nage[v, deg[v]] = stamp
-    deg[v] += 1
-
-
-@nb.njit(cache=True)
 def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
     """Swap-remove node k (isolated): the last node takes index k."""
     n = istate[I_N]
@@ -416,8 +406,8 @@ def _insert(  # type: ignore[no-untyped-def]
         w[r, a] = 0.5 * (w[q, a] + w[f, a])
     _edge_remove(nbr, nage, deg, q, f)
     wins[r] = 0
-    _edge_add(nbr, nage, deg, q, r, wins[q])
-    _edge_add(nbr, nage, deg, r, f, wins[f])
+    edge_add(nbr, nage, deg, q, r, wins[q])
+    edge_add(nbr, nage, deg, r, f, wins[f])
     # Fix the heap after each change: a sift assumes the rest is a valid heap.
     es[q] *= alpha
     heap_sift_down(heap, hpos, es, hpos[q], n)
@@ -492,7 +482,7 @@ def run_gng(  # type: ignore[no-untyped-def]
             nage[s1, j12] = stamp
             nage[s2, row_find(nbr, deg, s2, s1)] = stamp
         else:
-            _edge_add(nbr, nage, deg, s1, s2, stamp)
+            edge_add(nbr, nage, deg, s1, s2, stamp)
         # Step 7: only the winner's edges aged, so only they can exceed a_max.
         nrem = 0
         for j in range(deg[s1] - 1, -1, -1):

@@ -36,3 +36,14 @@ def edge_drop_at(nbr, value, deg, u, j):  # type: ignore[no-untyped-def]
     v = nbr[u, j]
     row_drop(nbr, value, deg, u, j)
     row_drop(nbr, value, deg, v, row_find(nbr, deg, v, u))
+
+
+@nb.njit(cache=True)
+def edge_add(nbr, value, deg, u, v, stamp):  # type: ignore[no-untyped-def]
+    """Add the edge ``(u, v)`` with ``stamp`` to both ends' rows (the caller knows it is new)."""
+    nbr[u, deg[u]] = v
+    value[u, deg[u]] = stamp
+    deg[u] += 1
+    nbr[v, deg[v]] = u
+    value[v, deg[v]] = stamp
+    deg[v] += 1

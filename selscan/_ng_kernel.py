@@ -16,7 +16,7 @@ import math
 import numba as nb
 import numpy as np
 
-from selscan._graph_rows import edge_drop_at, row_find
+from selscan._graph_rows import edge_add, edge_drop_at, row_find
 
 DONE = 0
 NEED_WIDTH = 3
@@ -128,12 +128,7 @@ def run_ng(  # type: ignore[no-untyped-def]
             stamp[s1, j12] = st
             stamp[s2, row_find(nbr, deg, s2, s1)] = st
         else:
-            nbr[s1, deg[s1]] = s2
-            stamp[s1, deg[s1]] = st
-            deg[s1] += 1
-            nbr[s2, deg[s2]] = s1
-            stamp[s2, deg[s2]] = st
-            deg[s2] += 1
+            edge_add(nbr, stamp, deg, s1, s2, st)
         for j in range(deg[s1] - 1, -1, -1):
             o = nbr[s1, j]
             if wins[s1] + wins[o] - stamp[s1, j] > life:
