@@ -148,7 +148,8 @@ class CompositeScannerDriver(ContextManagedDriver):
         self._bauds = (baudrate, rangefinder_baudrate)
         self.settle_s = settle_s
         self.serpentine = serpentine
-        self.beam_offset_m = tuple(float(v) for v in beam_offset_m)
+        x, y, z = (float(v) for v in beam_offset_m)
+        self.beam_offset_m = (x, y, z)
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
         self._ptu: SerialLink | None = None
@@ -209,6 +210,7 @@ class CompositeScannerDriver(ContextManagedDriver):
             pan=pan.info(),
             tilt=tilt.info(),
             extra={"ptu_version": version, "rangefinder": name},
+            beam_offset_m=self.beam_offset_m,
         )
 
     def close(self) -> None:

@@ -44,7 +44,13 @@ class AxisInfo:
 
 @dataclass(frozen=True)
 class DeviceInfo:
-    """What :meth:`ScannerDriver.identify` reports."""
+    """What :meth:`ScannerDriver.identify` reports.
+
+    ``beam_offset_m`` is where the beam leaves the head, in the head frame, relative to the
+    crossing of the pan and tilt axes (metres); it belongs to the device description because
+    every conversion of (pan, tilt, range) to a point needs it
+    (:func:`selscan.geometry.points_from_polar`).
+    """
 
     model: str
     serial: str
@@ -53,6 +59,7 @@ class DeviceInfo:
     pan: AxisInfo
     tilt: AxisInfo
     extra: dict[str, str] = field(default_factory=dict)
+    beam_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -114,7 +114,8 @@ class SerialScannerDriver(ContextManagedDriver):
         self.baudrate = baudrate
         self.link_baud = link_baud
         self.mode = p.RasterMode(mode)
-        self.beam_offset_m = tuple(float(v) for v in beam_offset_m)
+        x, y, z = (float(v) for v in beam_offset_m)
+        self.beam_offset_m = (x, y, z)
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
         self.max_resumes = max_resumes
@@ -212,6 +213,7 @@ class SerialScannerDriver(ContextManagedDriver):
             self._pan.info(),
             self._tilt.info(),
             {"port": str(getattr(link.port, "port", "") or ""), "baud": str(link.port.baudrate)},
+            beam_offset_m=self.beam_offset_m,
         )
         log.info("connected to %s %s", identity.model, identity.serial)
 
