@@ -195,9 +195,12 @@ class RasterJob:
         shot = self.timing.settle_s + self.timing.measure_s
         dp = abs(self.command.pan_step)
         if self.command.mode & RasterMode.CONTINUOUS:
-            # The sweep slows down when shots would come faster than the rangefinder's rate.
-            per_point = max(dp / self.pan.speed, self.timing.measure_s)
-            return reach + (count - 1) * per_point + self.timing.measure_s
+            # One rest-to-rest sweep over the row, ramps included; shots trigger as the pan
+            # passes each grid position, so the reported positions are where they were taken.
+            # The cruise speed drops where shots would come faster than the rangefinder's rate.
+            cruise = min(float(self.pan.speed), dp / self.timing.measure_s)
+            sweep = move_seconds((count - 1) * dp, cruise, self.pan.acceleration)
+            return reach + sweep + self.timing.measure_s
         step = move_seconds(dp, self.pan.speed, self.pan.acceleration)
         return reach + count * shot + (count - 1) * step
 

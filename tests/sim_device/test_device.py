@@ -215,8 +215,28 @@ def test_continuous_raster_is_faster_than_stop_and_shoot(wall_laser: Rangefinder
         ask(device, f"$RS0,200,2,0,0,1,{mode}")
         drain_stream(device)
         times.append(device.device_seconds)
-    assert times[1] == pytest.approx(100 * max(2 / 1000, 0.001) + 0.001, abs=1e-6)
+    # 200 positions at the factory 1000 positions/s with 2000 positions/s^2 ramps: reaching
+    # cruise would take 500 positions, so the sweep is a triangle, then the last shot.
+    assert times[1] == pytest.approx(2 * (200 / 2000) ** 0.5 + 0.001, abs=1e-6)
     assert times[1] < times[0] / 2
+
+
+def test_continuous_sweep_pays_its_ramps(wall_laser: Rangefinder) -> None:
+    """A short sweep is ramp-bound: raising the acceleration shortens it; speed is capped by the
+    rangefinder's 1 kHz (one position per shot caps the sweep at 1000 positions/s)."""
+    times = []
+    for accel in (2000, 100000):
+        device = EmulatedScanner(wall_laser)
+        ask(device, "$LO")
+        ask(device, f"PA{accel}")
+        ask(device, "PS2900")
+        ask(device, "$RS0,20,1,0,0,1,1")
+        drain_stream(device)
+        times.append(device.device_seconds)
+    # 20 positions at a cruise of 1000 positions/s (the shot rate): a triangle at 2000
+    # positions/s^2 (2 sqrt(20/2000)), a trapezoid at 100000 (20/1000 + 1000/100000).
+    assert times[0] == pytest.approx(2 * (20 / 2000) ** 0.5 + 0.001, abs=1e-6)
+    assert times[1] == pytest.approx(20 / 1000 + 1000 / 100000 + 0.001, abs=1e-6)
 
 
 def test_commands_during_a_stream(head: EmulatedScanner) -> None:
