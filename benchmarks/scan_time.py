@@ -1,0 +1,277 @@
+"""Scan time: device seconds of the dense raster and of the default selective session.
+
+An operator pays for head time. For every built-in scene, and every mesh in ``../shared/meshes``
+when that folder is present (placed as in ``selective_vs_uniform.py``), at 0.2 mm range noise,
+in stop-and-shoot (``$RS`` mode 0) and continuous serpentine mode (``[driver] options =
+{ mode = 3 }``), this measures on the in-process emulator through the serial driver:
+
+- the dense raster of the object's window at the fine step;
+- the default selective session (``refine_edges``, one level, the coarse raster included), as
+  ``selective_vs_uniform.py`` runs it (a test holds that to ``selscan run``'s merged model);
+
+each with its device seconds (the head's ``$CK``), the device-time model's prediction
+(:mod:`selscan.device_time`, fed what the head reports), its feature completeness at
+tau = 0.25 % D, and the lower bound: the rays at the rangefinder's rate and the path of its rows
+at the axes' top speed (``PU``/``TU``). It writes the tables to ``docs/results.md``, section
+``## Scan time``.
+
+Run ``python benchmarks/scan_time.py`` (minutes), ``--quick`` for one scene with a coarser
+ground truth (no file written unless ``--write``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import selective_vs_uniform as svu
+from _results_doc import replace_section
+
+from controller.artifacts import limits_of
+from drivers.registry import create_driver
+from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
+from selscan.evaluation import GroundTruth
+from selscan.selection import ScanCloud
+from selscan.windows import ScanWindow
+from sim_device.scene import Mesh
+from sim_device.urlhandler import register_url_handler
+
+SECTION = "## Scan time"
+NOISE = svu.NOISE_LEVELS["tau"]
+STRATEGY = "refine_edges"  # the default rule of `selscan run`, one level
+MODES = {"stop-and-shoot": 0, "continuous": 3}
+
+
+class TimedScanner(svu.Scanner):
+    """The benchmark's scanner in a raster mode, logging every raster and its device seconds."""
+
+    def __init__(self, url: str, mode: int) -> None:
+        self.log: list[tuple[ScanWindow, float]] = []
+        self.driver = create_driver("serial", url, {"mode": mode})
+        self.info = self.driver.open()
+        self.limits = limits_of(self.info)
+        link = self.driver._require_link()  # type: ignore[attr-defined]
+        self.timing = HeadTiming.from_queries({op: link.query_float(op) for op in TIMING_QUERIES})
+
+    def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
+        """The base's raster, logged."""
+        cloud, seconds = super().raster(window)
+        self.log.append((window, seconds))
+        return cloud, seconds
+
+
+@dataclass(frozen=True)
+class Measured:
+    """One acquisition in one mode: what it cost, what the model said, what it gave."""
+
+    object: str
+    mode: str
+    cloud: str
+    rays: int
+    seconds: float
+    predicted: float
+    coarse_s: float  # the coarse raster's device seconds (selective only, else 0)
+    moves_s: float  # the model's share of moves: to each window, and between its rows
+    worst_raster: float  # the largest |predicted / measured - 1| of any single raster
+    shots_s: float
+    travel_s: float
+    feature_completeness: float
+
+    @property
+    def bound(self) -> float:
+        """The lower bound: the larger of shots and travel."""
+        return max(self.shots_s, self.travel_s)
+
+
+def measure(
+    name: str, mesh: Mesh, source: str, truth: GroundTruth, mode: str, setup: svu.Setup
+) -> tuple[Measured, Measured]:
+    """The dense raster and the default selective session of one object in one mode."""
+    window = svu.coarse_window(mesh, setup.coarse_step)
+    results: list[Measured] = []
+    for cloud in ("dense", "selective"):
+        scanner = TimedScanner(f"scansim://?{source}&seed={setup.seed}&noise={NOISE}", MODES[mode])
+        try:
+            if cloud == "dense":
+                acquired = svu.uniform(scanner, window, setup.fine_pos, setup.fine_pos)
+            else:
+                coarse, coarse_s = scanner.raster(window)
+                model = svu.train_maps(coarse, setup.seed)["GNG"]
+                cost = (window.n_points, coarse_s)
+                acquired = svu.selective(scanner, coarse, cost, model, STRATEGY, setup, {})
+        finally:
+            scanner.close()
+        windows = [w for w, _ in scanner.log]
+        plan = plan_time(windows, scanner.timing, MODES[mode])
+        worst = max(
+            abs(est.seconds / seconds - 1)
+            for est, (_, seconds) in zip(plan.windows, scanner.log, strict=True)
+        )
+        bound = lower_bound(windows, scanner.timing, MODES[mode])
+        row = svu.score(cloud, acquired, truth)
+        results.append(
+            Measured(
+                name,
+                mode,
+                cloud,
+                acquired.rays,
+                acquired.seconds,
+                plan.seconds,
+                scanner.log[0][1] if cloud == "selective" else 0.0,
+                sum(w.approach_s + w.turns_s for w in plan.windows),
+                worst,
+                bound.shots_s,
+                bound.travel_s,
+                row.feature_completeness,
+            )
+        )
+    return results[0], results[1]
+
+
+def table(rows: Sequence[Measured]) -> list[str]:
+    """Every acquisition: measured and predicted seconds, completeness, bounds."""
+    lines = [
+        "| object | mode | cloud | rays | device s | of which coarse | model s | model / device "
+        "| worst raster | moves (model) | feature compl. % | bound: shots s | bound: travel s | "
+        "device / bound |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.object} | {r.mode} | {r.cloud} | {r.rays:,} | {r.seconds:.1f} | "
+            f"{r.coarse_s:.1f} | {r.predicted:.1f} | {r.predicted / r.seconds:.4f} | "
+            f"{100 * r.worst_raster:.2f} % | {100 * r.moves_s / r.seconds:.0f} % | "
+            f"{r.feature_completeness:.1f} | {r.shots_s:.1f} | {r.travel_s:.1f} | "
+            f"{r.seconds / r.bound:.1f} |"
+        )
+    return lines
+
+
+def summary(pairs: Sequence[tuple[Measured, Measured]]) -> list[str]:
+    """Per object: the selective session's share of the dense raster's seconds, each mode."""
+    by_object: dict[str, dict[str, tuple[Measured, Measured]]] = {}
+    for dense, sel in pairs:
+        by_object.setdefault(dense.object, {})[dense.mode] = (dense, sel)
+    lines = [
+        "| object | stop-and-shoot: selective / dense s | continuous: selective / dense s | "
+        "selective share of dense, stop-and-shoot | continuous | continuous selective vs "
+        "stop-and-shoot selective | feature compl. dense, selective % |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for name, modes in by_object.items():
+        ss_d, ss_s = modes["stop-and-shoot"]
+        c_d, c_s = modes["continuous"]
+        lines.append(
+            f"| {name} | {ss_s.seconds:.0f} / {ss_d.seconds:.0f} | {c_s.seconds:.0f} / "
+            f"{c_d.seconds:.0f} | {100 * ss_s.seconds / ss_d.seconds:.0f} % | "
+            f"**{100 * c_s.seconds / c_d.seconds:.0f} %** | "
+            f"{ss_s.seconds / c_s.seconds:.1f}x faster | "
+            f"{c_d.feature_completeness:.1f}, {c_s.feature_completeness:.1f} |"
+        )
+    return lines
+
+
+def headline(pairs: Sequence[tuple[Measured, Measured]]) -> str:
+    """The figures that answer the question, computed from the rows."""
+
+    def span(values: Sequence[float], unit: str = " %") -> str:
+        return f"{min(values):.0f}-{max(values):.0f}{unit}" if values else "n/a"
+
+    def share(mode: str) -> list[float]:
+        return [100 * s.seconds / d.seconds for d, s in pairs if d.mode == mode]
+
+    cont = [(d, s) for d, s in pairs if d.mode == "continuous"]
+    stop = {d.object: s for d, s in pairs if d.mode == "stop-and-shoot"}
+    speedup = [stop[s.object].seconds / s.seconds for _, s in cont if s.object in stop]
+    losing = [s.object for d, s in cont if s.seconds > d.seconds]
+    gap = [d.feature_completeness - s.feature_completeness for d, s in cont]
+    over_bound = [s.seconds / s.bound for _, s in cont]
+    worst = max((max(d.worst_raster, s.worst_raster) for d, s in pairs), default=0.0)
+    return (
+        f"**What it says.** The default selective session costs {span(share('stop-and-shoot'))} "
+        f"of the dense raster's device seconds in stop-and-shoot, but {span(share('continuous'))} "
+        f"in continuous serpentine mode, where it is slower than the dense raster on "
+        f"{len(losing)} of {len(cont)} objects"
+        + (f" ({', '.join(losing)})" if losing else "")
+        + ". Continuous mode makes the selective session "
+        f"{span(speedup, 'x')} faster than in stop-and-shoot. In continuous mode the session "
+        f"takes {span(over_bound, 'x')} its lower bound and lies {span(gap, ' points')} of "
+        "feature completeness below the dense raster. The device-time model predicted every "
+        f"raster of every row within {100 * worst:.2g} % of the head's clock."
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="one scene, smaller ground truth")
+    parser.add_argument("--objects", default="", help="comma-separated scene/mesh names")
+    parser.add_argument("--write", action="store_true", help="write docs/results.md")
+    parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
+    args = parser.parse_args(argv)
+    setup = svu.Setup(max_samples=200_000 if args.quick else svu.Setup().max_samples)
+    register_url_handler()
+    started = time.perf_counter()
+    pairs: list[tuple[Measured, Measured]] = []
+    only = [o for o in args.objects.split(",") if o]
+    for name, mesh, source in svu.objects(args.quick, only):
+        t0 = time.perf_counter()
+        truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=setup.max_samples)
+        for mode in MODES:
+            pairs.append(measure(name, mesh, source, truth, mode, setup))
+        print(f"# {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    rows = [r for pair in pairs for r in pair]
+    command = "python benchmarks/scan_time.py" + (" --quick" if args.quick else "")
+    if args.objects:
+        command += f" --objects {args.objects}"
+    body = "\n".join(
+        [
+            intro(setup, command, time.perf_counter() - started, rows),
+            "",
+            headline(pairs),
+            "",
+            *summary(pairs),
+            "",
+            "Every acquisition:",
+            "",
+            *table(rows),
+        ]
+    )
+    print(body, flush=True)
+    if (args.write or not args.quick) and not args.no_write:
+        replace_section(svu.RESULTS, SECTION, body)
+        print(f"wrote {svu.RESULTS}", file=sys.stderr)
+    return 0
+
+
+def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measured]) -> str:
+    """What was run and what the columns mean."""
+    worst = max((r.worst_raster for r in rows), default=0.0)
+    return (
+        f"Made by `{command}` ({elapsed / 60:.0f} min on this machine). Range noise "
+        f"{NOISE.replace(',', ' mm + ')} ppm, seed {setup.seed}; the steps of "
+        f"`selective_vs_uniform.py`: coarse {setup.coarse_step:.4f} deg, fine and dense "
+        f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
+        f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
+        f"Selective: the default session (`{STRATEGY}`, one level, GNG map), coarse raster "
+        "included. Stop-and-shoot is `$RS` mode 0 (what a session uses by default), continuous "
+        "is mode 3, serpentine (`[driver] options = { mode = 3 }`). The factory head: "
+        "1000 positions/s, 2000 positions/s^2, a 1 kHz rangefinder, 5 ms settle. Device s: the "
+        "emulated head's clock (`$CK`), summed over the rasters; model s: "
+        "`selscan.device_time.plan_time` of the same rasters in the same order, from what the "
+        "head reports (`PR TR PS TS PA TA PU TU`); worst raster: the largest error of the model "
+        f"on any single raster of the row ({100 * worst:.2g} % over the whole table); moves: "
+        "the model's share of the device "
+        "seconds spent moving to each raster's first point and between its rows (the rest is "
+        "the rows: steps, settles and shots, or the sweep). Of which coarse: the selective "
+        "session's coarse raster. Bound: the "
+        "rays at 1 kHz (shots) and the path of the rows at the top speed `PU` = 2900 "
+        "positions/s without ramps (travel); device / bound is the device seconds over the "
+        "larger. Feature completeness at tau = 0.25 % D, as in `Selective vs uniform`."
+    )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
