@@ -26,6 +26,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import selective_vs_uniform as svu
 from _results_doc import replace_section
@@ -208,11 +209,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one scene, smaller ground truth")
     parser.add_argument("--objects", default="", help="comma-separated scene/mesh names")
+    parser.add_argument(
+        "--meshes",
+        type=Path,
+        default=svu.MESH_DIR,
+        help=f"folder of shared meshes, skipped when missing (default {svu.MESH_DIR})",
+    )
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
     args = parser.parse_args(argv)
     setup = svu.Setup(max_samples=200_000 if args.quick else svu.Setup().max_samples)
     register_url_handler()
+    svu.MESH_DIR = args.meshes  # where svu.objects looks (a worktree has no ../shared)
     started = time.perf_counter()
     pairs: list[tuple[Measured, Measured]] = []
     only = [o for o in args.objects.split(",") if o]
@@ -226,6 +234,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "python benchmarks/scan_time.py" + (" --quick" if args.quick else "")
     if args.objects:
         command += f" --objects {args.objects}"
+    if args.meshes != svu.MESH_DIR:
+        command += f" --meshes {args.meshes}"
     body = "\n".join(
         [
             intro(setup, command, time.perf_counter() - started, rows),
