@@ -22,7 +22,9 @@ ground truth (no file written unless ``--write``).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,6 +34,8 @@ import selective_vs_uniform as svu
 from _results_doc import replace_section
 
 from controller.artifacts import limits_of
+from controller.config import validate_config
+from controller.session import start_session
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
@@ -132,6 +136,64 @@ def measure(
     return results[0], results[1]
 
 
+#: The door session of issue 11, as a new user runs it (``selscan run --pan=-22:24 --tilt=-22:22
+#: --coarse-step 1 --fine-step 0.25``, the emulator's default noise, every other setting default).
+ISSUE_PAN, ISSUE_TILT, ISSUE_COARSE, ISSUE_FINE = (-22.0, 24.0), (-22.0, 22.0), 1.0, 0.25
+
+
+def issue_session(mode: str) -> tuple[float, float, float, float]:
+    """The issue's door session through ``start_session`` (what ``selscan run`` calls).
+
+    Returns its device seconds and the model's, then the dense raster's at the fine step (the
+    ``selscan raster`` window) and the model's; the session's rasters are read back from its
+    manifest (the snapped coarse window) and its plan (the fine windows in scan order).
+    """
+    url = "scansim://?scene=door"
+    with tempfile.TemporaryDirectory(prefix="selscan-scan-time-") as tmp:
+        config = validate_config(
+            {
+                "driver": {"url": url, "options": {"mode": MODES[mode]}},
+                "coarse": {"pan_deg": ISSUE_PAN, "tilt_deg": ISSUE_TILT, "step_deg": ISSUE_COARSE},
+                "fine": {"step_deg": ISSUE_FINE},
+                "output": {"dir": str(Path(tmp) / "s")},
+            }
+        )
+        outcome = start_session(config)
+        if outcome.state != "done":
+            raise RuntimeError(f"the issue's door session ended {outcome.state}: {outcome.error}")
+        root = Path(tmp) / "s"
+        grid = json.loads((root / "manifest.json").read_text())["grid"]["coarse"]
+        plan = json.loads((root / "plans" / "level-1.json").read_text())
+    (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
+    coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
+    fine = [ScanWindow(**w) for i in plan["order"] for w in plan["rois"][i]["windows"]]
+    scanner = TimedScanner(url, MODES[mode])
+    try:
+        dense = ScanWindow.square(ISSUE_PAN, ISSUE_TILT, ISSUE_FINE)
+        _, dense_s = scanner.raster(dense)
+    finally:
+        scanner.close()
+    model = plan_time([coarse, *fine], scanner.timing, MODES[mode]).seconds
+    session_s = float(outcome.result["device_seconds"])
+    return session_s, model, dense_s, plan_time([dense], scanner.timing, MODES[mode]).seconds
+
+
+def issue_table() -> list[str]:
+    """The issue's door figures, measured again: session and dense raster, both modes."""
+    lines = [
+        "| mode | selective session: device s (model s) | dense raster at 0.25 deg: device s "
+        "(model s) | selective / dense |",
+        "|---|---:|---:|---:|",
+    ]
+    for mode in MODES:
+        sel, sel_model, dense, dense_model = issue_session(mode)
+        lines.append(
+            f"| {mode} | {sel:.1f} ({sel_model:.1f}) | {dense:.1f} ({dense_model:.1f}) | "
+            f"{100 * sel / dense:.0f} % |"
+        )
+    return lines
+
+
 def table(rows: Sequence[Measured]) -> list[str]:
     """Every acquisition: measured and predicted seconds, completeness, bounds."""
     lines = [
@@ -179,7 +241,10 @@ def headline(pairs: Sequence[tuple[Measured, Measured]]) -> str:
     """The figures that answer the question, computed from the rows."""
 
     def span(values: Sequence[float], unit: str = " %") -> str:
-        return f"{min(values):.0f}-{max(values):.0f}{unit}" if values else "n/a"
+        if not values:
+            return "n/a"
+        lo, hi = f"{min(values):.0f}", f"{max(values):.0f}"
+        return f"{lo}{unit}" if lo == hi else f"{lo}-{hi}{unit}"
 
     def share(mode: str) -> list[float]:
         return [100 * s.seconds / d.seconds for d, s in pairs if d.mode == mode]
@@ -190,6 +255,8 @@ def headline(pairs: Sequence[tuple[Measured, Measured]]) -> str:
     losing = [s.object for d, s in cont if s.seconds > d.seconds]
     gap = [d.feature_completeness - s.feature_completeness for d, s in cont]
     over_bound = [s.seconds / s.bound for _, s in cont]
+    moves_sel = [100 * s.moves_s / s.seconds for _, s in cont]
+    moves_dense = [100 * d.moves_s / d.seconds for d, _ in cont]
     worst = max((max(d.worst_raster, s.worst_raster) for d, s in pairs), default=0.0)
     return (
         f"**What it says.** The default selective session costs {span(share('stop-and-shoot'))} "
@@ -197,7 +264,10 @@ def headline(pairs: Sequence[tuple[Measured, Measured]]) -> str:
         f"in continuous serpentine mode, where it is slower than the dense raster on "
         f"{len(losing)} of {len(cont)} objects"
         + (f" ({', '.join(losing)})" if losing else "")
-        + ". Continuous mode makes the selective session "
+        + f". Why: in continuous mode the session spends {span(moves_sel)} of its seconds "
+        f"moving to its windows and between their rows (the dense raster {span(moves_dense)}), "
+        "because its fine windows are many short sweeps. Continuous mode makes the selective "
+        "session "
         f"{span(speedup, 'x')} faster than in stop-and-shoot. In continuous mode the session "
         f"takes {span(over_bound, 'x')} its lower bound and lies {span(gap, ' points')} of "
         "feature completeness below the dense raster. The device-time model predicted every "
@@ -220,7 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     setup = svu.Setup(max_samples=200_000 if args.quick else svu.Setup().max_samples)
     register_url_handler()
-    svu.MESH_DIR = args.meshes  # where svu.objects looks (a worktree has no ../shared)
+    default_meshes, svu.MESH_DIR = svu.MESH_DIR, args.meshes  # where svu.objects looks
     started = time.perf_counter()
     pairs: list[tuple[Measured, Measured]] = []
     only = [o for o in args.objects.split(",") if o]
@@ -230,11 +300,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for mode in MODES:
             pairs.append(measure(name, mesh, source, truth, mode, setup))
         print(f"# {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+    issue = [] if args.quick else issue_table()
     rows = [r for pair in pairs for r in pair]
     command = "python benchmarks/scan_time.py" + (" --quick" if args.quick else "")
     if args.objects:
         command += f" --objects {args.objects}"
-    if args.meshes != svu.MESH_DIR:
+    if args.meshes != default_meshes:
         command += f" --meshes {args.meshes}"
     body = "\n".join(
         [
@@ -247,6 +318,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             "Every acquisition:",
             "",
             *table(rows),
+            *(
+                [
+                    "",
+                    "The door session of issue 11 (`selscan run --pan=-22:24 --tilt=-22:22 "
+                    "--coarse-step 1 --fine-step 0.25`, the emulator's default noise), run again "
+                    "through the session code, beside `selscan raster` of the same window at "
+                    "0.25 deg:",
+                    "",
+                    *issue,
+                ]
+                if issue
+                else []
+            ),
         ]
     )
     print(body, flush=True)
@@ -260,7 +344,7 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
     """What was run and what the columns mean."""
     worst = max((r.worst_raster for r in rows), default=0.0)
     return (
-        f"Made by `{command}` ({elapsed / 60:.0f} min on this machine). Range noise "
+        f"Made by `{command}` ({elapsed:.0f} s on this machine). Range noise "
         f"{NOISE.replace(',', ' mm + ')} ppm, seed {setup.seed}; the steps of "
         f"`selective_vs_uniform.py`: coarse {setup.coarse_step:.4f} deg, fine and dense "
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
