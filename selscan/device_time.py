@@ -11,8 +11,9 @@ docs/protocol.md section 7:
   move ends when the slower axis stands;
 * stop-and-shoot, per point: the move of one step, the settle time, one measurement; between
   rows, the move to the next row's first point;
-* continuous: a row of ``cols`` points takes ``(cols - 1) * max(dp / PS, measure) + measure``
-  (the sweep slows to the rangefinder's rate), plus the move to the next row;
+* continuous: a row is one rest-to-rest sweep over its ``(cols - 1) * dp`` positions at the
+  cruise speed ``min(PS, dp / measure)`` (slowed to the rangefinder's rate), ramps included,
+  plus one measurement for the last shot, then the move to the next row;
 * serpentine (mode bit 2): rows of odd absolute index run from the last column back.
 
 A raster starts with the move from wherever the head stands to its first point, so the moves
@@ -91,10 +92,15 @@ class AxisTiming:
             )
         return step
 
-    def move_s(self, distance_pos: npt.ArrayLike) -> FloatArray:
-        """Seconds of trapezoidal (or triangular) moves of ``distance_pos`` positions."""
+    def move_s(self, distance_pos: npt.ArrayLike, cruise_pos_s: float | None = None) -> FloatArray:
+        """Seconds of trapezoidal (or triangular) moves of ``distance_pos`` positions.
+
+        ``cruise_pos_s`` caps the cruise speed (a continuous sweep slowed to the shot rate);
+        by default the axis moves at the speed in force.
+        """
         d = np.abs(np.asarray(distance_pos, dtype=np.float64))
-        v, a = self.speed_pos_s, self.accel_pos_s2
+        v = self.speed_pos_s if cruise_pos_s is None else min(self.speed_pos_s, cruise_pos_s)
+        a = self.accel_pos_s2
         trapezoid = d / v + v / a
         triangle = 2.0 * np.sqrt(d / a)
         return np.where(d >= v * v / a, trapezoid, triangle)
@@ -263,8 +269,9 @@ def _row_ends(grid: _Grid, mode: ScanMode) -> tuple[npt.NDArray[np.int64], npt.N
 def _row_s(grid: _Grid, timing: HeadTiming, mode: ScanMode) -> float:
     """Seconds of one row from its first shot to its last (docs/protocol.md 7)."""
     if mode & ScanMode.CONTINUOUS:
-        interval = max(grid.dp / timing.pan.speed_pos_s, timing.measure_s)
-        return (grid.cols - 1) * interval + timing.measure_s
+        # One ramped sweep over the row's span, slowed to the shot rate, then the last shot.
+        sweep = timing.pan.move_s((grid.cols - 1) * grid.dp, grid.dp / timing.measure_s)
+        return float(sweep) + timing.measure_s
     step = float(timing.pan.move_s(grid.dp))
     return (grid.cols - 1) * step + grid.cols * (timing.settle_s + timing.measure_s)
 

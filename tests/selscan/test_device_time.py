@@ -78,22 +78,39 @@ def test_serpentine_turns_are_the_tilt_step_and_plain_rows_return() -> None:
     assert plain.turns_s == pytest.approx(3 * max(back, tilt_step))
     assert serp.end == (0, 12)
     assert plain.end == (100, 12)
-    assert plain.rows_s == serp.rows_s == pytest.approx(4 * (100 * 0.001 + 0.001))
+    # Each row: a 100-position sweep, too short to reach cruise at 2000 positions/s^2.
+    assert plain.rows_s == serp.rows_s == pytest.approx(4 * (2 * math.sqrt(100 / 2000) + 0.001))
 
 
 def test_the_sweep_is_capped_by_the_rangefinder_rate() -> None:
     def head(speed: float) -> HeadTiming:
-        axis = AxisTiming(speed, 2000, RES, 2900)
+        axis = AxisTiming(speed, 100000, RES, 2900)
         return HeadTiming(axis, axis)
 
+    ramp = 1 / 100000  # v / a per position/s of cruise: both ramps of a trapezoid together
     one_pos = _window(0, 201, 1, 0, 1, 1)
     # One position per shot: 1000 positions/s is already the 1 kHz shot rate, faster is no gain.
-    assert window_time(one_pos, head(2900), CONT).rows_s == pytest.approx(0.201)
-    assert window_time(one_pos, head(1000), CONT).rows_s == pytest.approx(0.201)
-    assert window_time(one_pos, head(500), CONT).rows_s == pytest.approx(200 / 500 + 0.001)
+    at_shot_rate = 200 / 1000 + 1000 * ramp + 0.001
+    assert window_time(one_pos, head(2900), CONT).rows_s == pytest.approx(at_shot_rate)
+    assert window_time(one_pos, head(1000), CONT).rows_s == pytest.approx(at_shot_rate)
+    assert window_time(one_pos, head(500), CONT).rows_s == pytest.approx(
+        200 / 500 + 500 * ramp + 0.001
+    )
     five_pos = _window(0, 201, 5, 0, 1, 1)
-    assert window_time(five_pos, head(1000), CONT).rows_s == pytest.approx(200 * 0.005 + 0.001)
-    assert window_time(five_pos, head(2900), CONT).rows_s == pytest.approx(200 * 5 / 2900 + 0.001)
+    assert window_time(five_pos, head(1000), CONT).rows_s == pytest.approx(
+        1000 / 1000 + 1000 * ramp + 0.001
+    )
+    assert window_time(five_pos, head(2900), CONT).rows_s == pytest.approx(
+        1000 / 2900 + 2900 * ramp + 0.001
+    )
+
+
+def test_a_short_sweep_is_ramp_bound() -> None:
+    """At the factory 2000 positions/s^2 a 100-position sweep never reaches cruise."""
+    row = _window(0, 101, 1, 0, 1, 1)
+    assert window_time(row, FACTORY, CONT).rows_s == pytest.approx(
+        2 * math.sqrt(100 / 2000) + 0.001
+    )
 
 
 def test_a_plan_chains_windows_from_where_the_last_one_ended() -> None:
