@@ -12,15 +12,22 @@ centimetres so that a 0.1 degree raster (about 2 mm at that distance) resolves t
 
 Every part is a closed, outward-oriented mesh; the chair and the figurine are unions of
 overlapping closed parts. Building is deterministic (no randomness, no files).
+
+Generated scenes (:mod:`sim_device.generated_scenes`) are named ``FAMILY:SEED`` (``keys:3``;
+a bare ``FAMILY`` is seed 0) wherever a scene name goes: ``sim-device --scene keys:3``,
+``scansim://?scene=keys:3``, :func:`build_scene`. :data:`SCENES` looks them up but lists only
+the fixed built-ins (there is one generated scene per seed); :func:`list_generated` names the
+families.
 """
 
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 
 import numpy as np
 
+from sim_device.generated_scenes import GENERATED
 from sim_device.scene import FloatArray, Mesh
 from sim_device.shapes import BoolArray, ellipsoid, heightfield_slab, merge, rounded_box, tube
 
@@ -277,20 +284,69 @@ def build_figurine() -> Mesh:
 
 # --- the registry ----------------------------------------------------------------------------
 
-SCENES: dict[str, SceneBuilder] = {
+BUILT_IN: dict[str, SceneBuilder] = {
     "door": build_door,
     "chair": build_chair,
     "figurine": build_figurine,
 }
 
 
-def _summary(builder: SceneBuilder) -> str:
+def _generated_builder(name: str) -> SceneBuilder | None:
+    """The builder of a ``FAMILY[:SEED]`` name, or None when ``name`` is not one."""
+    family, colon, seed = name.partition(":")
+    if family not in GENERATED or (colon and not (seed.isascii() and seed.isdigit())):
+        return None
+    build, number = GENERATED[family], int(seed or 0)
+    return lambda: build(number)
+
+
+class SceneCatalog(Mapping[str, SceneBuilder]):
+    """Scene name -> builder: the built-ins, and ``FAMILY[:SEED]`` for the generated families.
+
+    Iterating (and ``len``) covers the built-ins only; a generated name is found by lookup.
+    """
+
+    def __getitem__(self, name: str) -> SceneBuilder:
+        if name in BUILT_IN:
+            return BUILT_IN[name]
+        builder = _generated_builder(name)
+        if builder is None:
+            raise KeyError(name)
+        return builder
+
+    def __contains__(self, name: object) -> bool:
+        return isinstance(name, str) and (name in BUILT_IN or _generated_builder(name) is not None)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(BUILT_IN)
+
+    def __len__(self) -> int:
+        return len(BUILT_IN)
+
+
+SCENES = SceneCatalog()
+
+
+def _summary(builder: Callable[..., Mesh]) -> str:
     return (builder.__doc__ or "").strip().splitlines()[0].rstrip(".")
 
 
 def list_scenes() -> list[tuple[str, str]]:
     """``(name, one-line description)`` of every built-in scene, in registry order."""
-    return [(name, _summary(builder)) for name, builder in SCENES.items()]
+    return [(name, _summary(builder)) for name, builder in BUILT_IN.items()]
+
+
+def list_generated() -> list[tuple[str, str]]:
+    """``(FAMILY:SEED, one-line description)`` of every generated scene family."""
+    return [(f"{name}:SEED", _summary(builder)) for name, builder in GENERATED.items()]
+
+
+def canonical_name(name: str) -> str:
+    """The name a scene is cached and labelled under: ``keys`` is ``keys:0``."""
+    if name in GENERATED:
+        return f"{name}:0"
+    family, _, seed = name.partition(":")
+    return f"{family}:{int(seed)}" if _generated_builder(name) is not None else name
 
 
 @functools.cache
@@ -302,13 +358,17 @@ def _cached(name: str) -> Mesh:
 
 
 def build_scene(name: str) -> Mesh:
-    """The mesh of a built-in scene (built once per process, then shared read-only).
+    """The mesh of a built-in or generated scene (built once per process, shared read-only).
 
     Raises
     ------
     ValueError
-        No scene of that name; the message lists the known ones.
+        No scene of that name; the message lists the known ones and the generated syntax.
     """
     if name not in SCENES:
-        raise ValueError(f"unknown scene {name!r}; choose one of: {', '.join(SCENES)}")
-    return _cached(name)
+        families = ", ".join(f"{family}:SEED" for family in GENERATED)
+        raise ValueError(
+            f"unknown scene {name!r}; choose one of: {', '.join(BUILT_IN)}, or a generated "
+            f"scene {families} (SEED a whole number >= 0)"
+        )
+    return _cached(canonical_name(name))
