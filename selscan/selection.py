@@ -49,6 +49,7 @@ from selscan.planning import (
     plan_windows,
 )
 from selscan.roi import detect_regions
+from selscan.strategies.curvature_factory import refine_curvature
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -228,6 +229,7 @@ _REGISTRY: dict[str, StrategyFactory] = {
     "range_edges": _range_edges,
     "gng_edges": _gng_edges,
     "refine_edges": _refine_edges,
+    "refine_curvature": refine_curvature,
 }
 
 

@@ -9,8 +9,8 @@ can be tuned to one of them. Sizes are 0.3-0.5 m across, at 1.1-1.4 m, like the 
 - ``relief``: a plate with three to five low, smooth bumps (2.5-8 mm high);
 - ``wire``: a frame of thin bars (3-7 mm radius, under one coarse ray spacing), like a chair
   back or a wire frame: rails, rungs, spindles and a brace;
-- ``dome``: a smooth, featureless blob (an ellipsoid with a gentle low-order swell), the
-  control on which a rule should rescan almost nothing.
+- ``dome``: a smooth, featureless dome (a spherical cap, 0.26-0.36 m across, with a gentle
+  swell round its axis), the control on which a rule should rescan almost nothing.
 
 The same seed always gives the same mesh (a :class:`numpy.random.Generator` seeded with it).
 """
@@ -22,7 +22,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sim_device.scene import FloatArray, Mesh
-from sim_device.shapes import ellipsoid, heightfield_slab, merge, tube
+from sim_device.shapes import heightfield_slab, merge, tube
 
 GeneratedBuilder = Callable[[int], Mesh]
 
@@ -182,18 +182,22 @@ def build_wire(seed: int) -> Mesh:
 
 
 def build_dome(seed: int) -> Mesh:
-    """A smooth featureless blob (an ellipsoid with a gentle swell), the control, by seed."""
+    """A smooth featureless dome (a spherical cap with a gentle swell), the control, by seed."""
     rng = np.random.default_rng([seed, 4])
-    semi = (rng.uniform(0.13, 0.2), rng.uniform(0.11, 0.17), rng.uniform(0.08, 0.13))
-    k_along, k_around = int(rng.integers(1, 3)), int(rng.integers(1, 3))
-    phase, amplitude = rng.uniform(0, 2 * np.pi), rng.uniform(0.0, 0.04)
+    base = rng.uniform(0.13, 0.18)
+    radius = base * rng.uniform(1.4, 2.2)
+    k_around, phase = int(rng.integers(1, 4)), rng.uniform(0, 2 * np.pi)
+    amplitude = rng.uniform(0.0, 0.03)
+    phi = np.linspace(0.0, np.arcsin(base / radius), 120)  # polar angle from the apex
+    centres = np.column_stack([np.zeros_like(phi), np.zeros_like(phi), -radius * np.cos(phi)])
+    profile = radius * np.sin(phi)
 
     def swell(along: FloatArray, theta: FloatArray) -> FloatArray:
-        wave = np.sin(np.pi * k_along * along + phase) * np.cos(k_around * theta + phase)
-        return np.asarray(1.0 + amplitude * np.sin(np.pi * along) * wave, dtype=np.float64)
+        wave = np.sin(np.pi * along) ** 2 * np.cos(k_around * theta + phase)
+        return np.asarray(1.0 + amplitude * wave, dtype=np.float64)
 
-    blob = ellipsoid((0, 0, 0), (1, 0, 0), semi, 140, 200, "dome", swell, up=(0.0, 0.0, 1.0))
-    return _placed(blob, rng, yaw=30.0, pitch=20.0)
+    cap = tube(centres, profile, 240, "dome", swell, up=(0.0, 1.0, 0.0))
+    return _placed(cap, rng, yaw=30.0, pitch=30.0)
 
 
 GENERATED: dict[str, GeneratedBuilder] = {

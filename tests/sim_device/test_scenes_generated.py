@@ -14,18 +14,10 @@ from sim_device.scene import Mesh, MeshScene
 from sim_device.scenes import SCENES, build_scene, list_generated, list_scenes
 from sim_device.shapes import signed_volume
 
+from test_scenes import _closed_and_oriented  # isort: skip
+
 FAMILIES = list(GENERATED)
 SEEDS = (0, 1, 2)
-
-
-def _closed_and_oriented(mesh: Mesh) -> bool:
-    """Every directed edge appears once and its reverse once: closed, consistently wound."""
-    t = mesh.triangles.astype(np.int64)
-    edges = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
-    n = len(mesh.vertices)
-    forward = np.sort(edges[:, 0] * n + edges[:, 1])
-    backward = np.sort(edges[:, 1] * n + edges[:, 0])
-    return bool((np.diff(forward) > 0).all() and np.array_equal(forward, backward))
 
 
 def _range_grid(mesh: Mesh, step_deg: float) -> np.ndarray:
