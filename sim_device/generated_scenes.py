@@ -18,6 +18,7 @@ The same seed always gives the same mesh (a :class:`numpy.random.Generator` seed
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,9 +33,10 @@ PLATE_GRID_M = 0.005  # grid lines on the keyboard's flat parts
 RELIEF_GRID_M = 0.003  # the relief's uniform grid (a 0.1 deg ray spacing is ~2 mm at 1.2 m)
 
 
-def _placed(mesh: Mesh, rng: np.random.Generator, yaw: float, pitch: float) -> Mesh:
-    """``mesh`` centred, turned by up to ``yaw`` about +Y and ``pitch`` about +X (degrees,
-    drawn from ``rng``), and moved 1.1-1.4 m ahead with a small sideways offset."""
+def _placement(mesh: Mesh, rng: np.random.Generator, yaw: float, pitch: float) -> FloatArray:
+    """The 4x4 transform that centres ``mesh``, turns it by up to ``yaw`` about +Y and
+    ``pitch`` about +X (degrees, drawn from ``rng``), and moves it 1.1-1.4 m ahead with a
+    small sideways offset."""
     lo, hi = mesh.bounds
     shift = np.eye(4)
     shift[:3, 3] = -(lo + hi) / 2
@@ -44,7 +46,13 @@ def _placed(mesh: Mesh, rng: np.random.Generator, yaw: float, pitch: float) -> M
     pose = np.eye(4)
     pose[:3, :3] = turn_y @ turn_x
     pose[:3, 3] = (rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rng.uniform(1.1, 1.4))
-    return mesh.transformed(pose @ shift)
+    transform: FloatArray = pose @ shift
+    return transform
+
+
+def _placed(mesh: Mesh, rng: np.random.Generator, yaw: float, pitch: float) -> Mesh:
+    """``mesh`` moved by :func:`_placement`."""
+    return mesh.transformed(_placement(mesh, rng, yaw, pitch))
 
 
 # --- keys ------------------------------------------------------------------------------------
@@ -124,8 +132,16 @@ def _bump_centres(rng: np.random.Generator, size: FloatArray, sigmas: FloatArray
     return np.array(centres)
 
 
-def build_relief(seed: int) -> Mesh:
-    """A plate with three to five low, smooth bumps (a gentle height field), varied by seed."""
+@dataclass(frozen=True)
+class Bump:
+    """One bump of a relief scene: its crown (scanner frame, metres), width and height."""
+
+    crown: FloatArray
+    sigma_m: float
+    height_m: float
+
+
+def _relief(seed: int) -> tuple[Mesh, list[Bump]]:
     rng = np.random.default_rng([seed, 2])
     size = rng.uniform(0.26, 0.36, size=2)
     sigmas = rng.uniform(0.012, 0.025, size=int(rng.integers(3, 6)))
@@ -139,7 +155,23 @@ def build_relief(seed: int) -> Mesh:
         height += h * np.exp(-((gu - cu) ** 2 + (gv - cv) ** 2) / (2 * sigma**2))
     cells = np.ones((len(v) - 1, len(u) - 1), dtype=bool)
     slab = heightfield_slab(u, v, height, cells, depth=PLATE_DEPTH_M, name="relief")
-    return _placed(slab, rng, yaw=25.0, pitch=20.0)
+    transform = _placement(slab, rng, yaw=25.0, pitch=20.0)
+    crowns = np.column_stack([centres, -heights, np.ones(len(heights))]) @ transform.T
+    bumps = [
+        Bump(crown[:3], float(sigma), float(h))
+        for crown, sigma, h in zip(crowns, sigmas, heights, strict=True)
+    ]
+    return slab.transformed(transform), bumps
+
+
+def build_relief(seed: int) -> Mesh:
+    """A plate with three to five low, smooth bumps (a gentle height field), varied by seed."""
+    return _relief(seed)[0]
+
+
+def relief_bumps(seed: int) -> list[Bump]:
+    """The bumps of ``relief:SEED``, for scoring a rule on them (they are its features)."""
+    return _relief(seed)[1]
 
 
 # --- wire ------------------------------------------------------------------------------------

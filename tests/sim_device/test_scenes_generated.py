@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from selscan.geometry import beam_directions, polar_from_points
-from sim_device.generated_scenes import GENERATED
+from sim_device.generated_scenes import GENERATED, relief_bumps
 from sim_device.options import EmulatorOptions
 from sim_device.scene import Mesh, MeshScene
 from sim_device.scenes import SCENES, build_scene, list_generated, list_scenes
@@ -150,3 +150,21 @@ def test_the_emulator_scans_each_family_through_a_scansim_url(family: str) -> No
     lo, hi = mesh.bounds
     assert (hit > np.linalg.norm(lo + hi) / 2 - 0.4).all()
     assert (hit < np.linalg.norm(lo + hi) / 2 + 0.4).all()
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_relief_bumps_name_crowns_that_lie_on_the_mesh(seed: int) -> None:
+    from selscan.o3d import open3d
+
+    mesh = build_scene(f"relief:{seed}")
+    bumps = relief_bumps(seed)
+    assert 3 <= len(bumps) <= 5
+    o3d = open3d()
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+        o3d.core.Tensor(mesh.triangles.astype(np.uint32)),
+    )
+    crowns = np.array([b.crown for b in bumps], dtype=np.float32)
+    assert scene.compute_distance(o3d.core.Tensor(crowns)).numpy().max() < 5e-4
+    assert all(0.0025 <= b.height_m <= 0.008 and 0.012 <= b.sigma_m <= 0.025 for b in bumps)
