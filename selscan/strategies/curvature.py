@@ -31,15 +31,17 @@ class RefineCurvatureStrategy(RefineEdgesStrategy):
 
     Extra options: ``min_variation`` (scale-free floor of the surface variation),
     ``curvature_noise_factor`` (``l0`` over the range noise variance), ``curvature_radius``
-    (neighbourhood half-width, cells), ``curvature_min_points`` and ``isolation_cells`` (a
-    curvature cell is kept only this far from every edge cue). ``range_noise_m`` is shared
+    (neighbourhood half-width, cells), ``curvature_min_points``, ``max_growth`` (the locality
+    test; ``inf`` turns it off) and ``isolation_cells`` (a curvature cell is kept only this far
+    from every edge cue). ``range_noise_m`` is shared
     with the crease cue.
     """
 
-    min_variation: float = 0.002
+    min_variation: float = 0.0005
     curvature_noise_factor: float = 4.0
     curvature_radius: int = 2
     curvature_min_points: int = 20
+    max_growth: float = 2.0
     isolation_cells: int = 2
     name: str = "refine_curvature"
 
@@ -57,6 +59,7 @@ class RefineCurvatureStrategy(RefineEdgesStrategy):
             self.range_noise_m,
             self.curvature_radius,
             self.curvature_min_points,
+            self.max_growth,
         )
 
     def plan_cells(

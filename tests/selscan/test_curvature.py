@@ -93,39 +93,38 @@ def test_a_low_bump_on_a_plane_flags_the_bump_cells_and_only_those(noise: float)
     assert (distance[cells] < 4 * bump[3]).all()  # nothing far from it
 
 
-@pytest.mark.parametrize(("radius", "seed"), [(0.2, 3), (0.3, 4)])
-def test_a_featureless_dome_flags_nothing(radius: float, seed: int) -> None:
-    scan = grid_scan(sphere(radius, 0.0002, seed, cap=0.15), COARSE, half=10.0)
+@pytest.mark.parametrize(
+    ("radius", "seed", "noise"), [(0.2, 3, 0.0002), (0.3, 4, 0.0002), (0.2, 5, 0.0005)]
+)
+def test_a_featureless_dome_flags_nothing(radius: float, seed: int, noise: float) -> None:
+    scan = grid_scan(sphere(radius, noise, seed, cap=0.15), COARSE, half=10.0)
     image = range_image(scan)
     assert image.hit.sum() > 500
-    cue = curvature_cells(image, CurvatureParams(range_noise_m=0.0002))
-    x, y = cell_xy(scan)
-    assert not cue[np.hypot(x, y) < 0.1].any()  # away from the outline, where rays graze
-    selection = RefineCurvatureStrategy(range_noise_m=0.0002).select(
-        scan, no_map(scan), request(scan)
-    )
-    assert selection.info["cues"]["curvature"] == 0
+    assert not curvature_cells(image, CurvatureParams(range_noise_m=noise)).any()
+    rule = RefineCurvatureStrategy(range_noise_m=noise)
+    assert rule.select(scan, no_map(scan), request(scan)).info["cues"]["curvature"] == 0
 
 
-def test_a_whole_ball_seen_at_grazing_incidence_adds_few_cells() -> None:
-    """Towards a ball's outline the rays graze it, a patch stretches along one direction and
-    its variation grows; those cells lie mostly within 2 cells of the silhouette. Measured
-    (0.514 deg at 1.2 m): R = 0.3 m adds 0 cells, R = 0.25 m 3, R = 0.2 m 71 of 804."""
-    scan = grid_scan(sphere(0.3, 0.0002, 9), COARSE, half=12.0)
-    selection = RefineCurvatureStrategy(range_noise_m=0.0002).select(
-        scan, no_map(scan), request(scan)
-    )
-    cues = selection.info["cues"]
-    assert cues["curvature_near_edges"] > 100  # the cue alone fires towards the outline
-    assert cues["curvature"] <= 5
+def test_the_locality_test_is_what_keeps_a_whole_ball_clean() -> None:
+    """Towards a ball's outline the rays graze it and a patch's variation grows past what a
+    3 mm bump gives; only its growth with the neighbourhood (about 4x, as on any sphere) tells
+    it from a bump. Measured at 0.514 deg and 1.2 m, R = 0.2 m (804 cells with a return): without
+    the test the rule adds 432 cells, with it none."""
+    scan = grid_scan(sphere(0.2, 0.0002, 9), COARSE, half=12.0)
+    plain = RefineCurvatureStrategy(range_noise_m=0.0002, max_growth=float("inf"))
+    assert plain.select(scan, no_map(scan), request(scan)).info["cues"]["curvature"] > 20
+    rule = RefineCurvatureStrategy(range_noise_m=0.0002)
+    assert rule.select(scan, no_map(scan), request(scan)).info["cues"]["curvature"] == 0
 
 
 def test_the_noise_bound_keeps_a_fine_step_plane_clean() -> None:
     """At 0.1 deg the ray spacing is 2 mm and 0.5 mm noise alone bends a 5 x 5 patch past
-    ``min_variation``: only the noise bound keeps those cells unflagged."""
+    ``min_variation``: the noise bound keeps those cells unflagged."""
     scan = grid_scan(bumpy_wall([], 0.0005, seed=5), 0.1, half=2.0)
     image = range_image(scan)
-    floor_only = curvature_cells(image, CurvatureParams(noise_factor=0.0, range_noise_m=0.0005))
+    floor_only = curvature_cells(
+        image, CurvatureParams(noise_factor=0.0, range_noise_m=0.0005, max_growth=float("inf"))
+    )
     assert floor_only.mean() > 0.5
     assert not curvature_cells(image, CurvatureParams(range_noise_m=0.0005)).any()
 
@@ -181,12 +180,20 @@ def test_the_strategy_adds_an_isolated_bump_but_not_one_beside_a_step() -> None:
 
     assert near_far_bump(np.concatenate([r.sample_ids for r in mine.rois])) >= 5
     assert near_far_bump(np.concatenate([r.sample_ids for r in theirs.rois])) == 0
-    # Beside the step the edge cells alone decide: the same samples in both rules there.
+    # Every cell the curvature cue added lies more than 2 cells from every edge cell.
+    image = range_image(scan)
     mine_ids = np.concatenate([r.sample_ids for r in mine.rois])
-    theirs_ids = np.concatenate([r.sample_ids for r in theirs.rois])
-    x = scan.points[:, 0]
-    left = np.flatnonzero(x < 0.0)
-    assert np.array_equal(np.intersect1d(mine_ids, left), np.intersect1d(theirs_ids, left))
+    edge_ids = np.concatenate([r.sample_ids for r in theirs.rois])
+    added = np.setdiff1d(mine_ids, edge_ids)
+    assert added.size >= 5
+    gap = np.max(
+        np.abs(
+            np.stack([image.rows[added], image.cols[added]], 1)[:, None, :]
+            - np.stack([image.rows[edge_ids], image.cols[edge_ids]], 1)[None, :, :]
+        ),
+        axis=2,
+    )
+    assert gap.min() > 2
 
 
 def test_on_planar_faces_it_plans_what_refine_edges_plans() -> None:
