@@ -227,3 +227,47 @@ def test_an_empty_scan_flags_nothing() -> None:
     empty = np.zeros(0)
     scan = ScanCloud(COARSE, empty, empty, empty, np.zeros((0, 3)))
     assert not curvature_cells(range_image(scan)).any()
+
+
+def test_on_an_emulated_relief_it_selects_every_bump_crown_and_refine_edges_does_not() -> None:
+    """relief:0 through ``scansim://`` at the benchmark's coarse step and 0.2 mm noise."""
+    from drivers.registry import create_driver
+    from selscan.geometry import points_from_polar, polar_from_points
+    from selscan.windows import ScanWindow
+    from sim_device.generated_scenes import relief_bumps
+    from sim_device.scenes import build_scene
+    from sim_device.urlhandler import register_url_handler
+
+    register_url_handler()
+    mesh = build_scene("relief:0")
+    pan, tilt, _ = polar_from_points(np.asarray(mesh.vertices, dtype=np.float64))
+    step = 10 * 185.1428 / 3600
+    window = ScanWindow.square(
+        (pan.min() - 2 * step, pan.max() + 2 * step),
+        (tilt.min() - 2 * step, tilt.max() + 2 * step),
+        step,
+    )
+    driver = create_driver("serial", "scansim://?scene=relief:0&seed=7&noise=0.2,0")
+    driver.open()
+    try:
+        blocks = list(driver.raster(window))
+    finally:
+        driver.close()
+    p, t, r = (np.concatenate([getattr(b, k) for b in blocks]).astype(np.float64)
+               for k in ("pan_deg", "tilt_deg", "range_m"))  # fmt: skip
+    scan = ScanCloud(step, p, t, r, points_from_polar(p, t, r).reshape(-1, 3))
+    req = request(scan)
+    options = {"range_noise_m": 0.0002}
+    picked = {
+        name: np.concatenate([roi.sample_ids for roi in rule.select(scan, no_map(scan), req).rois])
+        for name, rule in (
+            ("curvature", RefineCurvatureStrategy(**options)),
+            ("edges", make_strategy("refine_edges", options)),
+        )
+    }
+    crowns = [
+        int(np.nanargmin(np.linalg.norm(scan.points - bump.crown, axis=1)))
+        for bump in relief_bumps(0)
+    ]
+    assert all(c in picked["curvature"] for c in crowns)
+    assert not all(c in picked["edges"] for c in crowns)
