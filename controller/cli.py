@@ -1,9 +1,9 @@
 """``selscan``: the operator CLI.
 
 Each subcommand lives in its own module under :mod:`controller.commands` and registers itself
-with :func:`register`; its handler returns an :class:`~controller.exit_codes.ExitCode`. Bad input
-raises :class:`CliError` (or a documented library error), which is printed to stderr as one line
-without a traceback.
+with :func:`register`; its handler returns an :class:`~controller.exit_codes.ExitCode`. Bad
+input raises :class:`~controller.errors.CliError` (or a documented library error), which is
+printed to stderr as one line without a traceback.
 """
 
 from __future__ import annotations
@@ -13,7 +13,11 @@ import importlib
 import sys
 from collections.abc import Callable, Sequence
 
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
+
+# CliError moved to controller.errors; still importable from here for existing callers.
+__all__ = ["COMMAND_MODULES", "CliError", "build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -30,14 +34,6 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.diagram",
     "controller.commands.config",
 )
-
-
-class CliError(Exception):
-    """A user-facing error: ``message`` names the problem and what to do about it."""
-
-    def __init__(self, message: str, code: ExitCode = ExitCode.USAGE) -> None:
-        super().__init__(message)
-        self.code = code
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,10 +7,16 @@
     │   └── EmptyScanError               the coarse window held (almost) no returns
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
     │   └── NotASessionError             the directory holds no (readable) session
-    └── SessionAborted                   the operator aborted; the session can be resumed
+    ├── SessionAborted                   the operator aborted; the session can be resumed
+    └── CliError                         a bad command line or input, with its exit code
+
+``CliError`` lives here rather than in :mod:`controller.cli`, so that the command modules that
+raise it do not import the module that imports them.
 """
 
 from __future__ import annotations
+
+from controller.exit_codes import ExitCode
 
 
 class ControllerError(Exception):
@@ -39,3 +45,14 @@ class NotASessionError(SessionStorageError):
 
 class SessionAborted(ControllerError):
     """The operator aborted the session (Ctrl-C twice, or 'a' at the pause prompt)."""
+
+
+class CliError(ControllerError):
+    """A user-facing error: ``message`` names the problem and what to do about it.
+
+    :func:`controller.cli.main` prints it as one line, without a traceback, and exits ``code``.
+    """
+
+    def __init__(self, message: str, code: ExitCode = ExitCode.USAGE) -> None:
+        super().__init__(message)
+        self.code = code

@@ -13,6 +13,7 @@ from typing import Any
 from controller.errors import ConfigError, SessionStorageError
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
+from controller.progress import ProgressReporter
 from controller.session import SessionOutcome, empty_result, exit_code_for
 
 Starter = Callable[..., SessionOutcome]
@@ -100,8 +101,6 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
     listeners: list[JobListener] = []
     reporter = None
     if not json_output and sys.stdout.isatty():
-        from controller.progress import ProgressReporter
-
         reporter = ProgressReporter()
         listeners.append(reporter)
     try:

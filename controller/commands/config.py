@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from controller.errors import CliError, ConfigError
+from controller.exit_codes import ExitCode
+
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``config`` subcommand."""
@@ -21,10 +24,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def handle(args: argparse.Namespace) -> int:
     """Print the example or check a file."""
-    from controller.cli import CliError
+    # lazy: pydantic and the GNG defaults (numba) cost ~1 s, and cli imports every command
     from controller.config import EXAMPLE_TOML, load_config
-    from controller.errors import ConfigError
-    from controller.exit_codes import ExitCode
 
     if args.example:
         print(EXAMPLE_TOML, end="")

@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+from controller.errors import CliError
+from controller.exit_codes import ExitCode
 
 # A window around each built-in scene (degrees, the scene fills most of it), and the steps.
 SCENE_WINDOWS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
@@ -119,9 +121,6 @@ def emulator_on_pty(scene: str, seed: int) -> Iterator[str]:
     CliError
         When the emulator does not start (its stderr is quoted).
     """
-    from controller.cli import CliError
-    from controller.exit_codes import ExitCode
-
     args = ("--scene", scene, "--seed", str(seed), "--listen", "pty")
     try:
         with sim_device_process(*args) as (_, (url,)):
@@ -144,6 +143,7 @@ def demo_config(scene: str, url: str, out: Path) -> dict[str, Any]:
 
 def handle(args: argparse.Namespace) -> int:
     """Start the emulator, run the session, stop the emulator, report."""
+    # lazy: the session stack (pydantic, numba, statemachine) costs ~1 s at start-up
     from controller.commands._session_cli import execute
     from controller.config import validate_config
     from controller.session import SessionOutcome, start_session

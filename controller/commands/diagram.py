@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import subprocess
 from pathlib import Path
+
+from controller.errors import CliError
+from controller.exit_codes import ExitCode
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -23,9 +27,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def handle(args: argparse.Namespace) -> int:
     """Print the mermaid text; render the image when asked and possible."""
-    from controller.cli import CliError
-    from controller.exit_codes import ExitCode
-    from controller.machine import mermaid_diagram
+    from controller.machine import dot_diagram, mermaid_diagram  # lazy: statemachine, ~65 ms
 
     print(mermaid_diagram())
     if args.image is None:
@@ -36,10 +38,6 @@ def handle(args: argparse.Namespace) -> int:
             "graphviz) for an image, or paste the mermaid text above into a mermaid viewer",
             ExitCode.USAGE,
         )
-    import subprocess
-
-    from controller.machine import dot_diagram
-
     fmt = args.image.suffix.lstrip(".").lower() or "png"
     done = subprocess.run(
         ["dot", f"-T{fmt}", "-o", str(args.image)],

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
 if TYPE_CHECKING:
@@ -121,11 +122,10 @@ def read_session(directory: Path) -> SessionCloud:
 
     Raises
     ------
-    controller.cli.CliError
+    controller.errors.CliError
         Not a directory, no or unreadable ``manifest.json``, or no merged model (yet).
     """
-    from controller.cli import CliError
-    from controller.store import FORMAT, MANIFEST
+    from controller.store import FORMAT, MANIFEST  # lazy: the store loads numpy
 
     if not directory.is_dir():
         raise CliError(f"{directory}: no such session directory", ExitCode.INPUT)
@@ -172,12 +172,12 @@ def load_mesh(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64
 
     Raises
     ------
-    controller.cli.CliError
+    controller.errors.CliError
         Missing file, unknown format, unreadable or corrupt file, or no triangles.
     """
+    # lazy: numpy and open3d (~0.5 s) load only when a mesh is read
     import numpy as np
 
-    from controller.cli import CliError
     from selscan.o3d import open3d
 
     if not path.is_file():
@@ -234,7 +234,6 @@ def _native_stderr_captured() -> Iterator[list[str]]:
 
 
 def _starts_with(path: Path, magic: bytes) -> bool:
-    from controller.cli import CliError
 
     try:
         with path.open("rb") as f:
@@ -244,8 +243,7 @@ def _starts_with(path: Path, magic: bytes) -> bool:
 
 
 def _cloud_and_cost(args: argparse.Namespace) -> tuple[Path, AcquisitionCost | None]:
-    from controller.cli import CliError
-    from selscan.evaluation import AcquisitionCost
+    from selscan.evaluation import AcquisitionCost  # lazy: scipy, ~0.4 s
 
     if (args.session is None) == (args.cloud is None):
         raise CliError("give either SESSION_DIR or --cloud FILE (exactly one)")
@@ -259,8 +257,7 @@ def _cloud_and_cost(args: argparse.Namespace) -> tuple[Path, AcquisitionCost | N
 
 
 def _read_points(path: Path, drop_nonfinite: bool) -> npt.NDArray[np.float64]:
-    from controller.cli import CliError
-    from selscan.cloud_io import CloudFormatError, read_points
+    from selscan.cloud_io import CloudFormatError, read_points  # lazy: numpy
 
     try:
         return read_points(path, drop_nonfinite=drop_nonfinite)
@@ -272,9 +269,8 @@ def _read_points(path: Path, drop_nonfinite: bool) -> npt.NDArray[np.float64]:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run ``selscan evaluate``; bad input raises :class:`controller.cli.CliError`."""
-    from controller.cli import CliError
-    from selscan.evaluation import MAX_SAMPLES, GroundTruth, evaluate_cloud
+    """Run ``selscan evaluate``; bad input raises :class:`controller.errors.CliError`."""
+    from selscan.evaluation import MAX_SAMPLES, GroundTruth, evaluate_cloud  # lazy: scipy
 
     if args.max_samples is not None and args.max_samples < 1000:
         raise CliError("--max-samples must be at least 1000")

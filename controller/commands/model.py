@@ -24,6 +24,7 @@ Module imports stay light (numpy and the trainers load inside the handler) becau
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
 import re
@@ -32,6 +33,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
 if TYPE_CHECKING:
@@ -216,8 +218,8 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run ``selscan model``; bad input raises :class:`controller.cli.CliError`."""
-    from controller.cli import CliError
+    """Run ``selscan model``; bad input raises :class:`controller.errors.CliError`."""
+    # lazy, here and below: numpy, numba (the trainers) and scipy cost ~1 s at start-up
     from selscan.cloud_io import CloudFormatError, read_cloud
 
     algo, options = training_options(args)
@@ -246,8 +248,6 @@ def handle(args: argparse.Namespace) -> int:
 
 def _check_run_options(args: argparse.Namespace) -> None:
     """Refuse bad seed and ROI options before the cloud is read and trained on."""
-    from controller.cli import CliError
-
     if args.seed < 0:
         raise CliError(f"--seed must be a non-negative integer; got {args.seed}")
     if not args.roi_factor > 0.0:
@@ -258,8 +258,6 @@ def _check_run_options(args: argparse.Namespace) -> None:
 
 def training_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     """The chosen algorithm and the options given for it (unset ones left to the defaults)."""
-    from controller.cli import CliError
-
     given = {k: v for k, v in vars(args).items() if v is not None}
     foreign = _NG_ONLY if args.algo == "gng" else _GNG_ONLY
     wrong = [_FLAG_OF[k] for k in foreign if k in given]
@@ -286,13 +284,14 @@ def run_model(
 
     Raises
     ------
-    controller.cli.CliError
+    controller.errors.CliError
         Invalid parameters (USAGE) or a cloud that cannot be normalised (INPUT).
     """
     import numpy as np
 
-    from controller.cli import CliError
+    from selscan.gng import train_gng
     from selscan.metrics import map_metrics
+    from selscan.neural_gas import train_ng
     from selscan.normalize import fit_normalization
     from selscan.quantization import nearest_nodes
     from selscan.roi import detect_regions
@@ -306,12 +305,8 @@ def run_model(
     rng = np.random.default_rng(seed)
     try:
         if algo == "gng":
-            from selscan.gng import train_gng
-
             neural_map = train_gng(normalized, params, rng)
         else:
-            from selscan.neural_gas import train_ng
-
             neural_map = train_ng(normalized, params, rng)
     except ValueError as err:  # parameters that do not fit this cloud (e.g. NG nodes > points)
         raise CliError(f"cannot train {algo} on {cloud}: {_in_flag_terms(str(err))}") from err
@@ -344,13 +339,13 @@ def run_model(
 
 
 def _make_params(algo: str, options: dict[str, Any], normalization: Normalization) -> Any:
-    from controller.cli import CliError
+
+    from selscan.gng import GNGParams
+    from selscan.neural_gas import NGParams
 
     opts = dict(options)
     try:
         if algo == "gng":
-            from selscan.gng import GNGParams
-
             if "decay" in opts:
                 opts["d"] = opts.pop("decay")
             if "target_error" in opts:  # cloud units in, normalised units for training
@@ -359,8 +354,6 @@ def _make_params(algo: str, options: dict[str, Any], normalization: Normalizatio
                     raise ValueError(f"--target-error must be a positive number; got {target!r}")
                 opts["target_error"] = float(normalization.unscale_length(target))
             return GNGParams(**opts)
-        from selscan.neural_gas import NGParams
-
         opts["n_nodes"] = opts.pop("nodes")
         return NGParams(**opts)
     except (TypeError, ValueError) as err:
@@ -378,7 +371,6 @@ def write_outputs(run: ModelRun, out_dir: Path) -> list[Path]:
     """Write the map, the regions and the summary into ``out_dir``; return the paths."""
     import numpy as np
 
-    from controller.cli import CliError
     from selscan.cloud_io import write_cloud
 
     nodes = run.normalization.invert(run.neural_map.nodes)
@@ -419,8 +411,6 @@ def write_outputs(run: ModelRun, out_dir: Path) -> list[Path]:
 
 
 def _npy_bytes(array: npt.NDArray[Any]) -> bytes:
-    import io
-
     import numpy as np
 
     buffer = io.BytesIO()

@@ -15,13 +15,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from controller.commands._angles import min_max
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
+from drivers.errors import LimitError, ScannerError
 
 if TYPE_CHECKING:
     import numpy as np
@@ -63,8 +67,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def parse_range(text: str, what: str) -> tuple[float, float]:
     """``MIN:MAX`` in degrees."""
-    from controller.cli import CliError
-
     try:
         low, high = min_max(text)
     except ValueError:
@@ -93,8 +95,7 @@ class Acquired:
 
 def handle(args: argparse.Namespace) -> int:
     """Run ``selscan raster``."""
-    from controller.cli import CliError
-    from drivers.errors import LimitError, ScannerError
+    # lazy, here and below: the drivers and selscan load numpy (~0.15 s at start-up)
     from drivers.registry import UnknownDriverError, create_driver, parse_option
     from selscan.windows import ScanWindow
 
@@ -138,14 +139,9 @@ def check_writable(out: Path) -> None:
 
     Raises
     ------
-    controller.cli.CliError
+    controller.errors.CliError
         With exit code ``STORAGE`` (6), naming the path and the system error.
     """
-    import os
-    import tempfile
-
-    from controller.cli import CliError
-
     hint = "choose a writable folder or create it first"
     if out.is_dir():
         raise CliError(f"cannot write {out}: it is a directory; name a FILE.ply", ExitCode.STORAGE)
@@ -197,7 +193,6 @@ def _points(
 
 
 def _write(out: Path | None, driver: ScannerDriver, acquired: Acquired) -> Path | None:
-    from controller.cli import CliError
     from selscan.cloud_io import write_cloud
 
     if out is None or not acquired.blocks:

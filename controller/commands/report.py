@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from controller.errors import CliError, SessionStorageError
+from controller.exit_codes import ExitCode
+
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``report`` subcommand."""
@@ -37,9 +40,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def handle(args: argparse.Namespace) -> int:
     """Write the report and print where it is."""
-    from controller.cli import CliError
-    from controller.errors import SessionStorageError
-    from controller.exit_codes import ExitCode
+    # lazy: the report pulls in numpy and the renderers (open3d/matplotlib)
     from controller.report import (
         RendererUnavailable,
         ReportInputError,

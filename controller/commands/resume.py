@@ -30,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def handle(args: argparse.Namespace) -> int:
     """Resume the session."""
+    # lazy: the session stack (pydantic, numba, statemachine) costs ~1 s at start-up
     from controller.commands._session_cli import execute
     from controller.session import SessionOutcome, resume_session
 

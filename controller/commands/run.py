@@ -63,6 +63,7 @@ def overrides_from(args: argparse.Namespace) -> dict[str, object]:
 
 def handle(args: argparse.Namespace) -> int:
     """Load the config, then run the session."""
+    # lazy: the session stack (pydantic, numba, statemachine) costs ~1 s at start-up
     from controller.commands._session_cli import execute
     from controller.config import load_config
     from controller.session import SessionOutcome, start_session

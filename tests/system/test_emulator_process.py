@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from controller.cli import CliError
 from controller.commands.demo import EmulatorStartError, emulator_on_pty, sim_device_process
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
 
