@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from controller.errors import ConfigError
 from drivers.interface import DeviceInfo
+from drivers.registry import check_driver_name, is_import_path, load_factory
 from selscan.device_grid import SessionGrid, session_grid
 from selscan.gng import GNGParams
 from selscan.normalize import Normalization
@@ -32,11 +33,24 @@ class _Section(BaseModel):
 
 
 class DriverConfig(_Section):
-    """Which driver talks to the head, where, and with what options."""
+    """Which driver talks to the head, where, and with what options.
+
+    ``name`` is an installed driver (the ``selscan.drivers`` entry points). A
+    ``package.module:Class`` import path runs code that the config names, so it needs
+    ``allow_import_path = true``: the operator's statement that the config is trusted.
+    """
 
     name: str = "serial"
     url: str | None = None
     options: dict[str, OptionValue] = Field(default_factory=dict)
+    allow_import_path: bool = False
+
+    @model_validator(mode="after")
+    def _known_driver(self) -> DriverConfig:
+        check_driver_name(self.name, allow_import_path=self.allow_import_path)
+        if is_import_path(self.name):  # allowed: check it names a driver class, call nothing
+            load_factory(self.name, allow_import_path=True)
+        return self
 
 
 class CoarseConfig(_Section):
@@ -364,6 +378,8 @@ levels = 1    # fine rescans: 2 rescans each region's own regions once more, fin
 
 [driver]
 name = "serial"              # a driver registered under the `selscan.drivers` entry points
+# allow_import_path = true   # let name be "package.module:Class": runs code the config
+#                            # names, so set it only for a config you trust
 url = "/dev/ttyUSB0"         # any pyserial URL: /dev/ttyUSB0, socket://127.0.0.1:7777, ...
 # options = { baudrate = 115200 }   # passed to the driver
 

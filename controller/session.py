@@ -56,7 +56,12 @@ def driver_from_config(config: SessionConfig) -> ScannerDriver:
             "driver.url is not set: give the device with --device URL or [driver] url = ..."
         )
     try:
-        return create_driver(config.driver.name, config.driver.url, dict(config.driver.options))
+        return create_driver(
+            config.driver.name,
+            config.driver.url,
+            dict(config.driver.options),
+            allow_import_path=config.driver.allow_import_path,
+        )
     except ValueError as err:
         raise ConfigError(f"driver: {err}") from err
 

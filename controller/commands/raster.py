@@ -50,6 +50,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--device", required=True, metavar="URL", help="device path or pyserial URL")
     p.add_argument("--driver", default="serial", metavar="NAME", help="driver (default serial)")
     p.add_argument(
+        "--allow-import-path",
+        action="store_true",
+        help="let --driver be package.module:Class (imports and runs that code: trust it)",
+    )
+    p.add_argument(
         "--option",
         action="append",
         default=[],
@@ -108,7 +113,9 @@ def handle(args: argparse.Namespace) -> int:
     try:
         window = ScanWindow.square(pan, tilt, args.step)
         options = dict(parse_option(text) for text in args.option)
-        driver = create_driver(args.driver, args.device, options)
+        driver = create_driver(
+            args.driver, args.device, options, allow_import_path=args.allow_import_path
+        )
     except (UnknownDriverError, ValueError) as err:
         raise CliError(str(err)) from err
     acquired = Acquired()

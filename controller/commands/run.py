@@ -34,6 +34,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     p.add_argument("--config", type=Path, metavar="FILE", help="session TOML file")
     p.add_argument("--driver", metavar="NAME", help="driver name (default: serial)")
+    p.add_argument(
+        "--allow-import-path",
+        action="store_true",
+        help="let the driver be package.module:Class (imports and runs that code: trust it)",
+    )
     p.add_argument("--device", metavar="URL", help="device path or pyserial URL")
     p.add_argument("--pan", type=_range, metavar="MIN:MAX", help="coarse pan window, degrees")
     p.add_argument("--tilt", type=_range, metavar="MIN:MAX", help="coarse tilt window, degrees")
@@ -51,6 +56,7 @@ def overrides_from(args: argparse.Namespace) -> dict[str, object]:
     return {
         "driver.name": args.driver,
         "driver.url": args.device,
+        "driver.allow_import_path": True if args.allow_import_path else None,
         "coarse.pan_deg": list(args.pan) if args.pan else None,
         "coarse.tilt_deg": list(args.tilt) if args.tilt else None,
         "coarse.step_deg": args.coarse_step,

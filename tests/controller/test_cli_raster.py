@@ -52,6 +52,10 @@ def test_raster_writes_a_ply_and_reports_json(
         (["--pan=0:1", "--tilt=0:1", "--step", "1", "--driver", "nope"], "no scanner driver"),
         (["--pan=0:1", "--tilt=0:1", "--step", "1", "--out", "x.txt"], "FILE.ply"),
         (["--pan=0:170", "--tilt=0:1", "--step", "1"], "outside the travel limits"),
+        (
+            ["--pan=0:1", "--tilt=0:1", "--step", "1", "--option", "baudrate=nan"],
+            "driver option 'baudrate=nan': nan is not a finite number",
+        ),
     ],
 )
 def test_bad_input_is_a_usage_error(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from drivers.registry import (
@@ -26,15 +28,28 @@ def test_create_driver_passes_url_and_options() -> None:
     assert driver.beam_offset_m == (0.0, 0.0, 0.1)
 
 
-def test_import_path_names_a_driver_without_an_entry_point() -> None:
-    assert load_factory("drivers.serial_driver:SerialScannerDriver") is SerialScannerDriver
+def test_import_path_names_a_driver_only_with_the_opt_in() -> None:
+    name = "drivers.serial_driver:SerialScannerDriver"
+    assert load_factory(name, allow_import_path=True) is SerialScannerDriver
+    with pytest.raises(UnknownDriverError, match="is an import path, not an installed driver"):
+        load_factory(name)
+    with pytest.raises(UnknownDriverError, match="allow_import_path"):
+        create_driver(name, "loop://")
+
+
+def test_an_import_path_that_is_not_a_driver_class_is_never_called(tmp_path: Path) -> None:
+    marker = tmp_path / "marker"
+    for name in ("os:system", "subprocess:getoutput", "builtins:str", "drivers.registry:json"):
+        with pytest.raises(UnknownDriverError, match="without the methods of"):
+            create_driver(name, f"touch {marker}", allow_import_path=True)
+    assert not marker.exists()
 
 
 def test_unknown_driver_lists_the_installed_ones() -> None:
     with pytest.raises(UnknownDriverError, match=r"installed: .*serial"):
         load_factory("nonesuch")
     with pytest.raises(UnknownDriverError, match="cannot import"):
-        load_factory("no.such.module:Driver")
+        load_factory("no.such.module:Driver", allow_import_path=True)
 
 
 def test_bad_options_name_the_driver() -> None:
@@ -42,9 +57,14 @@ def test_bad_options_name_the_driver() -> None:
         create_driver("serial", "loop://", {"colour": "red"})
 
 
-def test_not_a_driver_is_refused() -> None:
-    with pytest.raises(ValueError, match="did not return a ScannerDriver"):
-        create_driver("builtins:str", "loop://")
+class _NotADriver:
+    def __init__(self, url: str) -> None:
+        self.url = url
+
+
+def test_a_class_without_the_interface_is_refused() -> None:
+    with pytest.raises(UnknownDriverError, match="is a class without the methods of"):
+        load_factory(f"{__name__}:_NotADriver", allow_import_path=True)
 
 
 @pytest.mark.parametrize(
@@ -57,6 +77,12 @@ def test_not_a_driver_is_refused() -> None:
 )
 def test_parse_option(text: str, expected: tuple[str, object]) -> None:
     assert parse_option(text) == expected
+
+
+@pytest.mark.parametrize("raw", ["nan", "NaN", "inf", "-Infinity", "1e999", "[1,NaN]"])
+def test_parse_option_rejects_non_finite_numbers(raw: str) -> None:
+    with pytest.raises(ValueError, match="is not a finite number"):
+        parse_option(f"baudrate={raw}")
 
 
 def test_parse_option_rejects_a_bare_word() -> None:
