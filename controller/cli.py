@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
+from controller.commands._angles import join_negative_ranges
 from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
@@ -48,10 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What a process killed by SIGPIPE exits with in a shell: `selscan status --json | head` ends
+# like `yes | head`, quietly.
+BROKEN_PIPE_EXIT = 128 + signal.SIGPIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``selscan`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_ranges(sys.argv[1:] if argv is None else argv))
     handler: Handler = args.handler
     try:
         return int(handler(args))
@@ -61,6 +69,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"selscan {args.command}: interrupted", file=sys.stderr)
         return int(ExitCode.ABORTED)
+    except BrokenPipeError:
+        _silence_stdout()
+        return BROKEN_PIPE_EXIT
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush does not fail again.
+
+    The reader of the pipe has gone (``| head``); as standard tools do, say nothing.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (e.g. captured in a test)
+        pass
+    finally:
+        os.close(devnull)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import tempfile
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
 
-    from drivers.interface import SampleBlock, ScannerDriver
+    from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver
     from selscan.windows import ScanWindow
 
 
@@ -43,8 +44,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         description=(
             "Scan the window --pan MIN:MAX x --tilt MIN:MAX (degrees) at --step degrees with "
             "the scanner on --device and write the returns as a PLY (xyz in metres, scanner "
-            "frame; range, strength, pan, tilt as vertex properties). Give negative ranges "
-            "with '=': --pan=-10:10."
+            "frame; range, strength, pan, tilt as vertex properties). The step and the window "
+            "are snapped to the head's motor positions, as in a session."
         ),
     )
     p.add_argument("--device", required=True, metavar="URL", help="device path or pyserial URL")
@@ -66,6 +67,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--step", required=True, type=float, metavar="DEG", help="step in degrees")
     p.add_argument("--start-row", type=int, default=0, metavar="N", help="resume from row N")
     p.add_argument("--out", type=Path, metavar="FILE.ply", help="write the cloud here")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(handler=handle)
 
@@ -75,7 +77,7 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
     try:
         low, high = min_max(text)
     except ValueError:
-        raise CliError(f"--{what} must be MIN:MAX in degrees, e.g. --{what}=-10:10") from None
+        raise CliError(f"--{what} must be MIN:MAX in degrees, e.g. --{what} -10:10") from None
     if not low <= high:
         raise CliError(f"--{what} {text}: MIN must not exceed MAX")
     return low, high
@@ -83,10 +85,12 @@ def parse_range(text: str, what: str) -> tuple[float, float]:
 
 @dataclass
 class Acquired:
-    """What a raster brought back so far."""
+    """What a raster brought back so far, and the window as the head scans it."""
 
     blocks: list[SampleBlock] = field(default_factory=list)
     device_seconds: float = 0.0
+    window: ScanWindow | None = None
+    info: DeviceInfo | None = None
 
     @property
     def rays(self) -> int:
@@ -106,12 +110,14 @@ def handle(args: argparse.Namespace) -> int:
 
     pan = parse_range(args.pan, "pan")
     tilt = parse_range(args.tilt, "tilt")
+    if args.start_row < 0:
+        raise CliError(f"--start-row {args.start_row}: a row number is 0 or more")
     if args.out is not None and args.out.suffix.lower() != ".ply":
         raise CliError(f"--out {args.out}: the raster is written as PLY; name it FILE.ply")
     if args.out is not None:
-        check_writable(args.out)
+        check_writable(args.out, overwrite=args.force)
     try:
-        window = ScanWindow.square(pan, tilt, args.step)
+        request = ScanWindow.square(pan, tilt, args.step)
         options = dict(parse_option(text) for text in args.option)
         driver = create_driver(
             args.driver, args.device, options, allow_import_path=args.allow_import_path
@@ -120,38 +126,44 @@ def handle(args: argparse.Namespace) -> int:
         raise CliError(str(err)) from err
     acquired = Acquired()
     try:
-        _acquire(driver, window, args.start_row, acquired)
+        _acquire(driver, request, args.start_row, acquired)
     except LimitError as err:
         raise CliError(f"{err}") from err
     except (ScannerError, KeyboardInterrupt) as err:
-        out = _write(args.out, driver, acquired)
+        out = _write(args.out, acquired)
         row = acquired.next_row(args.start_row)
         saved = f"; {acquired.rays} rays saved to {out}" if out else ""
-        resumable = acquired.blocks and row < window.n_rows
-        hint = f"; resume with --start-row {row}" if resumable else ""
+        rows = acquired.window.n_rows if acquired.window is not None else 0
+        hint = f"; resume with --start-row {row}" if acquired.blocks and row < rows else ""
         if isinstance(err, KeyboardInterrupt):
             raise CliError(f"interrupted{saved}{hint}", ExitCode.ABORTED) from None
         raise CliError(f"{args.device}: {err}{saved}{hint}", ExitCode.DEVICE) from err
-    out = _write(args.out, driver, acquired)
-    _report(args, acquired, out, driver)
+    out = _write(args.out, acquired)
+    _report(args, acquired, out)
     return int(ExitCode.OK)
 
 
-def check_writable(out: Path) -> None:
-    """Refuse an ``--out`` that cannot be written, before anything is acquired.
+def check_writable(out: Path, *, overwrite: bool = False) -> None:
+    """Refuse an ``--out`` that cannot be written, or exists, before anything is acquired.
 
     The cloud is written only after the raster, so a folder that is missing or read-only would
     otherwise cost the whole acquisition. Opening (and removing) a temporary file next to the
-    target tests exactly what the atomic write will need.
+    target tests exactly what the atomic write will need. An existing file (another scan, the
+    mesh ``sim-device --export`` wrote) is kept unless ``overwrite``.
 
     Raises
     ------
     controller.errors.CliError
-        With exit code ``STORAGE`` (6), naming the path and the system error.
+        With exit code ``STORAGE`` (6), naming the path and the system error; ``USAGE`` (2)
+        for an existing file without ``overwrite``.
     """
     hint = "choose a writable folder or create it first"
     if out.is_dir():
         raise CliError(f"cannot write {out}: it is a directory; name a FILE.ply", ExitCode.STORAGE)
+    if out.exists() and not overwrite:
+        raise CliError(
+            f"--out {out} exists and is kept: choose another file, or add --force to overwrite it"
+        )
     try:
         fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
     except OSError as err:
@@ -161,8 +173,38 @@ def check_writable(out: Path) -> None:
     os.unlink(name)
 
 
-def _acquire(driver: ScannerDriver, window: ScanWindow, start_row: int, acquired: Acquired) -> None:
+def head_window(request: ScanWindow, info: DeviceInfo) -> ScanWindow:
+    """``request`` snapped to the head's positions, exactly as a session snaps its coarse scan.
+
+    The head stops only on whole positions, so a 0.25 deg step on a 0.0514 deg head is 5
+    positions (0.2571 deg); unsnapped, the driver would keep the row and column counts at that
+    step and scan past the window's far edge (see :mod:`selscan.device_grid`).
+    """
+    from selscan.device_grid import session_grid
+
+    grid = session_grid(
+        (request.pan_min_deg, request.pan_max_deg),
+        (request.tilt_min_deg, request.tilt_max_deg),
+        request.pan_step_deg,
+        (),
+        info.pan.resolution_deg,
+        info.tilt.resolution_deg,
+    )
+    return grid.coarse_window
+
+
+def _acquire(
+    driver: ScannerDriver, request: ScanWindow, start_row: int, acquired: Acquired
+) -> None:
     with driver:
+        acquired.info = driver.identify()
+        window = acquired.window = head_window(request, acquired.info)
+        if start_row >= window.n_rows:
+            raise CliError(
+                f"--start-row {start_row} is past the window's last row ({window.n_rows - 1}: "
+                f"{window.n_rows} rows at the head's {window.tilt_step_deg:.6g} deg step); "
+                "give a row from the message of the interrupted raster"
+            )
         before = driver.device_seconds()
         try:
             for block in driver.raster(window, start_row=start_row):
@@ -175,7 +217,7 @@ def _acquire(driver: ScannerDriver, window: ScanWindow, start_row: int, acquired
 
 
 def _points(
-    driver: ScannerDriver, acquired: Acquired
+    acquired: Acquired,
 ) -> tuple[npt.NDArray[np.float64], dict[str, npt.NDArray[np.float64]]]:
     import numpy as np
 
@@ -187,7 +229,7 @@ def _points(
         return np.concatenate([getattr(b, name) for b in acquired.blocks]).astype(np.float64)
 
     pan, tilt, range_m = column("pan_deg"), column("tilt_deg"), column("range_m")
-    offset = getattr(driver, "beam_offset_m", (0.0, 0.0, 0.0))
+    offset = acquired.info.beam_offset_m if acquired.info else (0.0, 0.0, 0.0)
     keep = np.isfinite(range_m)
     xyz = points_from_polar(pan[keep], tilt[keep], range_m[keep], offset).reshape(-1, 3)
     attributes = {
@@ -199,12 +241,12 @@ def _points(
     return xyz, attributes
 
 
-def _write(out: Path | None, driver: ScannerDriver, acquired: Acquired) -> Path | None:
+def _write(out: Path | None, acquired: Acquired) -> Path | None:
     from selscan.cloud_io import write_cloud
 
     if out is None or not acquired.blocks:
         return None
-    xyz, attributes = _points(driver, acquired)
+    xyz, attributes = _points(acquired)
     try:
         write_cloud(out, xyz, attributes)
     except OSError as err:
@@ -212,16 +254,22 @@ def _write(out: Path | None, driver: ScannerDriver, acquired: Acquired) -> Path 
     return out
 
 
-def _report(
-    args: argparse.Namespace, acquired: Acquired, out: Path | None, driver: ScannerDriver
-) -> None:
-    xyz, _ = _points(driver, acquired)
-    summary = {
+def _report(args: argparse.Namespace, acquired: Acquired, out: Path | None) -> None:
+    xyz, _ = _points(acquired)
+    w = acquired.window
+    summary: dict[str, object] = {
         "points": int(xyz.shape[0]),
         "rays": acquired.rays,
         "device_seconds": round(acquired.device_seconds, 6),
         "out": str(out) if out is not None else None,
     }
+    if w is not None:  # the window as the head scanned it, after snapping
+        summary |= {
+            "pan_step_deg": w.pan_step_deg,
+            "tilt_step_deg": w.tilt_step_deg,
+            "pan_deg": [w.pan_min_deg, w.pan_max_deg],
+            "tilt_deg": [w.tilt_min_deg, w.tilt_max_deg],
+        }
     if args.json:
         print(json.dumps(summary))
         return
@@ -231,3 +279,9 @@ def _report(
         f"{summary['device_seconds']} s of device time{where}",
         file=sys.stdout,
     )
+    if w is not None and not math.isclose(w.pan_step_deg, args.step, rel_tol=1e-9):
+        print(
+            f"step {args.step:g} deg scanned at {w.pan_step_deg:.6g} deg (pan) / "
+            f"{w.tilt_step_deg:.6g} deg (tilt), whole head positions",
+            file=sys.stdout,
+        )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from unittest.mock import ANY
 
 import numpy as np
 import pytest
@@ -111,3 +112,66 @@ def test_writable_check_leaves_no_file(tmp_path: Path) -> None:
 
     check_writable(tmp_path / "cloud.ply")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_raster_snaps_to_head_positions_and_reports_the_step(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """0.25 deg is 5 positions (0.2571 deg): the head must not scan past the window's edge."""
+    from selscan.cloud_io import read_cloud
+
+    out = tmp_path / "snapped.ply"
+    argv = ["raster", "--device", SCENE, "--pan", "-3:3", "--tilt", "-1:1", "--step", "0.25"]
+    assert main([*argv, "--out", str(out), "--json"]) == ExitCode.OK
+    summary = json.loads(capsys.readouterr().out)
+    resolution = 185.1428 / 3600  # the emulated PTU's degrees per position
+    assert summary["pan_step_deg"] == pytest.approx(5 * resolution, rel=1e-4)
+    assert summary["tilt_step_deg"] == pytest.approx(5 * resolution, rel=1e-4)
+    # 6 deg at 0.2571 deg: 24 columns (unsnapped, 25 columns reached 3.17 deg)
+    assert summary["rays"] == 24 * 8
+    assert summary["pan_deg"][1] <= 3.0
+    pan = read_cloud(out).attributes["pan"]
+    assert pan.max() <= 3.0 + resolution / 2
+    assert pan.min() >= -3.0 - resolution / 2
+
+
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ("999", "--start-row 999 is past the window's last row (4: 5 rows"),
+        ("-3", "--start-row -3: a row number is 0 or more"),
+    ],
+)
+def test_start_row_outside_the_window_is_a_usage_error(
+    row: str, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["raster", "--device", SCENE, "--pan=-4:4", "--tilt=-2:2", "--step", "1"]
+    assert main([*argv, "--start-row", row]) == ExitCode.USAGE
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_out_is_not_overwritten_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "door.ply"
+    out.write_bytes(b"the mesh sim-device exported")
+    argv = ["raster", "--device", SCENE, "--pan", "-2:2", "--tilt=-1:1", "--step", "1"]
+    assert main([*argv, "--out", str(out)]) == ExitCode.USAGE
+    assert f"--out {out} exists and is kept" in capsys.readouterr().err
+    assert out.read_bytes() == b"the mesh sim-device exported"
+    assert main([*argv, "--out", str(out), "--force"]) == ExitCode.OK
+    assert out.read_bytes().startswith(b"ply")
+
+
+def test_negative_ranges_take_a_space_as_well_as_an_equals_sign(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    spaced = ["raster", "--device", SCENE, "--pan", "-2:2", "--tilt", "-1.5:-0.5", "--step", "1"]
+    joined = ["raster", "--device", SCENE, "--pan=-2:2", "--tilt=-1.5:-0.5", "--step", "1"]
+    assert main([*spaced, "--json"]) == ExitCode.OK
+    first = json.loads(capsys.readouterr().out)
+    assert main([*joined, "--json"]) == ExitCode.OK
+    assert json.loads(capsys.readouterr().out) == {**first, "device_seconds": ANY}
+    assert first["tilt_deg"][1] <= -0.5
