@@ -8,6 +8,8 @@ the steps and the coarse window to the head's positions (the values here stay as
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import tomllib
 from collections.abc import Mapping
@@ -25,11 +27,21 @@ from selscan.normalize import Normalization
 from selscan.selection import available_strategies, make_strategy
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-OptionValue = str | int | float | bool | list[str | int | float | bool]
+_FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+OptionValue = str | int | _FiniteFloat | bool | list[str | int | _FiniteFloat | bool]
+# What a strictly typed key wants, in TOML's words, for the message on a value of another type.
+_TOML_TYPE = {
+    "float_type": "a number",
+    "int_type": "an integer",
+    "bool_type": "true or false",
+    "string_type": "a quoted string",
+}
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: `step_deg = true` or `step_deg = "1.0"` is a mistake to name, not a value to coerce
+    # (an int is still a float, as TOML writes `step_deg = 1`).
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class DriverConfig(_Section):
@@ -56,8 +68,9 @@ class DriverConfig(_Section):
 class CoarseConfig(_Section):
     """The coarse window (degrees, inclusive) and its raster step."""
 
-    pan_deg: tuple[float, float] = (-20.0, 20.0)
-    tilt_deg: tuple[float, float] = (-15.0, 15.0)
+    # TOML and JSON give arrays: the pair may be a list, its numbers stay strict
+    pan_deg: Annotated[tuple[float, float], Field(strict=False)] = (-20.0, 20.0)
+    tilt_deg: Annotated[tuple[float, float], Field(strict=False)] = (-15.0, 15.0)
     step_deg: PositiveFloat = 1.0
 
     @field_validator("pan_deg", "tilt_deg")
@@ -241,15 +254,34 @@ def coarse_points(config: SessionConfig) -> int:
 
 
 def _format_errors(err: ValidationError, source: str) -> str:
-    lines = []
+    lines: list[str] = []
     for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"] if not isinstance(p, int))
-        if e["type"] == "extra_forbidden":
-            lines.append(f"unknown key '{key}': remove it or check its spelling")
+        loc = [str(p) for p in e["loc"] if not isinstance(p, int)]
+        if loc[1:2] == ["options"] and len(loc) > 3:  # one line for a value no union member took
+            line = f"{'.'.join(loc[:3])} must be a string, an integer, a finite number, true, "
+            line += "false or a list of them"
+        elif e["type"] == "extra_forbidden":
+            line = f"unknown key '{'.'.join(loc)}': remove it or check its spelling"
+        elif e["type"] in _TOML_TYPE and loc[1:2] != ["options"]:
+            line = _wrong_type(".".join(loc), e["type"], e["input"])
         else:
             msg = str(e["msg"]).removeprefix("Value error, ")
-            lines.append(f"{key}: {msg}" if key else msg)
+            line = f"{'.'.join(loc)}: {msg}" if loc else msg
+        if line not in lines:
+            lines.append(line)
     return f"{source}: invalid configuration: " + "; ".join(lines)
+
+
+def _wrong_type(key: str, kind: str, given: object) -> str:
+    """``step_deg = "1.0"`` named as such: strict types coerce nothing."""
+    line = f"{key} must be {_TOML_TYPE[kind]}, not {json.dumps(given, default=str)}"
+    if isinstance(given, str) and kind != "string_type":
+        unquoted = given.strip().lower() in ("true", "false")
+        with contextlib.suppress(ValueError):
+            unquoted = unquoted or math.isfinite(float(given))
+        if unquoted:
+            line += "; write it without quotes"
+    return line
 
 
 def validate_config(data: Mapping[str, Any], source: str = "configuration") -> SessionConfig:

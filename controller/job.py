@@ -149,6 +149,7 @@ class ScanJob:
         self.error: BaseException | None = None
         self._pause_requested = False
         self._abort_requested = False
+        self._abort_cause = "the operator (Ctrl-C)"
         self._progress = 0
         self.grid: SessionGrid | None = None
         offset = config.driver.options.get("beam_offset_m")
@@ -159,9 +160,10 @@ class ScanJob:
         """Pause at the next safe point (thread- and signal-safe: it only sets a flag)."""
         self._pause_requested = True
 
-    def request_abort(self) -> None:
-        """Abort at the next safe point."""
+    def request_abort(self, cause: str = "the operator") -> None:
+        """Abort at the next safe point; ``cause`` ends the message ("aborted by ...")."""
         self._abort_requested = True
+        self._abort_cause = cause
 
     @property
     def state(self) -> str:
@@ -183,7 +185,7 @@ class ScanJob:
 
     def _safe_point(self) -> None:
         if self._abort_requested:
-            raise SessionAborted("aborted by the operator")
+            raise SessionAborted(f"aborted by {self._abort_cause}")
         if not self._pause_requested:
             return
         self._pause_requested = False
@@ -192,7 +194,7 @@ class ScanJob:
         if not self.pause_prompt():
             raise SessionAborted("aborted by the operator at the pause prompt")
         if self._abort_requested:
-            raise SessionAborted("aborted by the operator")
+            raise SessionAborted(f"aborted by {self._abort_cause}")
         self.emit("resumed")
 
     # ----------------------------------------------------------------- the session
@@ -224,7 +226,7 @@ class ScanJob:
                 self.emit("warning", message=f"recording the abort failed: {again}")
             if isinstance(err, SessionAborted):
                 raise
-            raise SessionAborted("aborted by the operator (Ctrl-C)") from err
+            raise SessionAborted(f"aborted by {self._abort_cause}") from err
         except BaseException as err:
             self._make_safe()
             self.error = err

@@ -27,16 +27,9 @@ def join_negative_ranges(argv: Sequence[str]) -> list[str]:
     looks like a negative ``MIN:MAX`` is joined to it.
     """
     joined: list[str] = []
-    words = iter(argv)
-    for word in words:
-        if word in RANGE_FLAGS:
-            value = next(words, None)
-            if value is not None and _NEGATIVE_RANGE.match(value):
-                joined.append(f"{word}={value}")
-                continue
+    for word in argv:
+        if joined and joined[-1] in RANGE_FLAGS and _NEGATIVE_RANGE.match(word):
+            joined[-1] = f"{joined[-1]}={word}"
+        else:
             joined.append(word)
-            if value is not None:
-                joined.append(value)
-            continue
-        joined.append(word)
     return joined

@@ -17,6 +17,7 @@ from controller.progress import ProgressReporter
 from controller.session import SessionOutcome, empty_result, exit_code_for
 
 Starter = Callable[..., SessionOutcome]
+SIGTERM_CAUSE = "SIGTERM (the process was asked to stop: kill, a service manager)"
 
 
 class OperatorInterrupts:
@@ -42,13 +43,13 @@ class OperatorInterrupts:
                 flush=True,
             )
             return
-        self.job.request_abort()
+        self.job.request_abort("the operator (Ctrl-C)")
         raise KeyboardInterrupt
 
     def terminate(self, signum: int, frame: FrameType | None) -> None:
-        """SIGTERM: abort at once, making the head safe."""
+        """SIGTERM: abort at once, making the head safe; the message says it was SIGTERM."""
         if self.job is not None:
-            self.job.request_abort()
+            self.job.request_abort(SIGTERM_CAUSE)
         raise KeyboardInterrupt
 
     def prompt(self) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -87,3 +88,39 @@ def test_round_trip_through_json():
     config = validate_config(tomllib.loads(EXAMPLE_TOML))
     again = validate_config(config.model_dump(mode="json"))
     assert again == config
+
+
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        ("[coarse]\nstep_deg = true\n", "coarse.step_deg must be a number, not true"),
+        (
+            '[coarse]\nstep_deg = "1.0"\n',
+            'coarse.step_deg must be a number, not "1.0"; write it without quotes',
+        ),
+        ("levels = 2.0\n", "levels must be an integer, not 2.0"),
+        ('[coarse]\npan_deg = ["-5", 5]\n', 'coarse.pan_deg must be a number, not "-5"'),
+        ('[driver]\nallow_import_path = "yes"\n', "driver.allow_import_path must be true or false"),
+        ("[driver]\nname = 3\n", "driver.name must be a quoted string, not 3"),
+        (
+            "[driver]\noptions = { baudrate = nan }\n",
+            "driver.options.baudrate must be a string, an integer, a finite number",
+        ),
+    ],
+)
+def test_values_of_the_wrong_type_are_refused_not_coerced(
+    tmp_path: Path, toml: str, message: str
+) -> None:
+    path = tmp_path / "typed.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError) as caught:
+        load_config(path)
+    assert message in str(caught.value)
+
+
+def test_an_integer_is_still_a_number_and_a_list_still_a_window(tmp_path: Path) -> None:
+    path = tmp_path / "ints.toml"
+    path.write_text("[coarse]\nstep_deg = 2\npan_deg = [-10, 10]\n")
+    config = load_config(path)
+    assert config.coarse.step_deg == 2.0
+    assert config.coarse.pan_deg == (-10.0, 10.0)

@@ -199,6 +199,8 @@ def test_ctrl_c_twice_or_sigterm_aborts_and_resume_completes(
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 5, err
+    cause = "aborted by SIGTERM (" if signals == (signal.SIGTERM,) else "aborted by the operator"
+    assert cause in err
     result = json.loads(out_text)
     assert result["state"] == "aborted"
     kinds = [json.loads(x)["kind"] for x in (out / "events.jsonl").read_text().splitlines()]
