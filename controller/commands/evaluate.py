@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.commands._cloud_input import cli_message
 from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
@@ -262,7 +263,7 @@ def _read_points(path: Path, drop_nonfinite: bool) -> npt.NDArray[np.float64]:
     try:
         return read_points(path, drop_nonfinite=drop_nonfinite)
     except CloudFormatError as err:
-        raise CliError(str(err), ExitCode.INPUT) from err
+        raise CliError(cli_message(err), ExitCode.INPUT) from err
 
 
 # --------------------------------------------------------------------------- the command

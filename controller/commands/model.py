@@ -33,6 +33,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from controller.commands._cloud_input import cli_message
 from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
@@ -227,7 +228,7 @@ def handle(args: argparse.Namespace) -> int:
     try:
         cloud = read_cloud(args.cloud, drop_nonfinite=args.drop_nonfinite)
     except CloudFormatError as err:
-        raise CliError(str(err), ExitCode.INPUT) from err
+        raise CliError(cli_message(err), ExitCode.INPUT) from err
     run = run_model(
         str(args.cloud),
         cloud.points,
@@ -297,9 +298,12 @@ def run_model(
     from selscan.roi import detect_regions
 
     try:
-        normalization = fit_normalization(points)
+        # Coordinates near 1e154 overflow the variance: the ValueError below names that, so
+        # numpy's RuntimeWarning would only repeat it, as a second, raw message.
+        with np.errstate(over="ignore", invalid="ignore"):
+            normalization = fit_normalization(points)
     except ValueError as err:
-        raise CliError(f"{cloud}: {err}", ExitCode.INPUT) from err
+        raise CliError(f"{cloud}: {err}{_overflow_hint(points)}", ExitCode.INPUT) from err
     normalized = normalization.apply(points)
     params = _make_params(algo, options, normalization)
     rng = np.random.default_rng(seed)
@@ -335,6 +339,19 @@ def run_model(
         rois,
         roi_factor,
         min_roi_nodes,
+    )
+
+
+def _overflow_hint(points: npt.NDArray[np.float64]) -> str:
+    """Why a finite cloud has an infinite spread: its coordinates square past float range."""
+    import numpy as np
+
+    largest = float(np.max(np.abs(points))) if points.size else 0.0
+    if not math.isfinite(largest) or largest < 1e150:
+        return ""
+    return (
+        f" (coordinates up to {largest:.3g} overflow when squared: check the cloud's units, "
+        "or scale it down)"
     )
 
 

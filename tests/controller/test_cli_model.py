@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -188,9 +189,26 @@ def test_nonfinite_rows(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> N
     assert code == ExitCode.INPUT
     assert "2 row(s) with NaN or inf" in err
     assert "line 11" in err
-    assert "--drop-nonfinite" in err
+    assert "remove them or add --drop-nonfinite to drop them" in err
+    assert "drop_nonfinite=True" not in err  # the library's keyword, not the operator's flag
     summary = run_json(capsys, str(path), "--drop-nonfinite")
     assert summary["points"] == 298
+
+
+@pytest.mark.parametrize("magnitude", [1e155, 1e200, 1e308])
+def test_extreme_coordinates_give_one_message_and_no_numpy_warning(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, magnitude: float
+) -> None:
+    points = panel_with_handle(50, np.random.default_rng(2)) * magnitude
+    path = tmp_path / "huge.xyz"
+    write_cloud(path, points)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning would fail the test
+        code, err = run_error(capsys, str(path))
+    assert code == ExitCode.INPUT
+    assert "RuntimeWarning" not in err
+    assert err.count("\n") == 1, err
+    assert "overflow when squared: check the cloud's units" in err
 
 
 @pytest.mark.parametrize(
