@@ -101,15 +101,21 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
     interrupts = OperatorInterrupts()
     listeners: list[JobListener] = []
     reporter = None
-    if not json_output and sys.stdout.isatty():
+    if ProgressReporter.wanted(json_output):
         reporter = ProgressReporter()
         listeners.append(reporter)
+
+    def on_job(job: ScanJob) -> None:
+        interrupts.attach(job)
+        if reporter is not None:
+            reporter.follow(job)
+
     try:
         with sigint_handler(interrupts), reporter or contextlib.nullcontext():
             outcome = starter(
                 listeners=listeners,
                 pause_prompt=interrupts.prompt,
-                on_job=interrupts.attach,
+                on_job=on_job,
                 **kwargs,
             )
     except (ConfigError, SessionStorageError) as err:

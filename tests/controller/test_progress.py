@@ -5,10 +5,11 @@ from __future__ import annotations
 import io
 from pathlib import Path
 
+import pytest
 from rich.console import Console
 from session_helpers import small_config
 
-from controller.progress import ProgressReporter
+from controller.progress import ProgressReporter, compact
 from controller.session import start_session
 
 
@@ -30,8 +31,8 @@ def test_bars_count_points_and_rays_separately() -> None:
     assert task.fields["fresh_points"] == 20
     assert task.fields["fresh_rays"] == 80
     text = buffer.getvalue()
-    assert "25 points  100/100 rays" in text
-    assert "points/s" in text
+    assert "25 pts 100/100 rays" in text
+    assert "pts/s" in text
 
 
 def test_a_bar_with_no_returns_shows_zero_points() -> None:
@@ -39,7 +40,7 @@ def test_a_bar_with_no_returns_shows_zero_points() -> None:
     with reporter:
         reporter.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 40})
         reporter.on_job_event({"kind": "block", "rays": 40, "points": 0})
-    assert "0 points  40/40 rays" in buffer.getvalue()
+    assert "0 pts 40/40 rays" in buffer.getvalue()
 
 
 def test_fine_rasters_of_a_level_add_up_on_one_bar() -> None:
@@ -51,19 +52,107 @@ def test_fine_rasters_of_a_level_add_up_on_one_bar() -> None:
             reporter.on_job_event({"kind": "raster_begin", "stage": f"fine L1 ROI {roi}",
                                    "rays": 30})  # fmt: skip
             reporter.on_job_event({"kind": "block", "rays": 30, "points": 12 + roi})
-    (task,) = reporter.progress.tasks
+    selecting, task = reporter.progress.tasks
+    assert selecting.description == "selecting L1"
     assert task.description == "fine scan L1"
     assert (task.completed, task.total, task.fields["points"]) == (60, 60, 25)
-    assert "25 points  60/60 rays" in buffer.getvalue()
+    assert "25 pts 60/60 rays" in buffer.getvalue()
 
 
 def test_a_session_bar_ends_at_the_session_point_counts(tmp_path: Path) -> None:
     reporter, _ = _reporter()
     with reporter:
-        outcome = start_session(small_config(tmp_path / "s"), listeners=[reporter])
+        outcome = start_session(
+            small_config(tmp_path / "s"), listeners=[reporter], on_job=reporter.follow
+        )
     assert outcome.error is None
     tasks = {t.description: t for t in reporter.progress.tasks}
+    assert list(tasks) == ["coarse scan", "modelling L1", "selecting L1", "fine scan L1"]
     coarse, fine = tasks["coarse scan"], tasks["fine scan L1"]
+    model, select = tasks["modelling L1"], tasks["selecting L1"]
+    assert (model.completed, model.total) == (1, 1)
+    assert model.fields["nodes"] > 3
+    assert select.finished
+    assert select.fields["rois"] == outcome.result["rois"] > 0
     assert coarse.fields["points"] == outcome.result["points_coarse"] > 0
     assert coarse.fields["points"] < coarse.completed  # the door scene misses some rays
     assert fine.fields["points"] == outcome.result["points_fine"] > 0
+
+
+class _State:
+    def __init__(self, state_id: str) -> None:
+        self.id = state_id
+
+
+def _go(reporter: ProgressReporter, event: str, source: str, target: str) -> None:
+    reporter.after_transition(event, _State(source), _State(target))
+
+
+def test_modelling_and_selection_bars_per_level() -> None:
+    reporter, buffer = _reporter()
+    with reporter:
+        _go(reporter, "coarse_done", "coarse_scanning", "modelling")
+        reporter.on_job_event({"kind": "stage_summary", "stage": "modelling", "level": 1,
+                               "nodes": 40})  # fmt: skip
+        _go(reporter, "modelled", "modelling", "selecting_rois")
+        reporter.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,
+                               "rois": 3, "rays": 90})  # fmt: skip
+        _go(reporter, "rois_selected", "selecting_rois", "fine_scanning")
+        for _ in range(3):
+            _go(reporter, "roi_done", "fine_scanning", "fine_scanning")
+        _go(reporter, "next_level", "fine_scanning", "modelling")
+        reporter.on_job_event({"kind": "stage_summary", "stage": "modelling", "level": 2,
+                               "nodes": 10})  # fmt: skip
+        reporter.on_job_event({"kind": "model_skipped", "points": 2})
+    tasks = {t.description: t for t in reporter.progress.tasks}
+    assert (tasks["modelling L1"].completed, tasks["modelling L1"].total) == (1, 1)
+    assert tasks["selecting L1"].fields["rois"] == 3
+    level2 = tasks["modelling L2"]  # one map per ROI of level 1: 2 of the 3 so far
+    assert (level2.completed, level2.total, level2.fields["nodes"]) == (2, 3, 10)
+    text = buffer.getvalue()
+    assert "40 nodes 1/1 maps" in text
+    assert "3 ROIs" in text
+
+
+def test_a_stored_plan_fills_the_bars_it_skipped() -> None:
+    """On a resume the model and the plan are loaded: no event reports them."""
+    reporter, buffer = _reporter()
+    with reporter:
+        _go(reporter, "coarse_done", "coarse_scanning", "modelling")
+        _go(reporter, "modelled", "modelling", "selecting_rois")
+        _go(reporter, "rois_selected", "selecting_rois", "fine_scanning")
+    tasks = {t.description: t for t in reporter.progress.tasks}
+    assert tasks["modelling L1"].finished
+    assert tasks["selecting L1"].finished
+    assert "plan loaded" in buffer.getvalue()
+
+
+def test_every_bar_fits_one_line_of_80_columns() -> None:
+    buffer = io.StringIO()
+    reporter = ProgressReporter(Console(file=buffer, width=80, force_terminal=False))
+    with reporter:
+        reporter.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 999_999})
+        reporter.on_job_event({"kind": "block", "rays": 999_900, "points": 999_000})
+        reporter.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 3,
+                               "rois": 1234, "rays": 9_999_999})  # fmt: skip
+        reporter.on_job_event({"kind": "raster_begin", "stage": "fine L3 ROI 7", "rays": 10})
+        reporter.on_job_event({"kind": "block", "rays": 9_999_000, "points": 9_998_000})
+        _go(reporter, "next_level", "fine_scanning", "modelling")
+        _go(reporter, "modelled", "modelling", "selecting_rois")
+    reporter.console.print(reporter.progress.make_tasks_table(reporter.progress.tasks))
+    names = [t.description for t in reporter.progress.tasks]
+    table = buffer.getvalue().splitlines()[-len(names) :]
+    # one line per bar: a wrapped bar would push another bar's name off its line's start
+    assert [line[:12].strip() for line in table] == names
+    assert all(len(line) <= 80 for line in table), table
+    assert "999.0k pts 999.9k/1.00M rays" in table[0]
+    assert "1234 ROIs" in table[1]
+    assert "10.00M pts 10.00M/10.00M rays" in table[2]
+
+
+@pytest.mark.parametrize(
+    ("n", "text"),
+    [(0, "0"), (9_999, "9,999"), (12_345, "12.3k"), (999_999, "1.00M"), (1_234_567, "1.23M")],
+)
+def test_compact_counts(n: int, text: str) -> None:
+    assert compact(n) == text
