@@ -159,6 +159,7 @@ class RoiConfig(_Section):
 
     strategy: str = "refine_edges"
     options: dict[str, OptionValue] = Field(default_factory=dict)
+    # Unset, a session makes it half its coarse step (SessionConfig); 0.5 is half the default.
     margin_deg: float = Field(default=0.5, ge=0, allow_inf_nan=False)
     min_window_points: int = Field(default=4, ge=1)
 
@@ -228,6 +229,24 @@ class SessionConfig(_Section):
     retry: RetryConfig = RetryConfig()
     merge: MergeConfig = MergeConfig()
     output: OutputConfig = OutputConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _margin_half_the_coarse_step(cls, data: Any) -> Any:
+        """Default ``roi.margin_deg`` to half ``coarse.step_deg``, as the benchmark's margin.
+
+        A fixed 0.5 deg was half a step only at the default 1 deg; at 0.51 deg it was a whole
+        step (issue 12). Values of the wrong type are left for the field checks to name.
+        """
+        if not isinstance(data, dict):
+            return data
+        roi, coarse = data.get("roi", {}), data.get("coarse", {})
+        if not isinstance(roi, dict) or not isinstance(coarse, dict) or "margin_deg" in roi:
+            return data
+        step = coarse.get("step_deg", CoarseConfig().step_deg)
+        if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
+            return data
+        return {**data, "roi": {**roi, "margin_deg": step / 2}}
 
     @model_validator(mode="after")
     def _fine_finer_than_coarse(self) -> SessionConfig:
@@ -436,7 +455,8 @@ max_epochs = 20              # safety bound on passes over the cloud
 strategy = "refine_edges"    # ROI rule: refine_edges (default), range_edges, gng_edges, paper
 options = { jump_factor = 3.0, crease_deg = 35.0 }   # per rule; docs/architecture.md lists them
 # strategy = "paper"; options = { factor = 1.0, min_nodes = 3 }
-margin_deg = 0.5             # border added around every selected cell (half a coarse step)
+# margin_deg = 0.5           # border added around every selected cell; default half of
+#                            # coarse.step_deg (0.5 at 1.0 deg)
 min_window_points = 4        # smaller windows are skipped
 
 [fine]

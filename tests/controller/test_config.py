@@ -124,3 +124,22 @@ def test_an_integer_is_still_a_number_and_a_list_still_a_window(tmp_path: Path) 
     config = load_config(path)
     assert config.coarse.step_deg == 2.0
     assert config.coarse.pan_deg == (-10.0, 10.0)
+
+
+@pytest.mark.parametrize(
+    ("data", "margin"),
+    [
+        ({}, 0.5),  # the default coarse step: the margin of earlier releases, unchanged
+        ({"coarse": {"step_deg": 0.514}, "fine": {"step_deg": 0.1}}, 0.257),
+        ({"coarse": {"step_deg": 2}}, 1.0),
+        ({"coarse": {"step_deg": 0.514}, "fine": {"step_deg": 0.1}, "roi": {"margin_deg": 0}}, 0),
+    ],
+)
+def test_margin_defaults_to_half_the_coarse_step(data: dict, margin: float) -> None:
+    assert validate_config(data).roi.margin_deg == pytest.approx(margin)
+
+
+def test_the_example_states_the_margin_default() -> None:
+    roi = tomllib.loads(EXAMPLE_TOML)["roi"]
+    assert "margin_deg" not in roi  # left to the default, which its comment names
+    assert "default half of\n#                            # coarse.step_deg" in EXAMPLE_TOML
