@@ -20,7 +20,7 @@ from controller.errors import CliError
 from controller.exit_codes import ExitCode
 
 # CliError moved to controller.errors; still importable from here for existing callers.
-__all__ = ["COMMAND_MODULES", "CliError", "build_parser", "main"]
+__all__ = ["BROKEN_PIPE_EXIT", "COMMAND_MODULES", "CliError", "build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 

@@ -75,3 +75,22 @@ def test_selscan_into_a_closed_pipe_prints_no_traceback() -> None:
         os.close(write_end)
     assert done.returncode == BROKEN_PIPE_EXIT, done.stderr
     assert done.stderr == ""
+
+
+def test_building_the_parser_loads_no_heavy_library() -> None:
+    """The commands import numpy, numba, scipy, pydantic and open3d lazily: `--help` is instant."""
+    heavy = ("numpy", "numba", "scipy", "pydantic", "open3d", "matplotlib", "statemachine")
+    probe = (
+        "import sys; from controller.cli import build_parser; build_parser(); "
+        f"print(','.join(m for m in {heavy!r} if m in sys.modules))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=60,
+        check=True,
+    )
+    assert done.stdout.strip() == ""
