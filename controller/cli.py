@@ -1,19 +1,26 @@
 """``selscan``: the operator CLI.
 
 Each subcommand lives in its own module under :mod:`controller.commands` and registers itself
-with :func:`register`; its handler returns an :class:`~controller.exit_codes.ExitCode`. Bad input
-raises :class:`CliError` (or a documented library error), which is printed to stderr as one line
-without a traceback.
+with :func:`register`; its handler returns an :class:`~controller.exit_codes.ExitCode`. Bad
+input raises :class:`~controller.errors.CliError` (or a documented library error), which is
+printed to stderr as one line without a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
+from controller.commands._angles import join_negative_ranges
+from controller.errors import CliError
 from controller.exit_codes import ExitCode
+
+# CliError moved to controller.errors; still importable from here for existing callers.
+__all__ = ["BROKEN_PIPE_EXIT", "COMMAND_MODULES", "CliError", "build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -32,14 +39,6 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
-class CliError(Exception):
-    """A user-facing error: ``message`` names the problem and what to do about it."""
-
-    def __init__(self, message: str, code: ExitCode = ExitCode.USAGE) -> None:
-        super().__init__(message)
-        self.code = code
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand registered."""
     parser = argparse.ArgumentParser(
@@ -52,10 +51,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What a process killed by SIGPIPE exits with in a shell: `selscan status --json | head` ends
+# like `yes | head`, quietly.
+BROKEN_PIPE_EXIT = 128 + signal.SIGPIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``selscan`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(join_negative_ranges(sys.argv[1:] if argv is None else argv))
     handler: Handler = args.handler
     try:
         return int(handler(args))
@@ -65,6 +69,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"selscan {args.command}: interrupted", file=sys.stderr)
         return int(ExitCode.ABORTED)
+    except BrokenPipeError:
+        _silence_stdout()
+        return BROKEN_PIPE_EXIT
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's final flush does not fail again.
+
+    The reader of the pipe has gone (``| head``); as standard tools do, say nothing.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (e.g. captured in a test)
+        pass
+    finally:
+        os.close(devnull)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,8 @@ the steps and the coarse window to the head's positions (the values here stay as
 
 from __future__ import annotations
 
+import contextlib
+import json
 import math
 import tomllib
 from collections.abc import Mapping
@@ -18,32 +20,57 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from controller.errors import ConfigError
 from drivers.interface import DeviceInfo
+from drivers.registry import check_driver_name, is_import_path, load_factory
 from selscan.device_grid import SessionGrid, session_grid
 from selscan.gng import GNGParams
 from selscan.normalize import Normalization
 from selscan.selection import available_strategies, make_strategy
 
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-OptionValue = str | int | float | bool | list[str | int | float | bool]
+_FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+OptionValue = str | int | _FiniteFloat | bool | list[str | int | _FiniteFloat | bool]
+# What a strictly typed key wants, in TOML's words, for the message on a value of another type.
+_TOML_TYPE = {
+    "float_type": "a number",
+    "int_type": "an integer",
+    "bool_type": "true or false",
+    "string_type": "a quoted string",
+}
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: `step_deg = true` or `step_deg = "1.0"` is a mistake to name, not a value to coerce
+    # (an int is still a float, as TOML writes `step_deg = 1`).
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class DriverConfig(_Section):
-    """Which driver talks to the head, where, and with what options."""
+    """Which driver talks to the head, where, and with what options.
+
+    ``name`` is an installed driver (the ``selscan.drivers`` entry points). A
+    ``package.module:Class`` import path runs code that the config names, so it needs
+    ``allow_import_path = true``: the operator's statement that the config is trusted.
+    """
 
     name: str = "serial"
     url: str | None = None
     options: dict[str, OptionValue] = Field(default_factory=dict)
+    allow_import_path: bool = False
+
+    @model_validator(mode="after")
+    def _known_driver(self) -> DriverConfig:
+        check_driver_name(self.name, allow_import_path=self.allow_import_path)
+        if is_import_path(self.name):  # allowed: check it names a driver class, call nothing
+            load_factory(self.name, allow_import_path=True)
+        return self
 
 
 class CoarseConfig(_Section):
     """The coarse window (degrees, inclusive) and its raster step."""
 
-    pan_deg: tuple[float, float] = (-20.0, 20.0)
-    tilt_deg: tuple[float, float] = (-15.0, 15.0)
+    # TOML and JSON give arrays: the pair may be a list, its numbers stay strict
+    pan_deg: Annotated[tuple[float, float], Field(strict=False)] = (-20.0, 20.0)
+    tilt_deg: Annotated[tuple[float, float], Field(strict=False)] = (-15.0, 15.0)
     step_deg: PositiveFloat = 1.0
 
     @field_validator("pan_deg", "tilt_deg")
@@ -132,6 +159,7 @@ class RoiConfig(_Section):
 
     strategy: str = "refine_edges"
     options: dict[str, OptionValue] = Field(default_factory=dict)
+    # Unset, a session makes it half its coarse step (SessionConfig); 0.5 is half the default.
     margin_deg: float = Field(default=0.5, ge=0, allow_inf_nan=False)
     min_window_points: int = Field(default=4, ge=1)
 
@@ -202,6 +230,24 @@ class SessionConfig(_Section):
     merge: MergeConfig = MergeConfig()
     output: OutputConfig = OutputConfig()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _margin_half_the_coarse_step(cls, data: Any) -> Any:
+        """Default ``roi.margin_deg`` to half ``coarse.step_deg``, as the benchmark's margin.
+
+        A fixed 0.5 deg was half a step only at the default 1 deg; at 0.51 deg it was a whole
+        step (issue 12). Values of the wrong type are left for the field checks to name.
+        """
+        if not isinstance(data, dict):
+            return data
+        roi, coarse = data.get("roi", {}), data.get("coarse", {})
+        if not isinstance(roi, dict) or not isinstance(coarse, dict) or "margin_deg" in roi:
+            return data
+        step = coarse.get("step_deg", CoarseConfig().step_deg)
+        if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
+            return data
+        return {**data, "roi": {**roi, "margin_deg": step / 2}}
+
     @model_validator(mode="after")
     def _fine_finer_than_coarse(self) -> SessionConfig:
         if not self.fine.step_deg < self.coarse.step_deg:
@@ -227,15 +273,34 @@ def coarse_points(config: SessionConfig) -> int:
 
 
 def _format_errors(err: ValidationError, source: str) -> str:
-    lines = []
+    lines: list[str] = []
     for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"] if not isinstance(p, int))
-        if e["type"] == "extra_forbidden":
-            lines.append(f"unknown key '{key}': remove it or check its spelling")
+        loc = [str(p) for p in e["loc"] if not isinstance(p, int)]
+        if loc[1:2] == ["options"] and len(loc) > 3:  # one line for a value no union member took
+            line = f"{'.'.join(loc[:3])} must be a string, an integer, a finite number, true, "
+            line += "false or a list of them"
+        elif e["type"] == "extra_forbidden":
+            line = f"unknown key '{'.'.join(loc)}': remove it or check its spelling"
+        elif e["type"] in _TOML_TYPE and loc[1:2] != ["options"]:
+            line = _wrong_type(".".join(loc), e["type"], e["input"])
         else:
             msg = str(e["msg"]).removeprefix("Value error, ")
-            lines.append(f"{key}: {msg}" if key else msg)
+            line = f"{'.'.join(loc)}: {msg}" if loc else msg
+        if line not in lines:
+            lines.append(line)
     return f"{source}: invalid configuration: " + "; ".join(lines)
+
+
+def _wrong_type(key: str, kind: str, given: object) -> str:
+    """``step_deg = "1.0"`` named as such: strict types coerce nothing."""
+    line = f"{key} must be {_TOML_TYPE[kind]}, not {json.dumps(given, default=str)}"
+    if isinstance(given, str) and kind != "string_type":
+        unquoted = given.strip().lower() in ("true", "false")
+        with contextlib.suppress(ValueError):
+            unquoted = unquoted or math.isfinite(float(given))
+        if unquoted:
+            line += "; write it without quotes"
+    return line
 
 
 def validate_config(data: Mapping[str, Any], source: str = "configuration") -> SessionConfig:
@@ -364,6 +429,8 @@ levels = 1    # fine rescans: 2 rescans each region's own regions once more, fin
 
 [driver]
 name = "serial"              # a driver registered under the `selscan.drivers` entry points
+# allow_import_path = true   # let name be "package.module:Class": runs code the config
+#                            # names, so set it only for a config you trust
 url = "/dev/ttyUSB0"         # any pyserial URL: /dev/ttyUSB0, socket://127.0.0.1:7777, ...
 # options = { baudrate = 115200 }   # passed to the driver
 
@@ -388,7 +455,8 @@ max_epochs = 20              # safety bound on passes over the cloud
 strategy = "refine_edges"    # ROI rule: refine_edges (default), range_edges, gng_edges, paper
 options = { jump_factor = 3.0, crease_deg = 35.0 }   # per rule; docs/architecture.md lists them
 # strategy = "paper"; options = { factor = 1.0, min_nodes = 3 }
-margin_deg = 0.5             # border added around every selected cell (half a coarse step)
+# margin_deg = 0.5           # border added around every selected cell; default half of
+#                            # coarse.step_deg (0.5 at 1.0 deg)
 min_window_points = 4        # smaller windows are skipped
 
 [fine]

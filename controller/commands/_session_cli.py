@@ -13,9 +13,11 @@ from typing import Any
 from controller.errors import ConfigError, SessionStorageError
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
+from controller.progress import ProgressReporter
 from controller.session import SessionOutcome, empty_result, exit_code_for
 
 Starter = Callable[..., SessionOutcome]
+SIGTERM_CAUSE = "SIGTERM (the process was asked to stop: kill, a service manager)"
 
 
 class OperatorInterrupts:
@@ -41,13 +43,13 @@ class OperatorInterrupts:
                 flush=True,
             )
             return
-        self.job.request_abort()
+        self.job.request_abort("the operator (Ctrl-C)")
         raise KeyboardInterrupt
 
     def terminate(self, signum: int, frame: FrameType | None) -> None:
-        """SIGTERM: abort at once, making the head safe."""
+        """SIGTERM: abort at once, making the head safe; the message says it was SIGTERM."""
         if self.job is not None:
-            self.job.request_abort()
+            self.job.request_abort(SIGTERM_CAUSE)
         raise KeyboardInterrupt
 
     def prompt(self) -> bool:
@@ -99,17 +101,21 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
     interrupts = OperatorInterrupts()
     listeners: list[JobListener] = []
     reporter = None
-    if not json_output and sys.stdout.isatty():
-        from controller.progress import ProgressReporter
-
+    if ProgressReporter.wanted(json_output):
         reporter = ProgressReporter()
         listeners.append(reporter)
+
+    def on_job(job: ScanJob) -> None:
+        interrupts.attach(job)
+        if reporter is not None:
+            reporter.follow(job)
+
     try:
         with sigint_handler(interrupts), reporter or contextlib.nullcontext():
             outcome = starter(
                 listeners=listeners,
                 pause_prompt=interrupts.prompt,
-                on_job=interrupts.attach,
+                on_job=on_job,
                 **kwargs,
             )
     except (ConfigError, SessionStorageError) as err:
