@@ -20,6 +20,7 @@ from pathlib import Path
 
 from controller.config import validate_config
 from controller.session import driver_from_config, start_session
+from controller.session_keys import RasterKey
 from controller.store import SessionStore
 from selscan.windows import ScanWindow
 from sim_device.urlhandler import register_url_handler
@@ -39,12 +40,12 @@ def bare(window: ScanWindow) -> float:
 def stored(window: ScanWindow, root: Path) -> float:
     driver = driver_from_config(validate_config({"driver": {"url": URL}}))
     store = SessionStore.create(root, {})
-    store.begin_raster("coarse", window)
+    store.begin_raster(RasterKey.COARSE, window)
     with driver:
         start = time.perf_counter()
         n = 0
         for block in driver.raster(window):
-            store.write_chunk("coarse", block)
+            store.write_chunk(RasterKey.COARSE, block)
             n += len(block)
         return n / (time.perf_counter() - start)
 
@@ -52,7 +53,7 @@ def stored(window: ScanWindow, root: Path) -> float:
 def session(root: Path) -> tuple[float, int]:
     config = validate_config(
         {"driver": {"url": URL}, "output": {"dir": str(root)},
-         "coarse": {"pan_deg": list(PAN), "tilt_deg": list(TILT), "step_deg": 1.0},
+         RasterKey.COARSE: {"pan_deg": list(PAN), "tilt_deg": list(TILT), "step_deg": 1.0},
          "fine": {"step_deg": 0.25}}
     )  # fmt: skip
     start = time.perf_counter()

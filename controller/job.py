@@ -30,7 +30,9 @@ from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
-from controller.store import RasterData, SessionStore, window_from_dict
+from controller.records import LevelPlan, PlannedRoi
+from controller.session_keys import ModelKey, PlanKey, RasterKey
+from controller.store import RasterData, SessionStore
 from drivers.errors import (
     DeviceConnectionError,
     DeviceFault,
@@ -70,9 +72,8 @@ class JobListener(Protocol):
 
 @dataclass(frozen=True)
 class Source:
-    """A cloud to model at one level: the coarse scan, or one ROI's fine cloud."""
+    """A cloud to model at one level: the coarse scan (level 0), or one ROI's fine cloud."""
 
-    key: str
     level: int
     roi_id: int
     scan: ScanCloud
@@ -110,16 +111,6 @@ def empty_coarse_message(
         "check the window (coarse.pan_deg/tilt_deg, --pan/--tilt) and that the object is within "
         "range, then start a new session (resuming would scan the same window again)"
     )
-
-
-def raster_key(level: int, roi_id: int, window_index: int) -> str:
-    """Store key of one fine window's raster."""
-    return f"L{level}-R{roi_id:04d}-W{window_index:03d}"
-
-
-def model_key(level: int, roi_id: int) -> str:
-    """Store key of the map trained at the start of ``level`` on one source."""
-    return "coarse" if level == 1 else f"L{level - 1}-R{roi_id:04d}"
 
 
 class ScanJob:
@@ -297,7 +288,7 @@ class ScanJob:
         """The grid the session was started on (a resume never re-snaps differently)."""
         recorded = self.store.read_manifest().get("grid")
         if recorded is None:
-            if self.store.path("rasters/coarse/window.json").exists():
+            if self.store.has_raster(RasterKey.COARSE):
                 raise ConfigError(
                     f"{self.store.root}: this session was started by a selscan that planned "
                     "on nominal steps (its manifest records no grid); finish it with that "
@@ -321,13 +312,13 @@ class ScanJob:
         return self._grid().coarse_window
 
     # ----------------------------------------------------------------- rasters
-    def _raster(self, key: str, window: ScanWindow, stage: str) -> RasterData:
+    def _raster(self, key: RasterKey, window: ScanWindow, stage: str) -> RasterData:
         """Acquire (or finish) one raster, storing each block as it arrives."""
         self.store.begin_raster(key, window)
         data = self.store.read_raster(key)
         self.emit(
             "raster_begin",
-            key=key,
+            key=key.name,
             stage=stage,
             rows=window.n_rows,
             rays=window.n_points,
@@ -347,16 +338,18 @@ class ScanJob:
             except RECOVERABLE as err:
                 attempts = 1 if self._progress > start else attempts + 1
                 if attempts >= self.config.retry.max_attempts:
-                    self.emit("retry_exhausted", what=key, error=str(err), attempts=attempts)
+                    self.emit("retry_exhausted", what=key.name, error=str(err), attempts=attempts)
                     raise
-                self.emit("retry", what=key, error=str(err), attempt=attempts, row=self._progress)
+                self.emit(
+                    "retry", what=key.name, error=str(err), attempt=attempts, row=self._progress
+                )
                 self._recover(err)
                 self.sleep(self.config.retry.backoff_s * attempts)
         data = self.store.read_raster(key)
-        self.emit("raster_end", key=key, stage=stage, rays=len(data), chunks=data.chunks)
+        self.emit("raster_end", key=key.name, stage=stage, rays=len(data), chunks=data.chunks)
         return data
 
-    def _stream(self, key: str, window: ScanWindow, start_row: int) -> None:
+    def _stream(self, key: RasterKey, window: ScanWindow, start_row: int) -> None:
         """Stream rows from ``start_row`` until done or a pause request, storing each block."""
         before = self.driver.device_seconds()
         blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
@@ -365,7 +358,9 @@ class ScanJob:
                 self.store.write_chunk(key, block)
                 self._progress = int(block.row.max()) + 1
                 points = int(np.isfinite(block.range_m).sum())
-                self.emit("block", key=key, rays=len(block), points=points, next_row=self._progress)
+                self.emit(
+                    "block", key=key.name, rays=len(block), points=points, next_row=self._progress
+                )
                 if self._pause_requested or self._abort_requested:
                     self.driver.abort()
                     break
@@ -384,12 +379,12 @@ class ScanJob:
 
     def _coarse(self) -> None:
         window = self._coarse_window()
-        data = self._raster("coarse", window, "coarse")
+        data = self._raster(RasterKey.COARSE, window, "coarse")
         scan = self._cloud([data], self._grid().coarse_step)
         self.totals.points_coarse = int(scan.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
-        self._coarse_source = Source("coarse", 0, -1, scan, (window,))
+        self._coarse_source = Source(0, -1, scan, (window,))
         self.emit(
             "stage_summary",
             stage="coarse",
@@ -412,8 +407,7 @@ class ScanJob:
         for level in range(1, self.config.levels + 1):
             models = self._model(level, sources)
             self.machine.send("modelled")
-            plan_json = self._select(level, sources, models)
-            rois = plan_json["rois"]
+            rois = self._select(level, sources, models).rois
             if not rois:
                 self.machine.send("no_rois")
                 return
@@ -430,14 +424,14 @@ class ScanJob:
         models: dict[int, MapModel] = {}
         for src in sources:
             self._safe_point()
-            key = model_key(level, src.roi_id)
+            key = ModelKey(src.level, src.roi_id)
             stored = self.store.read_model(key)
             if stored is not None:
                 models[src.roi_id] = MapModel(*stored)
                 continue
             valid = np.flatnonzero(src.scan.valid).astype(np.int64)
             if valid.size < MIN_MODEL_POINTS:
-                self.emit("model_skipped", key=key, points=int(valid.size))
+                self.emit("model_skipped", key=key.name, points=int(valid.size))
                 continue
             pts = src.scan.points[valid]
             norm = fit_normalization(pts)
@@ -449,7 +443,7 @@ class ScanJob:
             self.emit(
                 "stage_summary",
                 stage="modelling",
-                key=key,
+                key=key.name,
                 level=level,
                 points=int(valid.size),
                 nodes=nm.size,
@@ -461,48 +455,47 @@ class ScanJob:
 
     def _select(
         self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
-    ) -> dict[str, Any]:
+    ) -> LevelPlan:
         """Choose the ROIs of ``level`` and plan their windows (loaded if already planned)."""
-        relpath = f"plans/level-{level}.json"
-        stored = self.store.read_json(relpath)
+        stored = self.store.read_plan(PlanKey(level))
         if stored is not None:
-            self.totals.rois += len(stored["rois"])
-            return dict(stored)
+            self.totals.rois += len(stored.rois)
+            return stored
         self._safe_point()
         if self.info is None:
             raise RuntimeError("ROI selection before the device was identified")
-        previous = self.store.read_json(f"plans/level-{level - 1}.json") if level > 1 else None
+        previous = self.store.read_plan(PlanKey(level - 1)) if level > 1 else None
         plan_sources = [
             PlanSource(s.roi_id, s.scan, models[s.roi_id]) for s in sources if s.roi_id in models
         ]
-        plan_json, candidates = plan_level(
+        plan, candidates = plan_level(
             self.config,
             level,
             plan_sources,
             self._grid(),
             limits_of(self.info),
-            int(previous["next_roi_id"]) if previous else 0,
+            previous.next_roi_id if previous else 0,
             budget_points(self.config, self.totals.rays, self.totals.device_seconds),
         )
-        self.store.write_json(relpath, plan_json)
-        self.totals.rois += len(plan_json["rois"])
+        self.store.write_plan(plan)
+        self.totals.rois += len(plan.rois)
         self.emit(
             "stage_summary",
             stage="selecting_rois",
             level=level,
-            rois=len(plan_json["rois"]),
+            rois=len(plan.rois),
             candidates=candidates,
-            rays=plan_json["rays"],
-            over_budget=plan_json["over_budget"],
-            next_roi_id=plan_json["next_roi_id"],
+            rays=plan.rays,
+            over_budget=list(plan.over_budget),
+            next_roi_id=plan.next_roi_id,
         )
-        return plan_json
+        return plan
 
-    def _fine_roi(self, level: int, roi: dict[str, Any]) -> Source:
-        roi_id = int(roi["roi_id"])
-        windows = tuple(window_from_dict(w) for w in roi["windows"])
+    def _fine_roi(self, level: int, roi: PlannedRoi) -> Source:
+        roi_id = roi.roi_id
+        windows = roi.windows
         data = [
-            self._raster(raster_key(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
+            self._raster(RasterKey.fine(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
             for i, w in enumerate(windows)
         ]
         step = windows[0].pan_step_deg
@@ -530,7 +523,7 @@ class ScanJob:
             device_seconds=seconds,
             windows=len(windows),
         )
-        return Source(f"L{level}-R{roi_id:04d}", level, roi_id, scan, windows)
+        return Source(level, roi_id, scan, windows)
 
     # ----------------------------------------------------------------- merging
     def _merge(self) -> None:
@@ -545,12 +538,11 @@ class ScanJob:
         self.merged = merged
         from selscan.cloud_io import write_cloud
 
-        self.store.path("clouds").mkdir(exist_ok=True)
-        write_stage_cloud(write_cloud, self.store.path("clouds/coarse.ply"), [coarse])
+        write_stage_cloud(write_cloud, self.store.stage_cloud_path(0), [coarse])
         for level in sorted({p.level for p in parts if p.level > 0}):
             write_stage_cloud(
                 write_cloud,
-                self.store.path(f"clouds/level-{level}.ply"),
+                self.store.stage_cloud_path(level),
                 [p for p in parts if p.level == level],
             )
         if len(merged) < 3:
@@ -558,9 +550,9 @@ class ScanJob:
                 f"the merged model has only {len(merged)} points: the scan saw (almost) "
                 "nothing; check the window and that the object is in range"
             )
-        write_cloud(self.store.path("merged.ply"), merged.points, model_attributes(merged))
+        write_cloud(self.store.merged_path, merged.points, model_attributes(merged))
         self.totals.merged_points = len(merged)
-        self.totals.merged_path = str(self.store.path("merged.ply"))
+        self.totals.merged_path = str(self.store.merged_path)
         self.emit(
             "stage_summary",
             stage="merging",

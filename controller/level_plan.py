@@ -14,10 +14,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 from controller.config import SessionConfig
-from controller.store import window_to_dict
+from controller.records import LevelPlan, PlannedRoi
 from selscan.device_grid import SessionGrid
 from selscan.planning import AngularLimits, Plan, PlanParams, RoiRequest, plan_windows
 from selscan.planning import check_limits as check_window_limits
@@ -50,25 +49,21 @@ def budget_points(
     return max(0, min(left)) if left else None
 
 
-def plan_to_json(plan: Plan, parents: dict[int, int], values: dict[int, float]) -> dict[str, Any]:
-    """The JSON form of a level's plan: the planned ROIs with their windows, and what was left."""
-    return {
-        "order": list(plan.order),
-        "over_budget": list(plan.over_budget),
-        "empty": list(plan.empty),
-        "skipped_small": plan.skipped_small,
-        "rois": [
-            {
-                "roi_id": rid,
-                "parent": parents.get(rid, -1),
-                "value": values.get(rid, 0.0),
-                "points": plan.roi_points.get(rid, 0),
-                "windows": [window_to_dict(w) for w in plan.windows_of(rid)],
-            }
-            for rid in plan.order
-            if plan.roi_points.get(rid)
-        ],
-    }
+def _planned_rois(
+    plan: Plan, parents: dict[int, int], values: dict[int, float]
+) -> tuple[PlannedRoi, ...]:
+    """The planned ROIs with their windows, in planning order (those with rays only)."""
+    return tuple(
+        PlannedRoi(
+            roi_id=rid,
+            parent=parents.get(rid, -1),
+            value=values.get(rid, 0.0),
+            points=plan.roi_points.get(rid, 0),
+            windows=tuple(plan.windows_of(rid)),
+        )
+        for rid in plan.order
+        if plan.roi_points.get(rid)
+    )
 
 
 def plan_level(
@@ -79,8 +74,8 @@ def plan_level(
     limits: AngularLimits,
     first_roi_id: int,
     budget: int | None,
-) -> tuple[dict[str, Any], int]:
-    """Select and plan the ROIs of ``level``; returns the plan's JSON and its candidate count.
+) -> tuple[LevelPlan, int]:
+    """Select and plan the ROIs of ``level``; returns the plan and its candidate count.
 
     Raises
     ------
@@ -129,13 +124,17 @@ def plan_level(
         )
         plan = plan_windows(requests, origin, params, limits)
     check_window_limits([w.window for w in plan.windows], limits)
-    plan_json = plan_to_json(plan, parents, values)
-    plan_json.update(
+    level_plan = LevelPlan(
         level=level,
+        order=tuple(plan.order),
+        over_budget=tuple(plan.over_budget),
+        empty=tuple(plan.empty),
+        skipped_small=plan.skipped_small,
+        rois=_planned_rois(plan, parents, values),
         step_deg=step.pan_deg,
         tilt_step_deg=step.tilt_deg,
         nominal_step_deg=config.fine.step_of_level(level),
         next_roi_id=next_id,
         rays=plan.n_points,
     )
-    return plan_json, len(requests)
+    return level_plan, len(requests)

@@ -11,7 +11,9 @@ Layout::
       plans/level-<L>.json     the selected ROIs and their planned windows
       clouds/coarse.ply, clouds/level-<L>.ply, merged.ply
 
-Raster keys are ``coarse`` and ``L<level>-R<roi>-W<window>``. Every file is written atomically:
+Every path inside the directory is computed here from a typed key
+(:mod:`controller.session_keys`), and every stored file is parsed here (plans through
+:mod:`controller.records`), by loaders that name a damaged file. Every file is written atomically:
 a temporary file in the same directory, flushed and fsynced, then renamed over the target (and
 the directory fsynced), so each file is complete or absent; a kill loses at most the block in
 flight. Leftover temporary files (``*.tmp``) are ignored, and removed once a controller holds the
@@ -25,15 +27,33 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from controller.errors import NotASessionError, SessionStorageError
+from controller.records import (
+    LevelPlan,
+    plan_from_json,
+    plan_to_json,
+    window_from_dict,
+    window_to_dict,
+)
+from controller.session_keys import (
+    MERGED,
+    MODELS,
+    PLANS,
+    RASTERS,
+    ModelKey,
+    PlanKey,
+    RasterKey,
+    stage_cloud_relpath,
+)
 from drivers.interface import SampleBlock
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
@@ -44,6 +64,64 @@ EVENTS = "events.jsonl"
 FORMAT = "selscan-session/1"
 _CHUNK = re.compile(r"^rows-(\d{5,})-(\d{5,})\.npz$")
 _BLOCK_FIELDS = tuple(f.name for f in fields(SampleBlock))
+_BLOCK_DTYPES: dict[str, type[np.generic]] = {
+    "row": np.int32,
+    "col": np.int32,
+    "pan_deg": np.float64,
+    "tilt_deg": np.float64,
+    "range_m": np.float64,
+    "strength": np.uint16,
+    "flags": np.uint16,
+}
+_Key = TypeVar("_Key", RasterKey, ModelKey, PlanKey)
+_MODEL_FIELDS = ("nodes", "edges", "edge_ages", "errors", "mean", "scale", "trained_on", "meta")
+_DAMAGE: tuple[type[Exception], ...] = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
+
+
+class DamagedFileError(SessionStorageError):
+    """A stored file that exists but cannot be read back: truncated, emptied or overwritten.
+
+    ``path`` names the file, so a reader can flag it and go on with the others.
+    """
+
+    def __init__(self, path: Path, what: str, reason: BaseException | str) -> None:
+        self.path = path
+        super().__init__(f"{path}: damaged {what}: {reason}")
+
+
+def load_arrays(path: Path, what: str, names: Sequence[str]) -> dict[str, npt.NDArray[Any]]:
+    """The named arrays of one stored ``.npz``, read without unpickling anything.
+
+    Raises
+    ------
+    DamagedFileError
+        When the file is not a whole ``.npz`` holding every one of ``names``.
+    """
+    try:
+        loaded = np.load(path, allow_pickle=False)
+    except _DAMAGE as err:
+        raise DamagedFileError(path, what, err) from err
+    if not isinstance(loaded, np.lib.npyio.NpzFile):
+        raise DamagedFileError(path, what, "not an .npz archive")
+    try:
+        with loaded as data:
+            return {name: data[name] for name in names}
+    except _DAMAGE as err:
+        raise DamagedFileError(path, what, err) from err
+
+
+def load_json(path: Path, what: str) -> Any:
+    """One stored JSON file, parsed.
+
+    Raises
+    ------
+    DamagedFileError
+        When it cannot be read or is not valid JSON (a torn or overwritten file).
+    """
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DamagedFileError(path, what, err) from err
 
 
 def _fsync_dir(path: Path) -> None:
@@ -88,23 +166,6 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     data = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False).encode() + b"\n"
     with atomic_file(path) as f:
         f.write(data)
-
-
-def window_to_dict(w: ScanWindow) -> dict[str, float]:
-    """The JSON form of a window."""
-    return {
-        "pan_min_deg": w.pan_min_deg,
-        "pan_max_deg": w.pan_max_deg,
-        "tilt_min_deg": w.tilt_min_deg,
-        "tilt_max_deg": w.tilt_max_deg,
-        "pan_step_deg": w.pan_step_deg,
-        "tilt_step_deg": w.tilt_step_deg,
-    }
-
-
-def window_from_dict(d: dict[str, Any]) -> ScanWindow:
-    """Inverse of :func:`window_to_dict`."""
-    return ScanWindow(**{k: float(v) for k, v in d.items()})
 
 
 @dataclass(frozen=True)
@@ -258,12 +319,35 @@ class SessionStore:
                 events.append(json.loads(line))
         return events
 
-    # ----------------------------------------------------------------- rasters
-    def raster_dir(self, key: str) -> Path:
-        """Directory of one raster."""
-        return self.root / "rasters" / key
+    # ----------------------------------------------------------------- listings
+    def rasters(self) -> list[RasterKey]:
+        """Every raster begun or stored, in the order of their directory names."""
+        return self._listed(RASTERS, RasterKey.parse, directories=True)
 
-    def begin_raster(self, key: str, window: ScanWindow) -> None:
+    def models(self) -> list[ModelKey]:
+        """Every stored model, in the order of their file names."""
+        return self._listed(MODELS, ModelKey.parse, directories=False)
+
+    def plans(self) -> list[PlanKey]:
+        """Every stored level plan, by level."""
+        return sorted(self._listed(PLANS, PlanKey.parse, directories=False))
+
+    def _listed(
+        self, folder: str, parse: Callable[[str], _Key | None], *, directories: bool
+    ) -> list[_Key]:
+        """The keys of the entries of ``folder`` that are one (anything else is not ours)."""
+        path = self.root / folder
+        if not path.is_dir():
+            return []
+        entries = (p for p in sorted(path.iterdir()) if p.is_dir() == directories)
+        return [k for k in (parse(p.name) for p in entries) if k is not None]
+
+    # ----------------------------------------------------------------- rasters
+    def raster_dir(self, key: RasterKey) -> Path:
+        """Directory of one raster."""
+        return self.root / key.relpath
+
+    def begin_raster(self, key: RasterKey, window: ScanWindow) -> None:
         """Record the window of a raster (once; a resumed raster must keep its window).
 
         Raises
@@ -273,7 +357,7 @@ class SessionStore:
         """
         path = self.raster_dir(key) / "window.json"
         if path.exists():
-            stored = window_from_dict(json.loads(path.read_text()))
+            stored = self._read_window(key)
             if stored != window:
                 raise SessionStorageError(
                     f"{path}: the stored window {stored} differs from the planned {window}; "
@@ -282,7 +366,7 @@ class SessionStore:
             return
         write_json_atomic(path, window_to_dict(window))
 
-    def write_chunk(self, key: str, block: SampleBlock) -> Path:
+    def write_chunk(self, key: RasterKey, block: SampleBlock) -> Path:
         """Store a block of whole rows as one complete file."""
         if len(block) == 0:
             raise ValueError("an empty block has no rows to store")
@@ -293,7 +377,7 @@ class SessionStore:
             np.savez(f, **arrays)
         return path
 
-    def write_segment_time(self, key: str, first_row: int, device_seconds: float) -> None:
+    def write_segment_time(self, key: RasterKey, first_row: int, device_seconds: float) -> None:
         """Record the device time of one raster call that started at ``first_row``.
 
         The device cannot be asked for its clock while it streams, so the time of a stream is
@@ -303,7 +387,16 @@ class SessionStore:
         path = self.raster_dir(key) / f"time-{first_row:05d}-{n:03d}.json"
         write_json_atomic(path, {"first_row": first_row, "device_seconds": device_seconds})
 
-    def read_raster(self, key: str) -> RasterData:
+    def _read_window(self, key: RasterKey) -> ScanWindow:
+        path = self.raster_dir(key) / "window.json"
+        try:
+            return window_from_dict(json.loads(path.read_text()))
+        except (OSError, ValueError, TypeError) as err:
+            raise SessionStorageError(
+                f"{self.raster_dir(key)}: raster without a readable window.json"
+            ) from err
+
+    def read_raster(self, key: RasterKey) -> RasterData:
         """Every complete chunk of a raster, in row order, and where to continue.
 
         Raises
@@ -313,10 +406,7 @@ class SessionStore:
         """
         folder = self.raster_dir(key)
         seconds = 0.0
-        try:
-            window = window_from_dict(json.loads((folder / "window.json").read_text()))
-        except (OSError, ValueError, TypeError) as err:
-            raise SessionStorageError(f"{folder}: raster without a readable window.json") from err
+        window = self._read_window(key)
         for segment in folder.glob("time-*.json"):
             with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
                 seconds += float(json.loads(segment.read_text())["device_seconds"])
@@ -333,39 +423,31 @@ class SessionStore:
                     f"{path}: rows {first}-{last} do not continue row {next_row - 1}; "
                     "the raster's chunks overlap or have a gap"
                 )
-            try:
-                with np.load(path) as data:
-                    for name in _BLOCK_FIELDS:
-                        parts[name].append(data[name])
-            except (OSError, ValueError, KeyError) as err:
-                raise SessionStorageError(f"{path}: unreadable measurement chunk: {err}") from err
+            arrays = load_arrays(path, "measurement chunk", _BLOCK_FIELDS)
+            for name in _BLOCK_FIELDS:
+                parts[name].append(arrays[name])
             next_row = last + 1
-        dtypes = {
-            "row": np.int32,
-            "col": np.int32,
-            "pan_deg": np.float64,
-            "tilt_deg": np.float64,
-            "range_m": np.float64,
-            "strength": np.uint16,
-            "flags": np.uint16,
-        }
         arrays = {
-            name: np.concatenate(parts[name]).astype(dtypes[name], copy=False)
+            name: np.concatenate(parts[name]).astype(_BLOCK_DTYPES[name], copy=False)
             if parts[name]
-            else np.zeros(0, dtype=dtypes[name])
+            else np.zeros(0, dtype=_BLOCK_DTYPES[name])
             for name in _BLOCK_FIELDS
         }
         return RasterData(
             **arrays, window=window, next_row=next_row, device_seconds=seconds, chunks=len(chunks)
         )
 
-    def has_raster(self, key: str) -> bool:
+    def has_raster(self, key: RasterKey) -> bool:
         """Whether a raster was begun."""
         return (self.raster_dir(key) / "window.json").exists()
 
-    # ----------------------------------------------------------------- models, plans, JSON
+    # ----------------------------------------------------------------- models
     def write_model(
-        self, key: str, neural_map: NeuralMap, norm: Normalization, trained_on: npt.NDArray[Any]
+        self,
+        key: ModelKey,
+        neural_map: NeuralMap,
+        norm: Normalization,
+        trained_on: npt.NDArray[Any],
     ) -> None:
         """Store a trained map, its normalisation and the sample ids it was trained on."""
         meta = json.dumps(
@@ -377,7 +459,7 @@ class SessionStore:
                 "mode": norm.mode,
             }
         )
-        with atomic_file(self.root / "models" / f"{key}.npz") as f:
+        with atomic_file(self.root / key.relpath) as f:
             np.savez(
                 f,
                 nodes=neural_map.nodes,
@@ -390,43 +472,66 @@ class SessionStore:
                 meta=np.array(meta),
             )
 
-    def read_model(self, key: str) -> tuple[NeuralMap, Normalization, npt.NDArray[np.int64]] | None:
+    def read_model(
+        self, key: ModelKey
+    ) -> tuple[NeuralMap, Normalization, npt.NDArray[np.int64]] | None:
         """A stored map, or None when the stage has not finished."""
-        path = self.root / "models" / f"{key}.npz"
+        path = self.root / key.relpath
         if not path.exists():
             return None
+        d = load_arrays(path, "model", _MODEL_FIELDS)
         try:
-            with np.load(path) as d:
-                meta = json.loads(str(d["meta"]))
-                nm = NeuralMap(
-                    d["nodes"],
-                    d["edges"],
-                    d["edge_ages"],
-                    d["errors"],
-                    int(meta["signals"]),
-                    float(meta["epochs"]),
-                    float(meta["train_seconds"]),
-                    str(meta["stop_reason"]),
-                )
-                norm = Normalization(d["mean"], d["scale"], meta["mode"])
-                return nm, norm, d["trained_on"].astype(np.int64)
-        except (OSError, ValueError, KeyError) as err:
-            raise SessionStorageError(f"{path}: unreadable model: {err}") from err
+            meta = json.loads(str(d["meta"]))
+            nm = NeuralMap(
+                d["nodes"],
+                d["edges"],
+                d["edge_ages"],
+                d["errors"],
+                int(meta["signals"]),
+                float(meta["epochs"]),
+                float(meta["train_seconds"]),
+                str(meta["stop_reason"]),
+            )
+            norm = Normalization(d["mean"], d["scale"], meta["mode"])
+        except (ValueError, KeyError, TypeError) as err:
+            raise DamagedFileError(path, "model", err) from err
+        return nm, norm, d["trained_on"].astype(np.int64)
 
-    def write_json(self, relpath: str, obj: Any) -> None:
-        """Atomically write a JSON file inside the session."""
-        write_json_atomic(self.root / relpath, obj)
+    # ----------------------------------------------------------------- plans
+    def write_plan(self, plan: LevelPlan) -> None:
+        """Store a level's plan (``plans/level-<L>.json``)."""
+        write_json_atomic(self.root / PlanKey(plan.level).relpath, plan_to_json(plan))
 
-    def read_json(self, relpath: str) -> Any | None:
-        """A JSON file inside the session, or None when it does not exist."""
-        path = self.root / relpath
+    def read_plan(self, key: PlanKey) -> LevelPlan | None:
+        """A stored level plan, or None when the level has not been planned.
+
+        Raises
+        ------
+        SessionStorageError
+            When the file is unreadable or is not a level plan.
+        """
+        path = self.root / key.relpath
         if not path.exists():
             return None
+        data = load_json(path, "level plan")
         try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError) as err:
-            raise SessionStorageError(f"{path}: unreadable: {err}") from err
+            return plan_from_json(data)
+        except ValueError as err:
+            raise DamagedFileError(path, "level plan", err) from err
 
-    def path(self, relpath: str) -> Path:
-        """Absolute path of a file in the session."""
-        return self.root / relpath
+    # ----------------------------------------------------------------- clouds
+    def stage_cloud_path(self, level: int) -> Path:
+        """Where the cloud of one stage goes (level 0: the coarse scan); its folder is made."""
+        path = self.root / stage_cloud_relpath(level)
+        path.parent.mkdir(exist_ok=True)
+        return path
+
+    @property
+    def merged_path(self) -> Path:
+        """Where the merged model goes (``merged.ply``)."""
+        return self.root / MERGED
+
+    @property
+    def manifest_path(self) -> Path:
+        """The session's manifest (``manifest.json``)."""
+        return self.root / MANIFEST

@@ -14,8 +14,6 @@ import numpy as np
 
 from controller.store import SessionStore
 
-COARSE_KEY = "coarse"
-
 
 @dataclass(frozen=True)
 class StoredCounts:
@@ -44,18 +42,13 @@ def stored_counts(store: SessionStore) -> StoredCounts:
     """
     rays = {True: 0, False: 0}
     points = {True: 0, False: 0}
-    folder = store.path("rasters")
-    if folder.is_dir():
-        for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
-            data = store.read_raster(sub.name)
-            coarse = sub.name == COARSE_KEY
-            rays[coarse] += len(data)
-            points[coarse] += int(np.isfinite(data.range_m).sum())
+    for key in store.rasters():
+        data = store.read_raster(key)
+        rays[key.is_coarse] += len(data)
+        points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
     rois, levels = 0, 0
-    plans = store.path("plans")
-    if plans.is_dir():
-        for plan in sorted(plans.glob("level-*.json")):
-            stored = store.read_json(f"plans/{plan.name}")
-            rois += len(stored["rois"]) if stored else 0
-            levels += 1
+    for plan_key in store.plans():
+        plan = store.read_plan(plan_key)
+        rois += len(plan.rois) if plan else 0
+        levels += 1
     return StoredCounts(rays[True], points[True], rays[False], points[False], rois, levels)

@@ -31,15 +31,13 @@ def collect(session_dir: Path) -> dict[str, object]:
     from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
-    if not (session_dir / "manifest.json").exists():
+    if not store.manifest_path.exists():
         store = SessionStore.open(session_dir)  # raises the "not a session" error
     manifest = store.read_manifest()
     rasters = {}
-    folder = session_dir / "rasters"
-    if folder.is_dir():
-        for sub in sorted(folder.iterdir()):
-            data = store.read_raster(sub.name)
-            rasters[sub.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
+    for key in store.rasters():
+        data = store.read_raster(key)
+        rasters[key.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
     last_run = manifest.get("runs", [{}])[-1]
     counts = stored_counts(store)
     return {

@@ -7,7 +7,6 @@ merged model is shown only once ``merged.ply`` exists.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.errors import NotASessionError, SessionStorageError
+from controller.records import LevelPlan
+from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
@@ -23,7 +24,6 @@ from selscan.roi import RoiDetection, detect_regions
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-_FINE_KEY = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
 
 
 class ReportInputError(SessionStorageError):
@@ -58,7 +58,7 @@ class SessionView:
     coarse: FloatArray
     coarse_rays: int
     map: MapView | None
-    plans: dict[int, dict[str, Any]] = field(default_factory=dict)
+    plans: dict[int, LevelPlan] = field(default_factory=dict)
     fine: list[FineCloud] = field(default_factory=list)
     merged: FloatArray | None = None
     merged_level: IntArray | None = None
@@ -77,7 +77,7 @@ def load_session(root: Path) -> SessionView:
     root = Path(root)
     if not root.is_dir():
         raise ReportInputError(f"{root}: no such session directory; give the --out of a session")
-    if not (root / "manifest.json").exists():
+    if not SessionStore(root).manifest_path.exists():
         raise ReportInputError(
             f"{root}: not a selscan session (no manifest.json); give a directory made by "
             "`selscan run` or `selscan demo`"
@@ -90,12 +90,12 @@ def load_session(root: Path) -> SessionView:
         raise ReportInputError(str(err)) from err
     manifest = store.read_manifest()
     offset = _beam_offset(manifest)
-    if not store.has_raster("coarse"):
+    if not store.has_raster(RasterKey.COARSE):
         raise ReportInputError(
             f"{root}: the session has no data yet (no coarse scan, state "
             f"{manifest.get('state', 'idle')!r}); run or resume it first: `selscan resume {root}`"
         )
-    raster = store.read_raster("coarse")
+    raster = store.read_raster(RasterKey.COARSE)
     coarse = _valid(points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset))
     if coarse.shape[0] < 3:
         raise ReportInputError(
@@ -105,11 +105,11 @@ def load_session(root: Path) -> SessionView:
     view = SessionView(root, manifest, coarse, len(raster), _map_view(store, manifest, coarse))
     view.plans = _plans(store)
     view.fine = _fine_clouds(store, offset)
-    if (root / "merged.ply").exists():
+    if store.merged_path.exists():
         from selscan.cloud_io import CloudFormatError, read_cloud
 
         try:
-            merged = read_cloud(root / "merged.ply", drop_nonfinite=True)
+            merged = read_cloud(store.merged_path, drop_nonfinite=True)
         except CloudFormatError as err:
             raise SessionStorageError(str(err)) from err
         view.merged = merged.points
@@ -149,7 +149,7 @@ def _roi_factor(manifest: dict[str, Any]) -> float:
 
 
 def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray) -> MapView | None:
-    stored = store.read_model("coarse")
+    stored = store.read_model(ModelKey.COARSE)
     if stored is None:
         return None
     neural_map, norm, _ = stored
@@ -157,30 +157,24 @@ def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray)
     return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map)
 
 
-def _plans(store: SessionStore) -> dict[int, dict[str, Any]]:
-    plans: dict[int, dict[str, Any]] = {}
-    for path in sorted((store.root / "plans").glob("level-*.json")):
-        level = path.stem.removeprefix("level-")
-        if level.isdigit():
-            data = store.read_json(f"plans/{path.name}")
-            if isinstance(data, dict):
-                plans[int(level)] = data
+def _plans(store: SessionStore) -> dict[int, LevelPlan]:
+    plans: dict[int, LevelPlan] = {}
+    for key in store.plans():
+        plan = store.read_plan(key)
+        if plan is not None:
+            plans[key.level] = plan
     return plans
 
 
 def _fine_clouds(store: SessionStore, offset: tuple[float, float, float]) -> list[FineCloud]:
     """Every fine raster's valid points, grouped by (level, ROI)."""
-    folder = store.root / "rasters"
     groups: dict[tuple[int, int], list[FloatArray]] = {}
-    if folder.is_dir():
-        for sub in sorted(folder.iterdir()):
-            match = _FINE_KEY.match(sub.name)
-            if match is None:
-                continue
-            data = store.read_raster(sub.name)
-            pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
-            key = (int(match.group(1)), int(match.group(2)))
-            groups.setdefault(key, []).append(pts)
+    for key in store.rasters():
+        if key.is_coarse:
+            continue
+        data = store.read_raster(key)
+        pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
+        groups.setdefault((key.level, key.roi_id), []).append(pts)
     return [
         FineCloud(level, roi, np.concatenate(parts))
         for (level, roi), parts in sorted(groups.items())

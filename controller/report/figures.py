@@ -158,7 +158,7 @@ def roi_figure(view: SessionView) -> FigureSpec | None:
     plan = view.plans.get(1)
     if plan is None:
         return None
-    rois = [int(r["roi_id"]) for r in plan.get("rois", [])]
+    rois = [r.roi_id for r in plan.rois]
     fine = {f.roi_id: f for f in view.fine if f.level == 1}
     colours = palette(max(len(rois), 1))
     layers: list[PointLayer | LineLayer] = [
@@ -173,13 +173,13 @@ def roi_figure(view: SessionView) -> FigureSpec | None:
         scanned += 1
         layers.append(PointLayer(cloud.points, _solid(cloud.points.shape[0], _rgb(colours[i]))))
         legend.append((f"ROI {rid}: {cloud.points.shape[0]} points", _rgb(colours[i])))
-    windows = sum(len(r.get("windows", [])) for r in plan.get("rois", []))
+    windows = sum(len(r.windows) for r in plan.rois)
     strategy = view.manifest.get("config", {}).get("roi", {}).get("strategy", "?")
     return FigureSpec(
         "rois",
         "Regions of interest (level 1)",
         f"{len(rois)} ROIs chosen by the {strategy!r} rule, planned as {windows} windows at "
-        f"{plan.get('step_deg', '?')} deg; {scanned} scanned so far, each coloured by its "
+        f"{plan.step_deg} deg; {scanned} scanned so far, each coloured by its "
         "fine points.",
         tuple(layers),
         legend=_capped(legend),

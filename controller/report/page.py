@@ -92,15 +92,15 @@ def _roi_tables(view: SessionView) -> str:
     out = []
     for level, plan in sorted(view.plans.items()):
         rows = "".join(
-            f"<tr><td class='num'>{_e(r.get('roi_id'))}</td><td class='num'>"
-            f"{_e(r.get('parent'))}</td><td class='num'>{_e(_num(r.get('value')))}</td>"
-            f"<td class='num'>{_e(r.get('points'))}</td><td class='num'>"
-            f"{len(r.get('windows', []))}</td></tr>"
-            for r in plan.get("rois", [])
+            f"<tr><td class='num'>{_e(r.roi_id)}</td><td class='num'>"
+            f"{_e(r.parent)}</td><td class='num'>{_e(_num(r.value))}</td>"
+            f"<td class='num'>{_e(r.points)}</td><td class='num'>"
+            f"{len(r.windows)}</td></tr>"
+            for r in plan.rois
         )
         out.append(
-            f"<h3>Level {level}: {len(plan.get('rois', []))} ROIs at "
-            f"{_e(plan.get('step_deg', '?'))} deg</h3><table><tr><th>ROI</th><th>parent</th>"
+            f"<h3>Level {level}: {len(plan.rois)} ROIs at "
+            f"{_e(plan.step_deg)} deg</h3><table><tr><th>ROI</th><th>parent</th>"
             f"<th>value</th><th>planned rays</th><th>windows</th></tr>{rows}</table>"
         )
     return "".join(out)

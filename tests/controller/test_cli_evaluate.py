@@ -107,7 +107,7 @@ def test_a_real_session_store_directory_is_read(
 ) -> None:
     store = SessionStore.create(tmp_path / "s", {"state": "done", "merged": "merged.ply",
                                                  "points_coarse": 9, "rays": 12})  # fmt: skip
-    write_cloud(store.path("merged.ply"), read_points(files["cloud"]))
+    write_cloud(store.merged_path, read_points(files["cloud"]))
     code, out, err = run([str(store.root), "--mesh", str(files["mesh"]), "--json", *FAST], capsys)
     assert code == ExitCode.OK, err
     assert json.loads(out)["cost"] == {"points_acquired": 9, "rays_fired": 12,

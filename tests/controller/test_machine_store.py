@@ -10,6 +10,7 @@ from statemachine.exceptions import TransitionNotAllowed
 
 from controller.errors import SessionStorageError
 from controller.machine import ACTIVE_STATES, ScanMachine, mermaid_diagram
+from controller.session_keys import RasterKey
 from controller.store import SessionStore, atomic_file
 from drivers.interface import SampleBlock
 from selscan.windows import ScanWindow
@@ -76,21 +77,23 @@ def block(rows: list[int], cols: int = 3) -> SampleBlock:
 def test_chunks_round_trip_and_resume_point(tmp_path):
     store = SessionStore.create(tmp_path / "s", {"config": {}})
     window = ScanWindow.square((0, 2), (0, 4), 1.0)
-    store.begin_raster("coarse", window)
-    store.write_chunk("coarse", block([0]))
-    store.write_chunk("coarse", block([1, 2]))
-    store.write_segment_time("coarse", 0, 1.25)
-    (store.raster_dir("coarse") / ".rows-00003-00003.npz.x.tmp").write_bytes(b"torn")
+    store.begin_raster(RasterKey.COARSE, window)
+    store.write_chunk(RasterKey.COARSE, block([0]))
+    store.write_chunk(RasterKey.COARSE, block([1, 2]))
+    store.write_segment_time(RasterKey.COARSE, 0, 1.25)
+    (store.raster_dir(RasterKey.COARSE) / ".rows-00003-00003.npz.x.tmp").write_bytes(b"torn")
     reopened = SessionStore.open(tmp_path / "s")
-    data = reopened.read_raster("coarse")
+    data = reopened.read_raster(RasterKey.COARSE)
     assert data.next_row == 3
     assert not data.complete
     assert len(data) == 9
     assert data.device_seconds == 1.25
     np.testing.assert_array_equal(data.row, [0, 0, 0, 1, 1, 1, 2, 2, 2])
-    assert list(store.raster_dir("coarse").glob(".*.tmp")), "open alone must not delete files"
+    assert list(store.raster_dir(RasterKey.COARSE).glob(".*.tmp")), (
+        "open alone must not delete files"
+    )
     with reopened.lock():
-        assert not list(store.raster_dir("coarse").glob(".*.tmp")), "leftovers are cleaned"
+        assert not list(store.raster_dir(RasterKey.COARSE).glob(".*.tmp")), "leftovers are cleaned"
 
 
 def test_one_controller_per_session(tmp_path):
@@ -105,18 +108,18 @@ def test_one_controller_per_session(tmp_path):
 
 def test_overlapping_chunks_are_reported(tmp_path):
     store = SessionStore.create(tmp_path / "s", {})
-    store.begin_raster("coarse", ScanWindow.square((0, 2), (0, 4), 1.0))
-    store.write_chunk("coarse", block([0, 1]))
-    store.write_chunk("coarse", block([1]))
+    store.begin_raster(RasterKey.COARSE, ScanWindow.square((0, 2), (0, 4), 1.0))
+    store.write_chunk(RasterKey.COARSE, block([0, 1]))
+    store.write_chunk(RasterKey.COARSE, block([1]))
     with pytest.raises(SessionStorageError, match="overlap or have a gap"):
-        store.read_raster("coarse")
+        store.read_raster(RasterKey.COARSE)
 
 
 def test_a_changed_window_is_refused(tmp_path):
     store = SessionStore.create(tmp_path / "s", {})
-    store.begin_raster("coarse", ScanWindow.square((0, 2), (0, 4), 1.0))
+    store.begin_raster(RasterKey.COARSE, ScanWindow.square((0, 2), (0, 4), 1.0))
     with pytest.raises(SessionStorageError, match="differs from the planned"):
-        store.begin_raster("coarse", ScanWindow.square((0, 3), (0, 4), 1.0))
+        store.begin_raster(RasterKey.COARSE, ScanWindow.square((0, 3), (0, 4), 1.0))
 
 
 def test_atomic_file_leaves_old_content_on_error(tmp_path):

@@ -19,6 +19,7 @@ from controller.report.data import load_session
 from controller.report.render_mpl import HEIGHT_PX, WIDTH_PX
 from controller.report.render_o3d import probe_open3d
 from controller.session import start_session
+from controller.session_keys import ModelKey
 from controller.store import SessionStore
 
 from session_helpers import small_config  # isort: skip
@@ -86,7 +87,7 @@ def test_the_page_names_the_figures_numbers_and_configuration(session: Path, rep
     manifest = json.loads((session / "manifest.json").read_text())
     for title in TITLES:
         assert title in page
-    model = SessionStore(session).read_model("coarse")
+    model = SessionStore(session).read_model(ModelKey.COARSE)
     assert model is not None
     plan = json.loads((session / "plans" / "level-1.json").read_text())
     numbers = {

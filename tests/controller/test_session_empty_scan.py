@@ -17,6 +17,7 @@ from controller.cli import main
 from controller.errors import EmptyScanError
 from controller.exit_codes import ExitCode
 from controller.session import driver_from_config, resume_session, start_session
+from controller.session_keys import RasterKey
 from controller.store import SessionStore
 
 EMPTY = {"pan_deg": [100.0, 110.0], "tilt_deg": [25.0, 30.0], "step_deg": 2.0}
@@ -45,7 +46,7 @@ def test_an_empty_coarse_window_stops_with_a_named_error(tmp_path: Path) -> None
     )
     assert manifest["stages"]["coarse"]["points"] == 0
     assert manifest["stages"]["coarse"]["rays"] == 15
-    raster = SessionStore(out).read_raster("coarse")
+    raster = SessionStore(out).read_raster(RasterKey.COARSE)
     assert raster.complete
     assert len(raster) == 15
     assert not (out / "models").exists()

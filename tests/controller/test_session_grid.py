@@ -14,6 +14,7 @@ import pytest
 
 from controller.errors import ConfigError, SessionAborted
 from controller.session import resume_session, start_session
+from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
 from selscan.device_grid import SessionGrid
 from selscan.geometry import points_from_polar
@@ -54,7 +55,7 @@ def test_the_manifest_records_the_effective_grid_beside_the_config(session: Path
     assert grid.coarse_step.pan_deg == pytest.approx(19 * RES)
     assert grid.coarse_step.tilt_deg == pytest.approx(19 * RES)
     assert grid.fine_step(1).pan_deg == pytest.approx(10 * RES)
-    coarse = SessionStore.open(session).read_raster("coarse")
+    coarse = SessionStore.open(session).read_raster(RasterKey.COARSE)
     assert coarse.window == grid.coarse_window
     # The poses the head reported are the grid's, pose for pose.
     np.testing.assert_allclose(np.unique(coarse.pan_deg), grid.coarse_window.pan_values())
@@ -67,7 +68,7 @@ def _selected_cells(session: Path, grid: SessionGrid) -> list[tuple[int, int]]:
     """Re-run the session's strategy on its stored coarse scan: the flagged cells' poses."""
     store = SessionStore.open(session)
     manifest = store.read_manifest()
-    raster = store.read_raster("coarse")
+    raster = store.read_raster(RasterKey.COARSE)
     points = points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m).reshape(-1, 3)
     scan = ScanCloud(
         grid.coarse_step.pan_deg,
@@ -77,7 +78,7 @@ def _selected_cells(session: Path, grid: SessionGrid) -> list[tuple[int, int]]:
         points,
         grid.coarse_step.tilt_deg,
     )
-    model = MapModel(*store.read_model("coarse"))
+    model = MapModel(*store.read_model(ModelKey.COARSE))
     dev = manifest["device"]
     limits = AngularLimits(
         dev["pan"]["min_deg"], dev["pan"]["max_deg"], dev["tilt"]["min_deg"], dev["tilt"]["max_deg"]
@@ -106,7 +107,7 @@ def test_fine_poses_cover_every_flagged_coarse_cell_to_the_far_side(session: Pat
     assert far_pan > 9.0, "no flagged cell on the far side: the test would not see the drift"
     store = SessionStore.open(session)
     visited: set[tuple[int, int]] = set()
-    for key in (p.name for p in (session / "rasters").iterdir() if p.name.startswith("L1-")):
+    for key in (k for k in store.rasters() if k.level == 1):
         data = store.read_raster(key)
         visited |= set(zip(positions(data.pan_deg), positions(data.tilt_deg), strict=True))
     origin = tuple(positions(np.array([grid.origin.pan_deg, grid.origin.tilt_deg])))

@@ -125,7 +125,7 @@ def test_abort_mid_fine_scan_keeps_data_then_resume_matches(tmp_path: Path, refe
     assert wrapped[0].safe_stops >= 1
     store = SessionStore.open(out)
     assert store.read_manifest()["state"] == "aborted"
-    fine = sorted(p.name for p in (out / "rasters").iterdir() if p.name.startswith("L1-"))
+    fine = [k for k in store.rasters() if k.level == 1]
     assert fine, "the fine data acquired before the abort is gone"
     assert sum(len(store.read_raster(k)) for k in fine) >= 3
     assert not (out / "merged.ply").exists()

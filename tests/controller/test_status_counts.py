@@ -15,6 +15,7 @@ from controller.commands.status import collect
 from controller.errors import SessionAborted
 from controller.job import ScanJob
 from controller.session import start_session
+from controller.session_keys import RasterKey
 from controller.store import SessionStore
 from controller.stored_counts import stored_counts
 
@@ -64,7 +65,9 @@ def test_status_of_an_aborted_session_counts_the_stored_rasters(
     fine = [k for k in keys if k.startswith("L1-")]
     assert fine
 
-    def returns(key: str) -> int:
+    def returns(name: str) -> int:
+        key = RasterKey.parse(name)
+        assert key is not None, name
         return int(np.isfinite(store.read_raster(key).range_m).sum())
 
     coarse_points = returns("coarse")

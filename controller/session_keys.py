@@ -1,0 +1,141 @@
+"""The names of what a session stores: one typed key per artifact, its path computed here once.
+
+A key is what the job and the readers of a session speak in; :class:`~controller.store.SessionStore`
+turns it into a file. Raster keys are ``coarse`` and ``L<level>-R<roi>-W<window>``, model keys
+``coarse`` and ``L<level>-R<roi>`` (the source cloud the map was trained on), plan keys
+``level-<L>``. Each key parses its own name back (``parse``), so no reader needs a pattern.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import ClassVar
+
+RASTERS = "rasters"
+MODELS = "models"
+PLANS = "plans"
+CLOUDS = "clouds"
+MERGED = "merged.ply"
+
+_FINE_RASTER = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
+_FINE_MODEL = re.compile(r"^L(\d+)-R(\d+)$")
+_PLAN = re.compile(r"^level-(\d+)\.json$")
+COARSE = "coarse"
+
+
+@dataclass(frozen=True)
+class RasterKey:
+    """One raster: the coarse scan (level 0, ROI -1, window 0) or one fine window."""
+
+    level: int
+    roi_id: int
+    window: int
+
+    COARSE: ClassVar[RasterKey]
+
+    @classmethod
+    def fine(cls, level: int, roi_id: int, window: int) -> RasterKey:
+        """The raster of window ``window`` of ROI ``roi_id`` at ``level`` (1 and up)."""
+        if level < 1:
+            raise ValueError(f"a fine raster is at level 1 or above, not {level}")
+        return cls(level, roi_id, window)
+
+    @property
+    def is_coarse(self) -> bool:
+        """Whether this is the coarse scan."""
+        return self.level == 0
+
+    @property
+    def name(self) -> str:
+        """The raster's directory name inside ``rasters/``."""
+        if self.is_coarse:
+            return COARSE
+        return f"L{self.level}-R{self.roi_id:04d}-W{self.window:03d}"
+
+    @property
+    def relpath(self) -> str:
+        """The raster's directory, relative to the session root."""
+        return f"{RASTERS}/{self.name}"
+
+    @classmethod
+    def parse(cls, name: str) -> RasterKey | None:
+        """The key of a directory name in ``rasters/``, or None when it is not one."""
+        if name == COARSE:
+            return cls.COARSE
+        match = _FINE_RASTER.match(name)
+        if match is None or int(match.group(1)) < 1:
+            return None
+        key = cls(int(match.group(1)), int(match.group(2)), int(match.group(3)))
+        return key if key.name == name else None  # one spelling per key (no "L01-...")
+
+
+RasterKey.COARSE = RasterKey(0, -1, 0)
+
+
+@dataclass(frozen=True)
+class ModelKey:
+    """The map trained on one source cloud: the coarse scan (level 0) or one ROI's fine cloud.
+
+    The map of a source at level ``L`` starts the selection of level ``L + 1``.
+    """
+
+    source_level: int
+    roi_id: int
+
+    COARSE: ClassVar[ModelKey]
+
+    @property
+    def name(self) -> str:
+        """The model's file stem inside ``models/``."""
+        if self.source_level == 0:
+            return COARSE
+        return f"L{self.source_level}-R{self.roi_id:04d}"
+
+    @property
+    def relpath(self) -> str:
+        """The model's file, relative to the session root."""
+        return f"{MODELS}/{self.name}.npz"
+
+    @classmethod
+    def parse(cls, filename: str) -> ModelKey | None:
+        """The key of a file name in ``models/``, or None when it is not one."""
+        stem, dot, ext = filename.rpartition(".")
+        if not dot or ext != "npz":
+            return None
+        if stem == COARSE:
+            return cls.COARSE
+        match = _FINE_MODEL.match(stem)
+        if match is None or int(match.group(1)) < 1:
+            return None
+        key = cls(int(match.group(1)), int(match.group(2)))
+        return key if key.name == stem else None
+
+
+ModelKey.COARSE = ModelKey(0, -1)
+
+
+@dataclass(frozen=True, order=True)
+class PlanKey:
+    """The ROI plan of one level (1 and up)."""
+
+    level: int
+
+    @property
+    def relpath(self) -> str:
+        """The plan's file, relative to the session root."""
+        return f"{PLANS}/level-{self.level}.json"
+
+    @classmethod
+    def parse(cls, filename: str) -> PlanKey | None:
+        """The key of a file name in ``plans/``, or None when it is not one."""
+        match = _PLAN.match(filename)
+        if match is None or int(match.group(1)) < 1:
+            return None
+        key = cls(int(match.group(1)))
+        return key if key.relpath == f"{PLANS}/{filename}" else None
+
+
+def stage_cloud_relpath(level: int) -> str:
+    """The cloud of one stage: ``clouds/coarse.ply`` (level 0) or ``clouds/level-<L>.ply``."""
+    return f"{CLOUDS}/{COARSE}.ply" if level == 0 else f"{CLOUDS}/level-{level}.ply"
