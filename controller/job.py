@@ -10,18 +10,18 @@ store, ends with the same merged model as an uninterrupted run.
 Safe points are the moments between two stored blocks and between stages. There a pause request
 (Ctrl-C once) stops the raster stream, makes the head safe and asks the operator; an abort
 request (Ctrl-C twice, or "a" at the prompt) ends the session in ``aborted`` with everything
-acquired so far on disk. Recoverable device faults (timeouts, protocol errors, a lost link,
-device fault replies) are retried ``retry.max_attempts`` times per operation without progress.
-On every failure or abort the head is halted and the laser switched off.
+acquired so far on disk. The rasters themselves, and the retries of recoverable device faults,
+are run by :class:`~controller.window_runner.WindowRunner`. On every failure or abort the head
+is halted and the laser switched off.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, TypeVar
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -33,13 +33,7 @@ from controller.machine import ScanMachine
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
 from controller.store import RasterData, SessionStore
-from drivers.errors import (
-    DeviceConnectionError,
-    DeviceFault,
-    DeviceTimeoutError,
-    LimitError,
-    ProtocolError,
-)
+from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.geometry import points_from_polar
@@ -50,16 +44,9 @@ from selscan.planning import check_limits as check_window_limits
 from selscan.selection import MapModel, ScanCloud
 from selscan.windows import ScanWindow
 
-RECOVERABLE: tuple[type[Exception], ...] = (
-    DeviceTimeoutError,
-    ProtocolError,
-    DeviceConnectionError,
-    DeviceFault,
-)
 MIN_MODEL_POINTS = 20
 MIN_COARSE_POINTS = 3
 """Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
-T = TypeVar("T")
 
 
 class JobListener(Protocol):
@@ -78,6 +65,13 @@ class Source:
     roi_id: int
     scan: ScanCloud
     windows: tuple[ScanWindow, ...]
+
+    def level_cloud(self) -> LevelCloud:
+        """The cloud as the merge takes it (level 0 and ROI -1 for the coarse scan)."""
+        s = self.scan
+        return LevelCloud(
+            self.level, self.roi_id, s.step_deg, s.pan_deg, s.tilt_deg, s.points, self.windows
+        )
 
 
 @dataclass
@@ -132,7 +126,6 @@ class ScanJob:
         self.driver = driver
         self.listeners = list(listeners)
         self.pause_prompt = pause_prompt or (lambda: True)
-        self.sleep = sleep
         self.machine = ScanMachine(listeners=list(machine_listeners))
         self.totals = SessionTotals()
         self.info: DeviceInfo | None = None
@@ -140,8 +133,16 @@ class ScanJob:
         self.error: BaseException | None = None
         self._pause_requested = False
         self._abort_requested = False
-        self._progress = 0
         self.grid: SessionGrid | None = None
+        self.runner = WindowRunner(
+            driver,
+            store,
+            config.retry,
+            emit=self.emit,
+            safe_point=self._safe_point,
+            stop_requested=lambda: self._pause_requested or self._abort_requested,
+            sleep=sleep,
+        )
         offset = config.driver.options.get("beam_offset_m")
         self._offset = (0.0, 0.0, 0.0) if not isinstance(offset, list) else tuple(offset)
 
@@ -201,10 +202,10 @@ class ScanJob:
             self.machine.send("start")
             self._connect()
             self.machine.send("connected")
-            self._coarse()
+            coarse = self._coarse()
             self.machine.send("coarse_done")
-            self._levels()
-            self._merge()
+            fine = self._levels(coarse)
+            self._merge(coarse, fine)
             self.machine.send("merged")
         except (SessionAborted, KeyboardInterrupt) as err:
             self._make_safe()
@@ -243,36 +244,9 @@ class ScanJob:
         except Exception as err:  # closing must not mask the session's own outcome
             self.emit("warning", message=f"closing the driver failed: {err}")
 
-    # ----------------------------------------------------------------- retry
-    def _with_retry(self, what: str, action: Callable[[], T]) -> T:
-        attempts = 0
-        while True:
-            self._safe_point()
-            try:
-                return action()
-            except LimitError:
-                raise
-            except RECOVERABLE as err:
-                attempts += 1
-                if attempts >= self.config.retry.max_attempts:
-                    self.emit("retry_exhausted", what=what, error=str(err), attempts=attempts)
-                    raise
-                self.emit("retry", what=what, error=str(err), attempt=attempts)
-                self._recover(err)
-                self.sleep(self.config.retry.backoff_s * attempts)
-
-    def _recover(self, err: Exception) -> None:
-        try:
-            self.driver.abort()
-            if isinstance(err, DeviceConnectionError):
-                self.driver.close()
-                self.driver.open()
-        except RECOVERABLE as again:
-            self.emit("recover_failed", error=str(again))
-
     # ----------------------------------------------------------------- connecting
     def _connect(self) -> None:
-        info = self._with_retry("connect", self.driver.open)
+        info = self.runner.retry("connect", self.driver.open)
         self.info = info
         self.grid = self._session_grid(check_against_device(self.config, info))
         try:
@@ -312,64 +286,6 @@ class ScanJob:
         return self._grid().coarse_window
 
     # ----------------------------------------------------------------- rasters
-    def _raster(self, key: RasterKey, window: ScanWindow, stage: str) -> RasterData:
-        """Acquire (or finish) one raster, storing each block as it arrives."""
-        self.store.begin_raster(key, window)
-        data = self.store.read_raster(key)
-        self.emit(
-            "raster_begin",
-            key=key.name,
-            stage=stage,
-            rows=window.n_rows,
-            rays=window.n_points,
-            done_rows=data.next_row,
-            done_rays=len(data),
-            done_points=int(np.isfinite(data.range_m).sum()),
-        )
-        self._progress = data.next_row
-        attempts = 0
-        while self._progress < window.n_rows:
-            self._safe_point()
-            start = self._progress
-            try:
-                self._stream(key, window, start)
-            except LimitError:
-                raise
-            except RECOVERABLE as err:
-                attempts = 1 if self._progress > start else attempts + 1
-                if attempts >= self.config.retry.max_attempts:
-                    self.emit("retry_exhausted", what=key.name, error=str(err), attempts=attempts)
-                    raise
-                self.emit(
-                    "retry", what=key.name, error=str(err), attempt=attempts, row=self._progress
-                )
-                self._recover(err)
-                self.sleep(self.config.retry.backoff_s * attempts)
-        data = self.store.read_raster(key)
-        self.emit("raster_end", key=key.name, stage=stage, rays=len(data), chunks=data.chunks)
-        return data
-
-    def _stream(self, key: RasterKey, window: ScanWindow, start_row: int) -> None:
-        """Stream rows from ``start_row`` until done or a pause request, storing each block."""
-        before = self.driver.device_seconds()
-        blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
-        try:
-            for block in blocks:
-                self.store.write_chunk(key, block)
-                self._progress = int(block.row.max()) + 1
-                points = int(np.isfinite(block.range_m).sum())
-                self.emit(
-                    "block", key=key.name, rays=len(block), points=points, next_row=self._progress
-                )
-                if self._pause_requested or self._abort_requested:
-                    self.driver.abort()
-                    break
-        finally:
-            close = getattr(blocks, "close", None)
-            if close is not None:
-                close()
-        self.store.write_segment_time(key, start_row, self.driver.device_seconds() - before)
-
     def _cloud(self, data: Sequence[RasterData], step: AxisSteps) -> ScanCloud:
         pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
         tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
@@ -377,14 +293,14 @@ class ScanJob:
         points = points_from_polar(pan, tilt, rng, self._offset).reshape(-1, 3)
         return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
 
-    def _coarse(self) -> None:
+    def _coarse(self) -> Source:
+        """Scan (or finish) the coarse window; its cloud is the first level's source."""
         window = self._coarse_window()
-        data = self._raster(RasterKey.COARSE, window, "coarse")
+        data = self.runner.run(RasterKey.COARSE, window, "coarse")
         scan = self._cloud([data], self._grid().coarse_step)
         self.totals.points_coarse = int(scan.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
-        self._coarse_source = Source(0, -1, scan, (window,))
         self.emit(
             "stage_summary",
             stage="coarse",
@@ -399,26 +315,30 @@ class ScanJob:
                     c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, len(data)
                 )
             )
+        return Source(0, -1, scan, (window,))
 
     # ----------------------------------------------------------------- levels
-    def _levels(self) -> None:
-        sources = [self._coarse_source]
-        self._fine_parts: list[LevelCloud] = []
+    def _levels(self, coarse: Source) -> list[Source]:
+        """Model, select and fine-scan each level in turn; returns every fine ROI's source."""
+        sources = [coarse]
+        fine: list[Source] = []
         for level in range(1, self.config.levels + 1):
             models = self._model(level, sources)
             self.machine.send("modelled")
             rois = self._select(level, sources, models).rois
             if not rois:
                 self.machine.send("no_rois")
-                return
+                return fine
             self.machine.send("rois_selected")
             sources = []
             for roi in rois:
                 sources.append(self._fine_roi(level, roi))
                 self.machine.send("roi_done")
+            fine.extend(sources)
             if level < self.config.levels:
                 self.machine.send("next_level")
         self.machine.send("fine_done")
+        return fine
 
     def _model(self, level: int, sources: Sequence[Source]) -> dict[int, MapModel]:
         models: dict[int, MapModel] = {}
@@ -495,7 +415,7 @@ class ScanJob:
         roi_id = roi.roi_id
         windows = roi.windows
         data = [
-            self._raster(RasterKey.fine(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
+            self.runner.run(RasterKey.fine(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
             for i, w in enumerate(windows)
         ]
         step = windows[0].pan_step_deg
@@ -510,9 +430,6 @@ class ScanJob:
         lv["rois"] += 1
         lv["rays"] += rays
         lv["points"] += n_valid
-        self._fine_parts.append(
-            LevelCloud(level, roi_id, step, scan.pan_deg, scan.tilt_deg, scan.points, windows)
-        )
         self.emit(
             "stage_summary",
             stage="fine_scanning",
@@ -526,14 +443,11 @@ class ScanJob:
         return Source(level, roi_id, scan, windows)
 
     # ----------------------------------------------------------------- merging
-    def _merge(self) -> None:
+    def _merge(self, coarse_source: Source, fine: Sequence[Source]) -> None:
         self._safe_point()
         started = time.perf_counter()
-        c = self._coarse_source
-        coarse = LevelCloud(
-            0, -1, c.scan.step_deg, c.scan.pan_deg, c.scan.tilt_deg, c.scan.points, c.windows
-        )
-        parts = [coarse, *getattr(self, "_fine_parts", [])]
+        coarse = coarse_source.level_cloud()
+        parts = [coarse, *(src.level_cloud() for src in fine)]
         merged = merge_clouds(parts, self.config.merge.rule)
         self.merged = merged
         from selscan.cloud_io import write_cloud

@@ -1,0 +1,171 @@
+"""Running rasters on the driver: each block stored as it arrives, device faults retried.
+
+:class:`WindowRunner` is the only place the session calls the driver for measurements. A raster
+continues from its first row not yet on disk, so a retry, a pause or a resumed session repeats
+no stored row. Recoverable device faults (timeouts, protocol errors, a lost link, device fault
+replies) are retried ``retry.max_attempts`` times without progress by :meth:`WindowRunner.retry`,
+which also retries the connection; a raster that moved on since its last fault starts counting
+again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Any, Protocol, TypeVar
+
+import numpy as np
+
+from controller.config import RetryConfig
+from controller.session_keys import RasterKey
+from controller.store import RasterData, SessionStore
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    DeviceTimeoutError,
+    LimitError,
+    ProtocolError,
+)
+from drivers.interface import ScannerDriver
+from selscan.windows import ScanWindow
+
+RECOVERABLE: tuple[type[Exception], ...] = (
+    DeviceTimeoutError,
+    ProtocolError,
+    DeviceConnectionError,
+    DeviceFault,
+)
+T = TypeVar("T")
+
+
+class Emit(Protocol):
+    """Sends one job event (:meth:`controller.job.ScanJob.emit`)."""
+
+    def __call__(self, kind: str, **fields: Any) -> None:
+        """Send the event ``kind`` with ``fields``."""
+        ...
+
+
+class WindowRunner:
+    """Acquires rasters into the store on one driver, retrying recoverable faults.
+
+    ``safe_point`` is called before every attempt (it pauses or aborts the session by raising);
+    ``stop_requested`` is polled between blocks and ends a stream early, at a stored block.
+    """
+
+    def __init__(
+        self,
+        driver: ScannerDriver,
+        store: SessionStore,
+        retry: RetryConfig,
+        *,
+        emit: Emit,
+        safe_point: Callable[[], None],
+        stop_requested: Callable[[], bool],
+        sleep: Callable[[float], None],
+    ) -> None:
+        self.driver = driver
+        self.store = store
+        self.retry_config = retry
+        self.emit = emit
+        self.safe_point = safe_point
+        self.stop_requested = stop_requested
+        self.sleep = sleep
+        self.next_row = 0
+
+    def retry(
+        self,
+        what: str,
+        action: Callable[[], T],
+        *,
+        done: Callable[[T], bool] = lambda _: True,
+        progress: Callable[[], int] | None = None,
+    ) -> T:
+        """Call ``action`` until ``done`` accepts its result, retrying recoverable faults.
+
+        With ``progress``, a fault after progress counts as the first attempt again, and the
+        retry event names the row reached.
+
+        Raises
+        ------
+        LimitError
+            At once (a pose outside the travel limits does not get better by retrying).
+        Exception
+            The last recoverable fault, once ``max_attempts`` attempts made no progress.
+        """
+        attempts = 0
+        while True:
+            self.safe_point()
+            start = progress() if progress is not None else 0
+            try:
+                result = action()
+            except LimitError:
+                raise
+            except RECOVERABLE as err:
+                moved = progress is not None and progress() > start
+                attempts = 1 if moved else attempts + 1
+                if attempts >= self.retry_config.max_attempts:
+                    self.emit("retry_exhausted", what=what, error=str(err), attempts=attempts)
+                    raise
+                row = {} if progress is None else {"row": progress()}
+                self.emit("retry", what=what, error=str(err), attempt=attempts, **row)
+                self._recover(err)
+                self.sleep(self.retry_config.backoff_s * attempts)
+                continue
+            if done(result):
+                return result
+
+    def _recover(self, err: Exception) -> None:
+        try:
+            self.driver.abort()
+            if isinstance(err, DeviceConnectionError):
+                self.driver.close()
+                self.driver.open()
+        except RECOVERABLE as again:
+            self.emit("recover_failed", error=str(again))
+
+    def run(self, key: RasterKey, window: ScanWindow, stage: str) -> RasterData:
+        """Acquire (or finish) one raster, storing each block as it arrives."""
+        self.store.begin_raster(key, window)
+        data = self.store.read_raster(key)
+        self.emit(
+            "raster_begin",
+            key=key.name,
+            stage=stage,
+            rows=window.n_rows,
+            rays=window.n_points,
+            done_rows=data.next_row,
+            done_rays=len(data),
+            done_points=int(np.isfinite(data.range_m).sum()),
+        )
+        self.next_row = data.next_row
+        if self.next_row < window.n_rows:
+            self.retry(
+                key.name,
+                lambda: self._stream(key, window, self.next_row),
+                done=lambda _: self.next_row >= window.n_rows,
+                progress=lambda: self.next_row,
+            )
+        data = self.store.read_raster(key)
+        self.emit("raster_end", key=key.name, stage=stage, rays=len(data), chunks=data.chunks)
+        return data
+
+    def _stream(self, key: RasterKey, window: ScanWindow, start_row: int) -> None:
+        """Stream rows from ``start_row`` until done or a stop request, storing each block."""
+        before = self.driver.device_seconds()
+        blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
+        try:
+            for block in blocks:
+                self.store.write_chunk(key, block)
+                self.next_row = int(block.row.max()) + 1
+                points = int(np.isfinite(block.range_m).sum())
+                self.emit(
+                    "block", key=key.name, rays=len(block), points=points, next_row=self.next_row
+                )
+                if self.stop_requested():
+                    self.driver.abort()
+                    break
+        finally:
+            close = getattr(blocks, "close", None)
+            if close is not None:
+                close()
+        self.store.write_segment_time(key, start_row, self.driver.device_seconds() - before)
