@@ -60,4 +60,25 @@ def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
             "resolution_deg": info.tilt.resolution_deg,
         },
         "extra": dict(info.extra),
+        "beam_offset_m": [float(v) for v in info.beam_offset_m],
     }
+
+
+def beam_offset_of(manifest: dict[str, Any]) -> tuple[float, float, float]:
+    """The beam offset a session turned polar samples into points with (metres).
+
+    It is the identified device's (the manifest's ``device`` entry). Sessions recorded before
+    the device described it kept it only as the driver option ``beam_offset_m``, which the
+    driver reported back unchanged, so that is the fallback; then no offset.
+    """
+    device = manifest.get("device")
+    options = ((manifest.get("config") or {}).get("driver") or {}).get("options") or {}
+    for source in (device if isinstance(device, dict) else {}, options):
+        offset = source.get("beam_offset_m")
+        if (
+            isinstance(offset, list)
+            and len(offset) == 3
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in offset)
+        ):
+            return (float(offset[0]), float(offset[1]), float(offset[2]))
+    return (0.0, 0.0, 0.0)

@@ -143,8 +143,6 @@ class ScanJob:
             stop_requested=lambda: self._pause_requested or self._abort_requested,
             sleep=sleep,
         )
-        offset = config.driver.options.get("beam_offset_m")
-        self._offset = (0.0, 0.0, 0.0) if not isinstance(offset, list) else tuple(offset)
 
     # ----------------------------------------------------------------- operator control
     def request_pause(self) -> None:
@@ -277,6 +275,11 @@ class ScanJob:
             )
         return grid
 
+    def _device(self) -> DeviceInfo:
+        if self.info is None:
+            raise RuntimeError("the device is known only once it is identified")
+        return self.info
+
     def _grid(self) -> SessionGrid:
         if self.grid is None:
             raise RuntimeError("the session grid is known only once the device is identified")
@@ -290,7 +293,7 @@ class ScanJob:
         pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
         tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
         rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
-        points = points_from_polar(pan, tilt, rng, self._offset).reshape(-1, 3)
+        points = points_from_polar(pan, tilt, rng, self._device().beam_offset_m).reshape(-1, 3)
         return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
 
     def _coarse(self) -> Source:
@@ -382,8 +385,6 @@ class ScanJob:
             self.totals.rois += len(stored.rois)
             return stored
         self._safe_point()
-        if self.info is None:
-            raise RuntimeError("ROI selection before the device was identified")
         previous = self.store.read_plan(PlanKey(level - 1)) if level > 1 else None
         plan_sources = [
             PlanSource(s.roi_id, s.scan, models[s.roi_id]) for s in sources if s.roi_id in models
@@ -393,7 +394,7 @@ class ScanJob:
             level,
             plan_sources,
             self._grid(),
-            limits_of(self.info),
+            limits_of(self._device()),
             previous.next_roi_id if previous else 0,
             budget_points(self.config, self.totals.rays, self.totals.device_seconds),
         )

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
 from controller.records import LevelPlan
 from controller.session_keys import ModelKey, RasterKey
@@ -89,7 +90,7 @@ def load_session(root: Path) -> SessionView:
     except NotASessionError as err:
         raise ReportInputError(str(err)) from err
     manifest = store.read_manifest()
-    offset = _beam_offset(manifest)
+    offset = beam_offset_of(manifest)
     if not store.has_raster(RasterKey.COARSE):
         raise ReportInputError(
             f"{root}: the session has no data yet (no coarse scan, state "
@@ -120,15 +121,6 @@ def load_session(root: Path) -> SessionView:
             else np.zeros(len(merged), dtype=np.int64)
         )
     return view
-
-
-def _beam_offset(manifest: dict[str, Any]) -> tuple[float, float, float]:
-    """The beam offset the session used to turn polar samples into points (as the job does)."""
-    options = manifest.get("config", {}).get("driver", {}).get("options", {}) or {}
-    offset = options.get("beam_offset_m")
-    if isinstance(offset, list) and len(offset) == 3:
-        return (float(offset[0]), float(offset[1]), float(offset[2]))
-    return (0.0, 0.0, 0.0)
 
 
 def _valid(points: FloatArray) -> FloatArray:
