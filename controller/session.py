@@ -246,9 +246,8 @@ def resume_session(
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, f"{store.root}/manifest.json")
-    if manifest.get("state") == "done":
-        with store.lock():  # nothing to run; the lock still clears what a killed run left
-            return SessionOutcome("done", result_from_manifest(store), None, store)
+    if manifest.get("state") == "done":  # nothing to run or write: no lock (a read-only copy)
+        return SessionOutcome("done", result_from_manifest(store), None, store)
     driver = _driver(config, hooks)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")

@@ -55,6 +55,7 @@ from controller.session_keys import (
     stage_cloud_relpath,
 )
 from drivers.interface import SampleBlock
+from selscan.cloud_io import CloudFormatError, PointCloud, read_cloud
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
 from selscan.windows import ScanWindow
@@ -75,7 +76,8 @@ _BLOCK_DTYPES: dict[str, type[np.generic]] = {
 }
 _Key = TypeVar("_Key", RasterKey, ModelKey, PlanKey)
 _MODEL_FIELDS = ("nodes", "edges", "edge_ages", "errors", "mean", "scale", "trained_on", "meta")
-_DAMAGE: tuple[type[Exception], ...] = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile)
+_ZIP_MAGIC = b"PK\x03\x04"
+_DAMAGE: tuple[type[Exception], ...] = (OSError, ValueError, KeyError)
 
 
 class DamagedFileError(SessionStorageError):
@@ -98,14 +100,17 @@ def load_arrays(path: Path, what: str, names: Sequence[str]) -> dict[str, npt.ND
         When the file is not a whole ``.npz`` holding every one of ``names``.
     """
     try:
-        loaded = np.load(path, allow_pickle=False)
-    except _DAMAGE as err:
-        raise DamagedFileError(path, what, err) from err
-    if not isinstance(loaded, np.lib.npyio.NpzFile):
-        raise DamagedFileError(path, what, "not an .npz archive")
+        with path.open("rb") as f:
+            head = f.read(len(_ZIP_MAGIC))
+    except OSError as err:
+        raise DamagedFileError(path, what, err.strerror or err) from err
+    if head != _ZIP_MAGIC:  # np.load would take it for a pickle and advise allow_pickle
+        raise DamagedFileError(path, what, "the file is empty" if not head else "not a zip archive")
     try:
-        with loaded as data:
+        with np.load(path, allow_pickle=False) as data:
             return {name: data[name] for name in names}
+    except (zipfile.BadZipFile, EOFError) as err:
+        raise DamagedFileError(path, what, f"truncated ({err})") from err
     except _DAMAGE as err:
         raise DamagedFileError(path, what, err) from err
 
@@ -120,6 +125,8 @@ def load_json(path: Path, what: str) -> Any:
     """
     try:
         return json.loads(path.read_text())
+    except FileNotFoundError as err:
+        raise DamagedFileError(path, what, "the file is missing") from err
     except (OSError, ValueError) as err:
         raise DamagedFileError(path, what, err) from err
 
@@ -142,8 +149,11 @@ def atomic_file(path: Path) -> Iterator[IO[bytes]]:
     SessionStorageError
         When the file cannot be written (the old one, if any, survives).
     """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:  # a read-only or full file system, no permission
+        raise SessionStorageError(f"{path}: cannot write: {err.strerror or err}") from err
     try:
         with os.fdopen(fd, "wb") as handle:
             yield handle
@@ -254,7 +264,14 @@ class SessionStore:
         """
         import fcntl
 
-        fd = os.open(self.root / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.root / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise SessionStorageError(
+                f"{self.root}: cannot take the session's lock ({err.strerror or err}); a run "
+                "writes into its session directory: make it writable, or copy it elsewhere "
+                "and resume the copy"
+            ) from err
         try:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -390,19 +407,23 @@ class SessionStore:
     def _read_window(self, key: RasterKey) -> ScanWindow:
         path = self.raster_dir(key) / "window.json"
         try:
-            return window_from_dict(json.loads(path.read_text()))
-        except (OSError, ValueError, TypeError) as err:
-            raise SessionStorageError(
-                f"{self.raster_dir(key)}: raster without a readable window.json"
-            ) from err
+            return window_from_dict(load_json(path, "raster window"))
+        except ValueError as err:
+            raise DamagedFileError(path, "raster window", err) from err
 
-    def read_raster(self, key: RasterKey) -> RasterData:
+    def read_raster(
+        self, key: RasterKey, *, on_damaged: Callable[[DamagedFileError], None] | None = None
+    ) -> RasterData:
         """Every complete chunk of a raster, in row order, and where to continue.
+
+        With ``on_damaged``, a damaged chunk is passed to it and left out instead of raising
+        (for readers that report on what is there); ``next_row`` then stops at its first row.
 
         Raises
         ------
         SessionStorageError
-            When the window is missing or chunks are unreadable or overlap.
+            When the window is missing or unreadable, chunks overlap, or (without
+            ``on_damaged``) a chunk is damaged (:class:`DamagedFileError`, naming it).
         """
         folder = self.raster_dir(key)
         seconds = 0.0
@@ -416,17 +437,24 @@ class SessionStore:
             if (m := _CHUNK.match(p.name))
         )
         parts: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in _BLOCK_FIELDS}
-        next_row = 0
+        next_row, stored_to = 0, None
         for first, last, path in chunks:
             if first != next_row:
                 raise SessionStorageError(
                     f"{path}: rows {first}-{last} do not continue row {next_row - 1}; "
                     "the raster's chunks overlap or have a gap"
                 )
-            arrays = load_arrays(path, "measurement chunk", _BLOCK_FIELDS)
+            next_row = last + 1
+            try:
+                arrays = load_arrays(path, "measurement chunk", _BLOCK_FIELDS)
+            except DamagedFileError as err:
+                if on_damaged is None:
+                    raise
+                on_damaged(err)
+                stored_to = first if stored_to is None else stored_to
+                continue
             for name in _BLOCK_FIELDS:
                 parts[name].append(arrays[name])
-            next_row = last + 1
         arrays = {
             name: np.concatenate(parts[name]).astype(_BLOCK_DTYPES[name], copy=False)
             if parts[name]
@@ -434,7 +462,11 @@ class SessionStore:
             for name in _BLOCK_FIELDS
         }
         return RasterData(
-            **arrays, window=window, next_row=next_row, device_seconds=seconds, chunks=len(chunks)
+            **arrays,
+            window=window,
+            next_row=next_row if stored_to is None else stored_to,
+            device_seconds=seconds,
+            chunks=len(chunks),
         )
 
     def has_raster(self, key: RasterKey) -> bool:
@@ -525,6 +557,21 @@ class SessionStore:
         path = self.root / stage_cloud_relpath(level)
         path.parent.mkdir(exist_ok=True)
         return path
+
+    def read_merged(self) -> PointCloud | None:
+        """The merged model, or None when the session has not been merged.
+
+        Raises
+        ------
+        DamagedFileError
+            When ``merged.ply`` is not a readable cloud.
+        """
+        if not self.merged_path.exists():
+            return None
+        try:
+            return read_cloud(self.merged_path, drop_nonfinite=True)
+        except CloudFormatError as err:
+            raise DamagedFileError(self.merged_path, "merged model", err.problem) from err
 
     @property
     def merged_path(self) -> Path:

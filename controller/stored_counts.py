@@ -8,11 +8,11 @@ on disk: a point is a stored ray with a return (a finite range), as the job coun
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.store import SessionStore
+from controller.store import DamagedFileError, SessionStore
 
 
 @dataclass(frozen=True)
@@ -25,6 +25,7 @@ class StoredCounts:
     points_fine: int
     rois: int
     levels_planned: int
+    damaged: tuple[DamagedFileError, ...] = field(default=())
 
     @property
     def points_total(self) -> int:
@@ -35,20 +36,33 @@ class StoredCounts:
 def stored_counts(store: SessionStore) -> StoredCounts:
     """Count the session's stored rasters and ROI plans (nothing is changed).
 
+    A damaged file is left out of the counts and listed in ``damaged``.
+
     Raises
     ------
     SessionStorageError
-        When a raster or plan on disk is unreadable.
+        When the rasters on disk do not fit together (overlapping chunks).
     """
+    damaged: list[DamagedFileError] = []
     rays = {True: 0, False: 0}
     points = {True: 0, False: 0}
     for key in store.rasters():
-        data = store.read_raster(key)
+        try:
+            data = store.read_raster(key, on_damaged=damaged.append)
+        except DamagedFileError as err:  # its window: nothing of the raster can be read
+            damaged.append(err)
+            continue
         rays[key.is_coarse] += len(data)
         points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
     rois, levels = 0, 0
     for plan_key in store.plans():
-        plan = store.read_plan(plan_key)
+        try:
+            plan = store.read_plan(plan_key)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
         rois += len(plan.rois) if plan else 0
         levels += 1
-    return StoredCounts(rays[True], points[True], rays[False], points[False], rois, levels)
+    return StoredCounts(
+        rays[True], points[True], rays[False], points[False], rois, levels, tuple(damaged)
+    )

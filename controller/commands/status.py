@@ -25,9 +25,10 @@ def collect(session_dir: Path) -> dict[str, object]:
 
     Points and ROIs are counted from the stored rasters and plans, not taken from the
     manifest's totals, which a run writes only when it ends (an interrupted one has none).
+    Damaged files are left out of the counts and named under ``damaged``.
     """
     from controller.session import result_from_manifest
-    from controller.store import SessionStore
+    from controller.store import DamagedFileError, SessionStore
     from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
@@ -36,7 +37,10 @@ def collect(session_dir: Path) -> dict[str, object]:
     manifest = store.read_manifest()
     rasters = {}
     for key in store.rasters():
-        data = store.read_raster(key)
+        try:  # a damaged file is listed under "damaged" (by stored_counts) and skipped
+            data = store.read_raster(key, on_damaged=lambda _: None)
+        except DamagedFileError:
+            continue
         rasters[key.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
     last_run = manifest.get("runs", [{}])[-1]
     counts = stored_counts(store)
@@ -54,6 +58,7 @@ def collect(session_dir: Path) -> dict[str, object]:
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
         "grid": manifest.get("grid"),
+        "damaged": [str(err) for err in counts.damaged],
     }
 
 
@@ -112,6 +117,8 @@ def handle(args: argparse.Namespace) -> int:
     print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
     for key in partial:
         print(f"  partial   {key}: {rasters[key]['rows_done']} of {rasters[key]['rows']} rows")
+    for damage in status["damaged"]:  # type: ignore[attr-defined]
+        print(f"damaged     {damage}")
     if status["merged"]:
         print(f"merged      {status['merged']}")
     elif status["resumable"]:

@@ -18,7 +18,7 @@ from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
 from controller.records import LevelPlan
 from controller.session_keys import ModelKey, RasterKey
-from controller.store import SessionStore
+from controller.store import DamagedFileError, SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.roi import RoiDetection, detect_regions
@@ -52,7 +52,10 @@ class FineCloud:
 
 @dataclass
 class SessionView:
-    """The session's clouds, map, plans and numbers, ready to draw."""
+    """The session's clouds, map, plans and numbers, ready to draw.
+
+    ``damaged`` names the stored files that could not be read and were left out.
+    """
 
     root: Path
     manifest: dict[str, Any]
@@ -63,6 +66,8 @@ class SessionView:
     fine: list[FineCloud] = field(default_factory=list)
     merged: FloatArray | None = None
     merged_level: IntArray | None = None
+    merged_damaged: bool = False
+    damaged: list[str] = field(default_factory=list)
 
 
 def load_session(root: Path) -> SessionView:
@@ -73,7 +78,8 @@ def load_session(root: Path) -> SessionView:
     ReportInputError
         When ``root`` is not a session directory or holds no coarse scan points yet.
     SessionStorageError
-        When a stored file is unreadable.
+        When the coarse scan's window is unreadable or its chunks overlap; any other damaged
+        file is left out and named in ``SessionView.damaged``.
     """
     root = Path(root)
     if not root.is_dir():
@@ -96,23 +102,26 @@ def load_session(root: Path) -> SessionView:
             f"{root}: the session has no data yet (no coarse scan, state "
             f"{manifest.get('state', 'idle')!r}); run or resume it first: `selscan resume {root}`"
         )
-    raster = store.read_raster(RasterKey.COARSE)
+    damaged: list[DamagedFileError] = []
+    raster = store.read_raster(RasterKey.COARSE, on_damaged=damaged.append)
     coarse = _valid(points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset))
     if coarse.shape[0] < 3:
         raise ReportInputError(
             f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
             "report on; resume the session or check that the object is in the scan window"
         )
-    view = SessionView(root, manifest, coarse, len(raster), _map_view(store, manifest, coarse))
-    view.plans = _plans(store)
-    view.fine = _fine_clouds(store, offset)
-    if store.merged_path.exists():
-        from selscan.cloud_io import CloudFormatError, read_cloud
-
-        try:
-            merged = read_cloud(store.merged_path, drop_nonfinite=True)
-        except CloudFormatError as err:
-            raise SessionStorageError(str(err)) from err
+    view = SessionView(
+        root, manifest, coarse, len(raster), _map_view(store, manifest, coarse, damaged)
+    )
+    view.plans = _plans(store, damaged)
+    view.fine = _fine_clouds(store, offset, damaged)
+    try:
+        merged = store.read_merged()
+    except DamagedFileError as err:
+        damaged.append(err)
+        view.merged_damaged = True
+        merged = None
+    if merged is not None:
         view.merged = merged.points
         level = merged.attributes.get("level")
         view.merged_level = (
@@ -120,6 +129,7 @@ def load_session(root: Path) -> SessionView:
             if level is not None
             else np.zeros(len(merged), dtype=np.int64)
         )
+    view.damaged = [str(err) for err in damaged]
     return view
 
 
@@ -140,8 +150,17 @@ def _roi_factor(manifest: dict[str, Any]) -> float:
         return 1.0
 
 
-def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray) -> MapView | None:
-    stored = store.read_model(ModelKey.COARSE)
+def _map_view(
+    store: SessionStore,
+    manifest: dict[str, Any],
+    coarse: FloatArray,
+    damaged: list[DamagedFileError],
+) -> MapView | None:
+    try:
+        stored = store.read_model(ModelKey.COARSE)
+    except DamagedFileError as err:
+        damaged.append(err)
+        return None
     if stored is None:
         return None
     neural_map, norm, _ = stored
@@ -149,22 +168,32 @@ def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray)
     return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map)
 
 
-def _plans(store: SessionStore) -> dict[int, LevelPlan]:
+def _plans(store: SessionStore, damaged: list[DamagedFileError]) -> dict[int, LevelPlan]:
     plans: dict[int, LevelPlan] = {}
     for key in store.plans():
-        plan = store.read_plan(key)
+        try:
+            plan = store.read_plan(key)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
         if plan is not None:
             plans[key.level] = plan
     return plans
 
 
-def _fine_clouds(store: SessionStore, offset: tuple[float, float, float]) -> list[FineCloud]:
+def _fine_clouds(
+    store: SessionStore, offset: tuple[float, float, float], damaged: list[DamagedFileError]
+) -> list[FineCloud]:
     """Every fine raster's valid points, grouped by (level, ROI)."""
     groups: dict[tuple[int, int], list[FloatArray]] = {}
     for key in store.rasters():
         if key.is_coarse:
             continue
-        data = store.read_raster(key)
+        try:
+            data = store.read_raster(key, on_damaged=damaged.append)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
         pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
         groups.setdefault((key.level, key.roi_id), []).append(pts)
     return [

@@ -227,6 +227,7 @@ def missing_figures(view: SessionView) -> list[str]:
         missing.append("GNG map and high-density areas: the coarse scan has not been modelled yet")
     if 1 not in view.plans:
         missing.append("regions of interest: no ROIs have been selected yet")
-    if view.merged is None:
+    if view.merged is None and not view.merged_damaged:
         missing.append("merged model: the session has not been merged yet (merged.ply missing)")
+    missing.extend(f"damaged file, left out of the report: {d}" for d in view.damaged)
     return missing
