@@ -23,28 +23,23 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-import numpy as np
-
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
+from controller.modelling import scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
-from controller.store import RasterData, SessionStore
+from controller.store import SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
-from selscan.geometry import points_from_polar
-from selscan.gng import train_gng
 from selscan.merge import LevelCloud, MergedModel, merge_clouds
-from selscan.normalize import fit_normalization
 from selscan.planning import check_limits as check_window_limits
 from selscan.selection import MapModel, ScanCloud
 from selscan.windows import ScanWindow
 
-MIN_MODEL_POINTS = 20
 MIN_COARSE_POINTS = 3
 """Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
 
@@ -289,18 +284,11 @@ class ScanJob:
         return self._grid().coarse_window
 
     # ----------------------------------------------------------------- rasters
-    def _cloud(self, data: Sequence[RasterData], step: AxisSteps) -> ScanCloud:
-        pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
-        tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
-        rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
-        points = points_from_polar(pan, tilt, rng, self._device().beam_offset_m).reshape(-1, 3)
-        return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
-
     def _coarse(self) -> Source:
         """Scan (or finish) the coarse window; its cloud is the first level's source."""
         window = self._coarse_window()
         data = self.runner.run(RasterKey.COARSE, window, "coarse")
-        scan = self._cloud([data], self._grid().coarse_step)
+        scan = scan_cloud([data], self._grid().coarse_step, self._device().beam_offset_m)
         self.totals.points_coarse = int(scan.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
@@ -344,6 +332,7 @@ class ScanJob:
         return fine
 
     def _model(self, level: int, sources: Sequence[Source]) -> dict[int, MapModel]:
+        """The map of each source (loaded if stored; sources with too few returns have none)."""
         models: dict[int, MapModel] = {}
         for src in sources:
             self._safe_point()
@@ -352,27 +341,23 @@ class ScanJob:
             if stored is not None:
                 models[src.roi_id] = MapModel(*stored)
                 continue
-            valid = np.flatnonzero(src.scan.valid).astype(np.int64)
-            if valid.size < MIN_MODEL_POINTS:
-                self.emit("model_skipped", key=key.name, points=int(valid.size))
+            trained = train_source_map(self.config, level, src.roi_id, src.scan)
+            if trained is None:
+                self.emit("model_skipped", key=key.name, points=int(src.scan.valid.sum()))
                 continue
-            pts = src.scan.points[valid]
-            norm = fit_normalization(pts)
-            rng = np.random.default_rng([self.config.seed, level, src.roi_id + 1])
-            started = time.perf_counter()
-            nm = train_gng(norm.apply(pts), self.config.gng.params(int(valid.size), norm), rng)
-            self.store.write_model(key, nm, norm, valid)
-            models[src.roi_id] = MapModel(nm, norm, valid)
+            m = trained.model
+            self.store.write_model(key, m.neural_map, m.normalization, m.trained_on)
+            models[src.roi_id] = m
             self.emit(
                 "stage_summary",
                 stage="modelling",
                 key=key.name,
                 level=level,
-                points=int(valid.size),
-                nodes=nm.size,
-                edges=int(nm.edges.shape[0]),
-                stop_reason=nm.stop_reason,
-                wall_seconds=time.perf_counter() - started,
+                points=int(m.trained_on.size),
+                nodes=m.neural_map.size,
+                edges=int(m.neural_map.edges.shape[0]),
+                stop_reason=m.neural_map.stop_reason,
+                wall_seconds=trained.wall_seconds,
             )
         return models
 
@@ -420,7 +405,8 @@ class ScanJob:
             for i, w in enumerate(windows)
         ]
         step = windows[0].pan_step_deg
-        scan = self._cloud(data, AxisSteps(step, windows[0].tilt_step_deg))
+        steps = AxisSteps(step, windows[0].tilt_step_deg)
+        scan = scan_cloud(data, steps, self._device().beam_offset_m)
         n_valid = int(scan.valid.sum())
         rays = sum(len(d) for d in data)
         seconds = sum(d.device_seconds for d in data)

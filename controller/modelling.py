@@ -1,0 +1,64 @@
+"""From stored rasters to the clouds and maps a session selects on.
+
+A source's cloud is its rasters turned into points with the device's beam offset; its map is
+a GNG trained on the cloud's points with a return, normalised, with a generator seeded by
+``(seed, level, roi)``. So a resumed session, which reads the same rasters back bit for bit,
+trains the same map as an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.config import SessionConfig
+from controller.store import RasterData
+from selscan.device_grid import AxisSteps
+from selscan.geometry import points_from_polar
+from selscan.gng import train_gng
+from selscan.normalize import fit_normalization
+from selscan.selection import MapModel, ScanCloud
+
+MIN_MODEL_POINTS = 20
+"""Fewest returns a source needs for a map (fewer: the source selects no ROIs)."""
+
+
+def scan_cloud(
+    data: Sequence[RasterData], step: AxisSteps, beam_offset_m: tuple[float, float, float]
+) -> ScanCloud:
+    """The cloud of one source: its rasters' samples in order, with their points (metres)."""
+    pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
+    tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
+    rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
+    points = points_from_polar(pan, tilt, rng, beam_offset_m).reshape(-1, 3)
+    return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
+
+
+@dataclass(frozen=True)
+class TrainedMap:
+    """A map trained on one source, and the wall time its training took."""
+
+    model: MapModel
+    wall_seconds: float
+
+
+def train_source_map(
+    config: SessionConfig, level: int, roi_id: int, scan: ScanCloud
+) -> TrainedMap | None:
+    """Train the map that starts ``level``'s selection on one source (None: too few returns).
+
+    ``roi_id`` is the source's (-1 for the coarse scan); with ``level`` and the config's seed
+    it seeds the training.
+    """
+    valid = np.flatnonzero(scan.valid).astype(np.int64)
+    if valid.size < MIN_MODEL_POINTS:
+        return None
+    pts = scan.points[valid]
+    norm = fit_normalization(pts)
+    rng = np.random.default_rng([config.seed, level, roi_id + 1])
+    started = time.perf_counter()
+    nm = train_gng(norm.apply(pts), config.gng.params(int(valid.size), norm), rng)
+    return TrainedMap(MapModel(nm, norm, valid), time.perf_counter() - started)
