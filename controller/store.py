@@ -13,11 +13,10 @@ Layout::
 
 Every path inside the directory is computed here from a typed key
 (:mod:`controller.session_keys`), and every stored file is parsed here (plans through
-:mod:`controller.records`), by loaders that name a damaged file. Every file is written atomically:
-a temporary file in the same directory, flushed and fsynced, then renamed over the target (and
-the directory fsynced), so each file is complete or absent; a kill loses at most the block in
-flight. Leftover temporary files (``*.tmp``) are ignored, and removed once a controller holds the
-session's lock (``.lock``, one controller per session).
+:mod:`controller.records`). Files are written all or nothing and read by loaders that name a
+damaged file (:mod:`controller.store_io`), so each file is complete or absent and a kill loses
+at most the block in flight. Leftover temporary files (``*.tmp``) are ignored, and removed once a
+controller holds the session's lock (``.lock``, one controller per session).
 """
 
 from __future__ import annotations
@@ -26,12 +25,10 @@ import contextlib
 import json
 import os
 import re
-import tempfile
-import zipfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -54,6 +51,10 @@ from controller.session_keys import (
     RasterKey,
     stage_cloud_relpath,
 )
+from controller.store_io import DamagedFileError as DamagedFileError
+from controller.store_io import atomic_file as atomic_file
+from controller.store_io import load_arrays, load_json
+from controller.store_io import write_json_atomic as write_json_atomic
 from drivers.interface import SampleBlock
 from selscan.cloud_io import CloudFormatError, PointCloud, read_cloud
 from selscan.neural_map import NeuralMap
@@ -76,106 +77,6 @@ _BLOCK_DTYPES: dict[str, type[np.generic]] = {
 }
 _Key = TypeVar("_Key", RasterKey, ModelKey, PlanKey)
 _MODEL_FIELDS = ("nodes", "edges", "edge_ages", "errors", "mean", "scale", "trained_on", "meta")
-_ZIP_MAGIC = b"PK\x03\x04"
-_DAMAGE: tuple[type[Exception], ...] = (OSError, ValueError, KeyError)
-
-
-class DamagedFileError(SessionStorageError):
-    """A stored file that exists but cannot be read back: truncated, emptied or overwritten.
-
-    ``path`` names the file, so a reader can flag it and go on with the others.
-    """
-
-    def __init__(self, path: Path, what: str, reason: BaseException | str) -> None:
-        self.path = path
-        super().__init__(f"{path}: damaged {what}: {reason}")
-
-
-def load_arrays(path: Path, what: str, names: Sequence[str]) -> dict[str, npt.NDArray[Any]]:
-    """The named arrays of one stored ``.npz``, read without unpickling anything.
-
-    Raises
-    ------
-    DamagedFileError
-        When the file is not a whole ``.npz`` holding every one of ``names``.
-    """
-    try:
-        with path.open("rb") as f:
-            head = f.read(len(_ZIP_MAGIC))
-    except OSError as err:
-        raise DamagedFileError(path, what, err.strerror or err) from err
-    if head != _ZIP_MAGIC:  # np.load would take it for a pickle and advise allow_pickle
-        raise DamagedFileError(path, what, "the file is empty" if not head else "not a zip archive")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return {name: data[name] for name in names}
-    except (zipfile.BadZipFile, EOFError) as err:
-        raise DamagedFileError(path, what, f"truncated ({err})") from err
-    except _DAMAGE as err:
-        raise DamagedFileError(path, what, err) from err
-
-
-def load_json(path: Path, what: str) -> Any:
-    """One stored JSON file, parsed.
-
-    Raises
-    ------
-    DamagedFileError
-        When it cannot be read or is not valid JSON (a torn or overwritten file).
-    """
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError as err:
-        raise DamagedFileError(path, what, "the file is missing") from err
-    except (OSError, ValueError) as err:
-        raise DamagedFileError(path, what, err) from err
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-@contextlib.contextmanager
-def atomic_file(path: Path) -> Iterator[IO[bytes]]:
-    """Write ``path`` all or nothing: temp file, fsync, rename, fsync the directory.
-
-    Raises
-    ------
-    SessionStorageError
-        When the file cannot be written (the old one, if any, survives).
-    """
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as err:  # a read-only or full file system, no permission
-        raise SessionStorageError(f"{path}: cannot write: {err.strerror or err}") from err
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except OSError as err:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise SessionStorageError(f"{path}: cannot write: {err.strerror or err}") from err
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Atomically write ``obj`` as indented JSON."""
-    data = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False).encode() + b"\n"
-    with atomic_file(path) as f:
-        f.write(data)
 
 
 @dataclass(frozen=True)

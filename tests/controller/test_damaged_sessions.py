@@ -54,7 +54,10 @@ def _status(session: Path, capsys: pytest.CaptureFixture[str]) -> tuple[dict, st
 
 @pytest.mark.parametrize(
     ("damage", "reason"),
-    [(lambda b: b[:100], "truncated (File is not a zip file)"), (lambda b: b"", "the file is empty")],
+    [
+        (lambda b: b[:100], "truncated (File is not a zip file)"),
+        (lambda b: b"", "the file is empty"),
+    ],
 )
 def test_status_flags_a_damaged_chunk_and_counts_the_rest(session, capsys, damage, reason):
     before, _ = _status(session, capsys)
