@@ -21,7 +21,7 @@ import contextlib
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
@@ -31,7 +31,7 @@ from controller.machine import ScanMachine
 from controller.modelling import scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
-from controller.store import SessionStore
+from controller.store import DamagedFileError, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
@@ -42,6 +42,8 @@ from selscan.windows import ScanWindow
 
 MIN_COARSE_POINTS = 3
 """Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
+K = TypeVar("K", ModelKey, PlanKey)
+T = TypeVar("T")
 
 
 class JobListener(Protocol):
@@ -337,7 +339,7 @@ class ScanJob:
         for src in sources:
             self._safe_point()
             key = ModelKey(src.level, src.roi_id)
-            stored = self.store.read_model(key)
+            stored = self._stored(self.store.read_model, key)
             if stored is not None:
                 models[src.roi_id] = MapModel(*stored)
                 continue
@@ -361,11 +363,24 @@ class ScanJob:
             )
         return models
 
+    def _stored(self, read: Callable[[K], T | None], key: K) -> T | None:
+        """What ``read`` finds stored at ``key``; a damaged file is set aside and made again.
+
+        A model is trained again from the same rasters with the same seed, a plan planned
+        again: neither is measurement data, and the damaged file goes to ``quarantine/``.
+        """
+        try:
+            return read(key)
+        except DamagedFileError as err:
+            moved = self.store.quarantine(err.path)
+            self.emit("quarantined", path=str(err.path), moved_to=str(moved), reason=str(err))
+            return None
+
     def _select(
         self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
     ) -> LevelPlan:
         """Choose the ROIs of ``level`` and plan their windows (loaded if already planned)."""
-        stored = self.store.read_plan(PlanKey(level))
+        stored = self._stored(self.store.read_plan, PlanKey(level))
         if stored is not None:
             self.totals.rois += len(stored.rois)
             return stored

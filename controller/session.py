@@ -18,6 +18,7 @@ from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
 from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
+from controller.session_keys import MERGED
 from controller.store import SessionStore
 from drivers.errors import ScannerError
 from drivers.interface import ScannerDriver
@@ -190,7 +191,7 @@ def _execute_locked(
         "per_level": {str(k): v for k, v in t.per_level.items()},
     }
     if job.state == "done":
-        totals["merged"] = "merged.ply"
+        totals["merged"] = MERGED  # relative to the session root
     try:
         recorder.finish(job.state, totals, error)
     except SessionStorageError as err:  # the disk failed as well: report the first error
@@ -242,10 +243,11 @@ def resume_session(
     if "config" not in manifest:
         raise SessionStorageError(f"{store.root}: the manifest holds no configuration")
     data = dict(manifest["config"])
-    check_same_config(manifest, data, f"{store.root}/manifest.json")
+    where = str(store.manifest_path)
+    check_same_config(manifest, data, where)
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
-    config = validate_config(data, f"{store.root}/manifest.json")
+    config = validate_config(data, where)
     if manifest.get("state") == "done":  # nothing to run or write: no lock (a read-only copy)
         return SessionOutcome("done", result_from_manifest(store), None, store)
     driver = _driver(config, hooks)

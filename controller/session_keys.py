@@ -17,6 +17,7 @@ MODELS = "models"
 PLANS = "plans"
 CLOUDS = "clouds"
 MERGED = "merged.ply"
+QUARANTINE = "quarantine"
 
 _FINE_RASTER = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
 _FINE_MODEL = re.compile(r"^L(\d+)-R(\d+)$")

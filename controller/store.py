@@ -45,6 +45,7 @@ from controller.session_keys import (
     MERGED,
     MODELS,
     PLANS,
+    QUARANTINE,
     RASTERS,
     ModelKey,
     PlanKey,
@@ -53,7 +54,7 @@ from controller.session_keys import (
 )
 from controller.store_io import DamagedFileError as DamagedFileError
 from controller.store_io import atomic_file as atomic_file
-from controller.store_io import load_arrays, load_json
+from controller.store_io import load_arrays, load_json, move_aside
 from controller.store_io import write_json_atomic as write_json_atomic
 from drivers.interface import SampleBlock
 from selscan.cloud_io import CloudFormatError, PointCloud, read_cloud
@@ -96,6 +97,15 @@ class RasterData(SampleBlock):
     def complete(self) -> bool:
         """Every row of the window is on disk."""
         return self.next_row >= self.window.n_rows
+
+
+@dataclass(frozen=True)
+class SetAside:
+    """A session file moved into ``quarantine/``: from where, to where, and why."""
+
+    path: Path
+    moved_to: Path
+    reason: str
 
 
 class SessionStore:
@@ -332,11 +342,7 @@ class SessionStore:
         for segment in folder.glob("time-*.json"):
             with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
                 seconds += float(json.loads(segment.read_text())["device_seconds"])
-        chunks = sorted(
-            (int(m.group(1)), int(m.group(2)), p)
-            for p in folder.iterdir()
-            if (m := _CHUNK.match(p.name))
-        )
+        chunks = self._chunks(key)
         parts: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in _BLOCK_FIELDS}
         next_row, stored_to = 0, None
         for first, last, path in chunks:
@@ -369,6 +375,46 @@ class SessionStore:
             device_seconds=seconds,
             chunks=len(chunks),
         )
+
+    def _chunks(self, key: RasterKey) -> list[tuple[int, int, Path]]:
+        """The raster's chunk files as (first row, last row, path), in row order."""
+        return sorted(
+            (int(m.group(1)), int(m.group(2)), p)
+            for p in self.raster_dir(key).iterdir()
+            if (m := _CHUNK.match(p.name))
+        )
+
+    def set_aside_damaged(self, key: RasterKey) -> list[SetAside]:
+        """Move a raster's damaged files into ``quarantine/`` so its rows can be scanned again.
+
+        A damaged ``window.json`` goes (:meth:`begin_raster` writes the planned window again).
+        A damaged chunk goes with every chunk after it: a raster continues from its first
+        missing row, so the rows after a hole are scanned again too. Nothing is deleted.
+        """
+        if not self.raster_dir(key).is_dir():
+            return []
+        moved: list[SetAside] = []
+        try:
+            self._read_window(key)
+        except DamagedFileError as err:
+            if err.path.exists():
+                moved.append(SetAside(err.path, self.quarantine(err.path), str(err)))
+        hole: int | None = None
+        for first, _, path in self._chunks(key):
+            if hole is None:
+                try:
+                    load_arrays(path, "measurement chunk", _BLOCK_FIELDS)
+                    continue
+                except DamagedFileError as err:
+                    hole, reason = first, str(err)
+            else:
+                reason = f"{path}: follows the damaged rows from {hole}"
+            moved.append(SetAside(path, self.quarantine(path), reason))
+        return moved
+
+    def quarantine(self, path: Path) -> Path:
+        """Move one session file into ``quarantine/`` at the same relative path; never deletes."""
+        return move_aside(path, self.root / QUARANTINE / path.relative_to(self.root))
 
     def has_raster(self, key: RasterKey) -> bool:
         """Whether a raster was begun."""

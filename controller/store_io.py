@@ -77,7 +77,8 @@ def load_json(path: Path, what: str) -> Any:
         raise DamagedFileError(path, what, err) from err
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
+    """Make a rename or a new entry in ``path`` durable (best effort)."""
     with contextlib.suppress(OSError):
         fd = os.open(path, os.O_RDONLY)
         try:
@@ -106,7 +107,7 @@ def atomic_file(path: Path) -> Iterator[IO[bytes]]:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
     except OSError as err:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -122,3 +123,27 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     data = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False).encode() + b"\n"
     with atomic_file(path) as f:
         f.write(data)
+
+
+def move_aside(path: Path, dest: Path) -> Path:
+    """Move ``path`` to ``dest`` (or ``dest.1``, ``dest.2``, ... if taken); never overwrites.
+
+    Raises
+    ------
+    SessionStorageError
+        When the file cannot be moved.
+    """
+    target, n = dest, 0
+    while target.exists():
+        n += 1
+        target = dest.with_name(f"{dest.name}.{n}")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(path, target)
+    except OSError as err:
+        raise SessionStorageError(
+            f"{path}: cannot move it aside to {target}: {err.strerror or err}"
+        ) from err
+    fsync_dir(path.parent)
+    fsync_dir(target.parent)
+    return target

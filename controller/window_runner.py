@@ -124,7 +124,18 @@ class WindowRunner:
             self.emit("recover_failed", error=str(again))
 
     def run(self, key: RasterKey, window: ScanWindow, stage: str) -> RasterData:
-        """Acquire (or finish) one raster, storing each block as it arrives."""
+        """Acquire (or finish) one raster, storing each block as it arrives.
+
+        Damaged files of the raster are first moved into ``quarantine/`` and their rows
+        scanned again (:meth:`~controller.store.SessionStore.set_aside_damaged`).
+        """
+        for aside in self.store.set_aside_damaged(key):
+            self.emit(
+                "quarantined",
+                path=str(aside.path),
+                moved_to=str(aside.moved_to),
+                reason=aside.reason,
+            )
         self.store.begin_raster(key, window)
         data = self.store.read_raster(key)
         self.emit(

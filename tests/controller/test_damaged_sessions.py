@@ -1,8 +1,8 @@
 """Damaged or read-only session directories: named, flagged and survived (issue 13, items 3-4).
 
 Each test damages a copy of one real session the way a crash, a full disk or a stray write
-does (a truncated or emptied chunk, random bytes over a model, a torn window.json or
-merged.ply), then runs the command that used to end in a traceback.
+does (a truncated or emptied chunk, random bytes over a model, a torn window.json, plan or
+merged.ply), then runs the command that used to end in a traceback or give up.
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ import pytest
 
 from controller.cli import main
 from controller.exit_codes import ExitCode
-from controller.session import start_session
+from controller.session import resume_session, start_session
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import DamagedFileError, SessionStore
 
-from session_helpers import small_config  # isort: skip
+from session_helpers import assert_same_model, small_config  # isort: skip
 
 
 @pytest.fixture(scope="module")
@@ -100,15 +100,55 @@ def test_random_bytes_in_a_model_name_the_file_not_numpy(session):
     assert str(caught.value) == f"{model}: damaged model: not a zip archive"
 
 
-def test_a_torn_window_json_stops_resume_with_its_name(session, capsys):
-    window = SessionStore(session).raster_dir(RasterKey.COARSE) / "window.json"
-    window.write_text(window.read_text()[:40])
+def _interrupted(session: Path) -> None:
+    """As if the run had been stopped before it ended (resume then runs every stage)."""
     manifest = json.loads((session / "manifest.json").read_text())
     manifest["state"] = "aborted"
     (session / "manifest.json").write_text(json.dumps(manifest))
-    assert main(["resume", str(session)]) == ExitCode.STORAGE
-    err = capsys.readouterr().err
-    assert f"{window}: damaged raster window: " in err
+
+
+def _quarantined(session: Path) -> list[str]:
+    folder = session / "quarantine"
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+
+
+def _moved(session: Path) -> list[str]:
+    events = SessionStore(session).read_events()
+    return sorted(Path(e["path"]).name for e in events if e["kind"] == "quarantined")
+
+
+def test_resume_sets_a_damaged_chunk_aside_and_scans_its_rows_again(session, original):
+    chunks = _chunks(session, RasterKey.COARSE)
+    chunks[2].write_bytes(chunks[2].read_bytes()[:100])
+    _interrupted(session)
+    outcome = resume_session(session)
+    assert outcome.state == "done", outcome.error
+    # the damaged chunk and the ones after it are kept aside, their rows scanned again
+    assert _quarantined(session) == [f"rasters/coarse/{c.name}" for c in chunks[2:]]
+    assert _moved(session) == [c.name for c in chunks[2:]]
+    again = SessionStore(session).read_raster(RasterKey.COARSE)
+    want = SessionStore(original).read_raster(RasterKey.COARSE)
+    np.testing.assert_array_equal(again.range_m, want.range_m)
+    assert_same_model(session, original)
+
+
+def test_resume_rebuilds_a_damaged_model_and_plan_and_rewrites_a_torn_window(session, original):
+    (session / ModelKey.COARSE.relpath).write_bytes(os.urandom(4096))
+    plan = session / "plans" / "level-1.json"
+    plan.write_text(plan.read_text()[:50])
+    window = SessionStore(session).raster_dir(RasterKey.COARSE) / "window.json"
+    window.write_text(window.read_text()[:40])
+    _interrupted(session)
+    outcome = resume_session(session)
+    assert outcome.state == "done", outcome.error
+    assert _quarantined(session) == [
+        "models/coarse.npz",
+        "plans/level-1.json",
+        "rasters/coarse/window.json",
+    ]
+    assert plan.read_bytes() == (original / "plans" / "level-1.json").read_bytes()
+    assert window.read_bytes() == (original / "rasters" / "coarse" / "window.json").read_bytes()
+    assert_same_model(session, original)
 
 
 def _make_read_only(session: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -162,3 +202,16 @@ def test_a_file_that_cannot_be_created_is_a_storage_error_not_an_oserror(session
     _make_read_only(session, monkeypatch)
     with pytest.raises(SessionStorageError, match=r"x\.json: cannot write: Read-only file system"):
         write_json_atomic(session / "x.json", {})
+
+
+def test_quarantine_never_overwrites_what_it_kept(tmp_path):
+    store = SessionStore.create(tmp_path / "s", {})
+    first = store.root / "plans" / "level-1.json"
+    first.parent.mkdir()
+    kept = []
+    for text in ("one", "two"):
+        first.write_text(text)
+        kept.append(store.quarantine(first))
+    assert [p.read_text() for p in kept] == ["one", "two"]
+    assert [p.name for p in kept] == ["level-1.json", "level-1.json.1"]
+    assert not first.exists()
