@@ -8,13 +8,11 @@ on disk: a point is a stored ray with a return (a finite range), as the job coun
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.store import SessionStore
-
-COARSE_KEY = "coarse"
+from controller.store import DamagedFileError, SessionStore
 
 
 @dataclass(frozen=True)
@@ -27,6 +25,7 @@ class StoredCounts:
     points_fine: int
     rois: int
     levels_planned: int
+    damaged: tuple[DamagedFileError, ...] = field(default=())
 
     @property
     def points_total(self) -> int:
@@ -37,25 +36,33 @@ class StoredCounts:
 def stored_counts(store: SessionStore) -> StoredCounts:
     """Count the session's stored rasters and ROI plans (nothing is changed).
 
+    A damaged file is left out of the counts and listed in ``damaged``.
+
     Raises
     ------
     SessionStorageError
-        When a raster or plan on disk is unreadable.
+        When the rasters on disk do not fit together (overlapping chunks).
     """
+    damaged: list[DamagedFileError] = []
     rays = {True: 0, False: 0}
     points = {True: 0, False: 0}
-    folder = store.path("rasters")
-    if folder.is_dir():
-        for sub in sorted(p for p in folder.iterdir() if p.is_dir()):
-            data = store.read_raster(sub.name)
-            coarse = sub.name == COARSE_KEY
-            rays[coarse] += len(data)
-            points[coarse] += int(np.isfinite(data.range_m).sum())
+    for key in store.rasters():
+        try:
+            data = store.read_raster(key, on_damaged=damaged.append)
+        except DamagedFileError as err:  # its window: nothing of the raster can be read
+            damaged.append(err)
+            continue
+        rays[key.is_coarse] += len(data)
+        points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
     rois, levels = 0, 0
-    plans = store.path("plans")
-    if plans.is_dir():
-        for plan in sorted(plans.glob("level-*.json")):
-            stored = store.read_json(f"plans/{plan.name}")
-            rois += len(stored["rois"]) if stored else 0
-            levels += 1
-    return StoredCounts(rays[True], points[True], rays[False], points[False], rois, levels)
+    for plan_key in store.plans():
+        try:
+            plan = store.read_plan(plan_key)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
+        rois += len(plan.rois) if plan else 0
+        levels += 1
+    return StoredCounts(
+        rays[True], points[True], rays[False], points[False], rois, levels, tuple(damaged)
+    )

@@ -7,7 +7,6 @@ merged model is shown only once ``merged.ply`` exists.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,15 +14,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
-from controller.store import SessionStore
+from controller.records import LevelPlan
+from controller.session_keys import ModelKey, RasterKey
+from controller.store import DamagedFileError, SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.roi import RoiDetection, detect_regions
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-_FINE_KEY = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
 
 
 class ReportInputError(SessionStorageError):
@@ -51,17 +52,22 @@ class FineCloud:
 
 @dataclass
 class SessionView:
-    """The session's clouds, map, plans and numbers, ready to draw."""
+    """The session's clouds, map, plans and numbers, ready to draw.
+
+    ``damaged`` names the stored files that could not be read and were left out.
+    """
 
     root: Path
     manifest: dict[str, Any]
     coarse: FloatArray
     coarse_rays: int
     map: MapView | None
-    plans: dict[int, dict[str, Any]] = field(default_factory=dict)
+    plans: dict[int, LevelPlan] = field(default_factory=dict)
     fine: list[FineCloud] = field(default_factory=list)
     merged: FloatArray | None = None
     merged_level: IntArray | None = None
+    merged_damaged: bool = False
+    damaged: list[str] = field(default_factory=list)
 
 
 def load_session(root: Path) -> SessionView:
@@ -72,12 +78,13 @@ def load_session(root: Path) -> SessionView:
     ReportInputError
         When ``root`` is not a session directory or holds no coarse scan points yet.
     SessionStorageError
-        When a stored file is unreadable.
+        When the coarse scan's window is unreadable or its chunks overlap; any other damaged
+        file is left out and named in ``SessionView.damaged``.
     """
     root = Path(root)
     if not root.is_dir():
         raise ReportInputError(f"{root}: no such session directory; give the --out of a session")
-    if not (root / "manifest.json").exists():
+    if not SessionStore(root).manifest_path.exists():
         raise ReportInputError(
             f"{root}: not a selscan session (no manifest.json); give a directory made by "
             "`selscan run` or `selscan demo`"
@@ -89,29 +96,32 @@ def load_session(root: Path) -> SessionView:
     except NotASessionError as err:
         raise ReportInputError(str(err)) from err
     manifest = store.read_manifest()
-    offset = _beam_offset(manifest)
-    if not store.has_raster("coarse"):
+    offset = beam_offset_of(manifest)
+    if not store.has_raster(RasterKey.COARSE):
         raise ReportInputError(
             f"{root}: the session has no data yet (no coarse scan, state "
             f"{manifest.get('state', 'idle')!r}); run or resume it first: `selscan resume {root}`"
         )
-    raster = store.read_raster("coarse")
+    damaged: list[DamagedFileError] = []
+    raster = store.read_raster(RasterKey.COARSE, on_damaged=damaged.append)
     coarse = _valid(points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset))
     if coarse.shape[0] < 3:
         raise ReportInputError(
             f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
             "report on; resume the session or check that the object is in the scan window"
         )
-    view = SessionView(root, manifest, coarse, len(raster), _map_view(store, manifest, coarse))
-    view.plans = _plans(store)
-    view.fine = _fine_clouds(store, offset)
-    if (root / "merged.ply").exists():
-        from selscan.cloud_io import CloudFormatError, read_cloud
-
-        try:
-            merged = read_cloud(root / "merged.ply", drop_nonfinite=True)
-        except CloudFormatError as err:
-            raise SessionStorageError(str(err)) from err
+    view = SessionView(
+        root, manifest, coarse, len(raster), _map_view(store, manifest, coarse, damaged)
+    )
+    view.plans = _plans(store, damaged)
+    view.fine = _fine_clouds(store, offset, damaged)
+    try:
+        merged = store.read_merged()
+    except DamagedFileError as err:
+        damaged.append(err)
+        view.merged_damaged = True
+        merged = None
+    if merged is not None:
         view.merged = merged.points
         level = merged.attributes.get("level")
         view.merged_level = (
@@ -119,16 +129,8 @@ def load_session(root: Path) -> SessionView:
             if level is not None
             else np.zeros(len(merged), dtype=np.int64)
         )
+    view.damaged = [str(err) for err in damaged]
     return view
-
-
-def _beam_offset(manifest: dict[str, Any]) -> tuple[float, float, float]:
-    """The beam offset the session used to turn polar samples into points (as the job does)."""
-    options = manifest.get("config", {}).get("driver", {}).get("options", {}) or {}
-    offset = options.get("beam_offset_m")
-    if isinstance(offset, list) and len(offset) == 3:
-        return (float(offset[0]), float(offset[1]), float(offset[2]))
-    return (0.0, 0.0, 0.0)
 
 
 def _valid(points: FloatArray) -> FloatArray:
@@ -148,8 +150,17 @@ def _roi_factor(manifest: dict[str, Any]) -> float:
         return 1.0
 
 
-def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray) -> MapView | None:
-    stored = store.read_model("coarse")
+def _map_view(
+    store: SessionStore,
+    manifest: dict[str, Any],
+    coarse: FloatArray,
+    damaged: list[DamagedFileError],
+) -> MapView | None:
+    try:
+        stored = store.read_model(ModelKey.COARSE)
+    except DamagedFileError as err:
+        damaged.append(err)
+        return None
     if stored is None:
         return None
     neural_map, norm, _ = stored
@@ -157,30 +168,34 @@ def _map_view(store: SessionStore, manifest: dict[str, Any], coarse: FloatArray)
     return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map)
 
 
-def _plans(store: SessionStore) -> dict[int, dict[str, Any]]:
-    plans: dict[int, dict[str, Any]] = {}
-    for path in sorted((store.root / "plans").glob("level-*.json")):
-        level = path.stem.removeprefix("level-")
-        if level.isdigit():
-            data = store.read_json(f"plans/{path.name}")
-            if isinstance(data, dict):
-                plans[int(level)] = data
+def _plans(store: SessionStore, damaged: list[DamagedFileError]) -> dict[int, LevelPlan]:
+    plans: dict[int, LevelPlan] = {}
+    for key in store.plans():
+        try:
+            plan = store.read_plan(key)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
+        if plan is not None:
+            plans[key.level] = plan
     return plans
 
 
-def _fine_clouds(store: SessionStore, offset: tuple[float, float, float]) -> list[FineCloud]:
+def _fine_clouds(
+    store: SessionStore, offset: tuple[float, float, float], damaged: list[DamagedFileError]
+) -> list[FineCloud]:
     """Every fine raster's valid points, grouped by (level, ROI)."""
-    folder = store.root / "rasters"
     groups: dict[tuple[int, int], list[FloatArray]] = {}
-    if folder.is_dir():
-        for sub in sorted(folder.iterdir()):
-            match = _FINE_KEY.match(sub.name)
-            if match is None:
-                continue
-            data = store.read_raster(sub.name)
-            pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
-            key = (int(match.group(1)), int(match.group(2)))
-            groups.setdefault(key, []).append(pts)
+    for key in store.rasters():
+        if key.is_coarse:
+            continue
+        try:
+            data = store.read_raster(key, on_damaged=damaged.append)
+        except DamagedFileError as err:
+            damaged.append(err)
+            continue
+        pts = _valid(points_from_polar(data.pan_deg, data.tilt_deg, data.range_m, offset))
+        groups.setdefault((key.level, key.roi_id), []).append(pts)
     return [
         FineCloud(level, roi, np.concatenate(parts))
         for (level, roi), parts in sorted(groups.items())
