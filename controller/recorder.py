@@ -102,6 +102,9 @@ class SessionRecorder:
             else:
                 self.manifest["stages"].setdefault(stage, {})[name] = detail
             self.store.write_manifest(self.manifest)
+        elif kind in ("paused", "resumed"):  # a pause shows in the manifest while it lasts
+            self.manifest["paused"] = kind == "paused"
+            self.store.write_manifest(self.manifest)
         self._event(event, sync=kind not in _QUIET_KINDS)
 
     def _event(self, event: dict[str, Any], sync: bool = True) -> None:
@@ -117,6 +120,7 @@ class SessionRecorder:
         if error is not None:
             run["error"] = f"{type(error).__name__}: {error}"
         self.manifest["state"] = state
+        self.manifest.pop("paused", None)  # a run that ends is no longer paused
         self.manifest.update(totals)
         self.manifest["wall_seconds"] = round(
             sum(float(r.get("wall_seconds", 0.0)) for r in self.manifest["runs"]), 3

@@ -8,6 +8,7 @@ from typing import Any
 
 from controller.commands._angles import min_max
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+from controller.commands.ui import add_run_flags, live_starter
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -48,6 +49,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--seed", type=int, metavar="S", help="seed of the GNG training")
     p.add_argument("--out", metavar="DIR", help="session directory (must not exist yet)")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    add_run_flags(p)
     p.set_defaults(handler=handle)
 
 
@@ -78,4 +80,6 @@ def handle(args: argparse.Namespace) -> int:
         config = load_config(args.config, overrides_from(args))
         return start_session(config, **kwargs)
 
+    if args.ui is not None:
+        return execute("run", live_starter(starter, args.ui, args.ui_remote), args.json)
     return execute("run", starter, args.json)
