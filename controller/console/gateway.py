@@ -120,10 +120,17 @@ class Gateway:
                 self._server.close()
                 with contextlib.suppress(Exception):
                     await asyncio.wait_for(self._server.wait_closed(), 2.0)
+            # a browser that stopped reading may still hold a handler: end it, not the loop
+            tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
             self._loop.stop()
 
         asyncio.run_coroutine_threadsafe(close(), self._loop)
         self._thread.join(timeout=5.0)
+        if not self._thread.is_alive():
+            self._loop.close()
 
     # ------------------------------------------------------------- HTTP
     def _authorised(self, request: Request, query: dict[str, str]) -> bool:

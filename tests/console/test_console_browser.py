@@ -136,3 +136,22 @@ def test_abort_asks_then_leaves_the_session_aborted_and_resumable(
     resumed = resume_session(live.out)
     assert resumed.state == "done"
     assert_same_model(live.out, reference)
+
+
+def test_stored_session_page_draws_it_and_toggles_the_gng_map(
+    reference: Path, page: Any, tmp_path: Path
+):
+    from controller.console.address import ListenAddress
+    from controller.console.app import StoredConsole
+    from controller.console.view import MAP_COLOUR, level_colour
+
+    with StoredConsole(reference, ListenAddress("127.0.0.1", 0)) as console:
+        open_console(page, console.start())
+        wait_for(lambda: shown_state(page) == "done", what="the stored state")
+        wait_for(lambda: coloured_share(canvas_pixels(page), level_colour(0)) > 0.0005,
+                 what="the coarse cloud drawn")  # fmt: skip
+        assert coloured_share(canvas_pixels(page), MAP_COLOUR) < 0.0001  # the map starts hidden
+        page.get_by_text("GNG map").click()
+        wait_for(lambda: coloured_share(canvas_pixels(page), MAP_COLOUR) > 0.0005,
+                 what="the GNG map drawn after the toggle")  # fmt: skip
+        shot(page, tmp_path, "console-stored-gng")

@@ -116,9 +116,11 @@ def test_ui_serves_a_finished_session_and_its_status(finished: Path, ui_server: 
     expected = json.loads(selscan("status", str(finished), "--json").stdout)
     assert json.loads(body) == expected
     status, page = get(url)
-    assert status == 200 and b"<html" in page.lower()
+    assert status == 200
+    assert b"<html" in page.lower()
     status, merged = get(url + "files/merged.ply")
-    assert status == 200 and merged == (finished / "merged.ply").read_bytes()
+    assert status == 200
+    assert merged == (finished / "merged.ply").read_bytes()
     assert get(url + "files/manifest.py")[0] == 404
     assert get(url + "files/../../etc/passwd")[0] == 404
 
@@ -131,13 +133,15 @@ def test_ui_lists_a_folder_of_sessions(finished: Path, ui_server: list):
     assert [s["name"] for s in listed] == [finished.name]
     assert listed[0]["state"] == "done"
     status, body = get(url + "api/status?session=nope")
-    assert status == 404 and b"/api/sessions" in body
+    assert status == 404
+    assert b"/api/sessions" in body
 
 
 def test_a_remote_address_needs_the_flag_and_then_a_token(finished: Path, ui_server: list):
     refused = selscan("ui", str(finished), "--listen", "0.0.0.0:0")
     assert refused.returncode == 2
-    assert "--remote" in refused.stderr and "Traceback" not in refused.stderr
+    assert "--remote" in refused.stderr
+    assert "Traceback" not in refused.stderr
     url, lines = serve(ui_server, str(finished), "--listen", "0.0.0.0:0", "--remote")
     token = url.split("token=")[1]
     assert any(token in line and "access token" in line for line in lines)
@@ -154,5 +158,6 @@ def test_a_remote_address_needs_the_flag_and_then_a_token(finished: Path, ui_ser
 def test_bad_console_addresses_are_named(door: str, tmp_path: Path, address: str, message: str):
     done = selscan(*run_args(door, tmp_path / "s", "--ui", address))
     assert done.returncode == 2
-    assert message in done.stderr and "Traceback" not in done.stderr
+    assert message in done.stderr
+    assert "Traceback" not in done.stderr
     assert not (tmp_path / "s").exists()  # refused before anything was created
