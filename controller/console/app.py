@@ -31,7 +31,7 @@ REDRAW_S = 0.2
 """Redraw period: at most 5 updates a second (the issue allows ~10)."""
 POLL_S = 0.5
 """How often the store is looked at for new chunks, plans and maps."""
-REPORT_FILES = ("report.html", "merged.ply")
+REPORT_FILES = {"report": "report/report.html", "merged model": "merged.ply"}
 
 
 def session_status(root: Path) -> dict[str, Any]:
@@ -153,7 +153,11 @@ class _Console:
         """Links to the session's report and merged model, where they exist."""
         if self.root is None:
             return {}
-        return {name: f"/files/{name}" for name in REPORT_FILES if (self.root / name).is_file()}
+        return {
+            name: f"/files/{relpath}"
+            for name, relpath in REPORT_FILES.items()
+            if (self.root / relpath).is_file()
+        }
 
     # ------------------------------------------------------------- API
     def _api_status(self, query: dict[str, str]) -> dict[str, Any]:

@@ -19,6 +19,7 @@ import pytest
 from conftest import LiveSession, session_config, shot
 from session_helpers import assert_same_model
 
+from controller.machine import ACTIVE_STATES
 from controller.session import resume_session, start_session
 
 pytest.importorskip("viser")
@@ -87,7 +88,7 @@ def test_page_follows_the_scan_pause_resume_gives_the_same_model(
     wait_for(lambda: shown_points(page) > 0, what="coarse points on the page")
     first = shown_points(page)
     wait_for(lambda: shown_points(page) > first, what="the point count to advance")
-    assert shown_state(page) in ("coarse_scanning", "modelling", "fine_scanning")
+    assert shown_state(page) in ACTIVE_STATES
 
     # the canvas draws the coarse cloud in its colour (not a blank or one-colour canvas)
     wait_for(lambda: coloured_share(canvas_pixels(page), level_colour(0)) > 0.0005,
@@ -98,7 +99,7 @@ def test_page_follows_the_scan_pause_resume_gives_the_same_model(
 
     page.get_by_role("button", name="Pause").click()
     wait_for(lambda: manifest(live.out).get("paused") is True, what="the manifest to say paused")
-    assert manifest(live.out)["state"] in ("coarse_scanning", "fine_scanning")
+    assert manifest(live.out)["state"] in ACTIVE_STATES
     wait_for(lambda: page.locator("#selscan-state").get_attribute("data-paused") == "true",
              what="the page to show the pause")  # fmt: skip
     rows = stored_chunks(live.out)
@@ -110,7 +111,7 @@ def test_page_follows_the_scan_pause_resume_gives_the_same_model(
     assert outcome.state == "done"
     assert manifest(live.out).get("paused") is None
     wait_for(lambda: shown_state(page) == "done", what="the page to show done")
-    wait_for(lambda: page.get_by_text("merged.ply").count() > 0, what="the merged model's link")
+    wait_for(lambda: page.get_by_text("merged model").count() > 0, what="the merged model's link")
     wait_for(lambda: coloured_share(canvas_pixels(page), level_colour(1)) > 0.0005,
              what="fine points drawn on the canvas")  # fmt: skip
     shot(page, tmp_path, "console-after-scan")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import shutil
+import threading
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -149,7 +150,10 @@ def test_browsers_that_stall_or_come_and_go_change_nothing(tmp_path: Path):
                 await asyncio.sleep(0.1)
             stalled.transport.abort()
 
-        asyncio.run(watch())
+        # in a thread of its own: Playwright's sync API may own this thread's event loop
+        client = threading.Thread(target=lambda: asyncio.run(watch()))
+        client.start()
+        client.join(150)
         outcome = live.wait(120)
     finally:
         live.close()
