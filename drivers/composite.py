@@ -25,6 +25,7 @@ from drivers import protocol as p
 from drivers.errors import DeviceConnectionError, DeviceTimeoutError, ProtocolError
 from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
 from drivers.lifecycle import ContextManagedDriver
+from drivers.ptu_head import PtuHead
 from drivers.raster_rows import AxisUnits, plan_raster
 from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
 from selscan.windows import ScanWindow
@@ -152,12 +153,9 @@ class CompositeScannerDriver(ContextManagedDriver):
         self.beam_offset_m = (x, y, z)
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
-        self._ptu: SerialLink | None = None
+        self._ptu: PtuHead | None = None
         self._rf: LwnxRangefinder | None = None
         self._info: DeviceInfo | None = None
-        self._axes: tuple[AxisUnits, AxisUnits] | None = None
-        self._speeds = (1000, 1000, 2000, 2000)
-        self._pos = (0, 0)
         self._laser_on = False
         self._opened_at = 0.0
         self._abort = threading.Event()
@@ -180,7 +178,7 @@ class CompositeScannerDriver(ContextManagedDriver):
         if self._ptu is not None:
             return self.identify()
         try:
-            self._ptu = self._link(0)
+            self._ptu = PtuHead(self._link(0))
             self._rf = LwnxRangefinder(self._link(1))
             self._connect(self._ptu, self._rf)
         except BaseException:
@@ -189,19 +187,12 @@ class CompositeScannerDriver(ContextManagedDriver):
         self._opened_at = time.monotonic()
         return self.identify()
 
-    def _connect(self, ptu: SerialLink, rf: LwnxRangefinder) -> None:
-        ptu.drain()
-        ptu.exchange(p.Command("ED"))
-        ptu.exchange(p.Command("FT"))
-        pan = AxisUnits(ptu.query_int("PN"), ptu.query_int("PX"), ptu.query_float("PR"))
-        tilt = AxisUnits(ptu.query_int("TN"), ptu.query_int("TX"), ptu.query_float("TR"))
-        speeds = tuple(max(1, ptu.query_int(op)) for op in ("PS", "TS", "PA", "TA"))
-        self._speeds = (speeds[0], speeds[1], speeds[2], speeds[3])
-        self._pos = (ptu.query_int("PP"), ptu.query_int("TP"))
-        version = ptu.exchange(p.Command("V"))
+    def _connect(self, ptu: PtuHead, rf: LwnxRangefinder) -> None:
+        ptu.handshake()
+        pan, tilt = ptu.read_axes()
+        version = ptu.link.exchange(p.Command("V"))
         name, serial_no, firmware = rf.connect()
         rf.set_laser(False)
-        self._axes = (pan, tilt)
         self._info = DeviceInfo(
             model=f"PTU + {name}",
             serial=serial_no,
@@ -215,7 +206,7 @@ class CompositeScannerDriver(ContextManagedDriver):
 
     def close(self) -> None:
         """Close both ports; closing twice is harmless."""
-        for link in (self._ptu, self._rf.link if self._rf else None):
+        for link in (self._ptu.link if self._ptu else None, self._rf.link if self._rf else None):
             if link is not None:
                 link.close()
         self._ptu = None
@@ -223,10 +214,11 @@ class CompositeScannerDriver(ContextManagedDriver):
 
     # ------------------------------------------------------------------ queries
 
-    def _require(self) -> tuple[SerialLink, LwnxRangefinder, AxisUnits, AxisUnits]:
-        if self._ptu is None or self._rf is None or self._axes is None:
+    def _require(self) -> tuple[PtuHead, LwnxRangefinder, AxisUnits, AxisUnits]:
+        if self._ptu is None or self._rf is None:
             raise DeviceConnectionError("the driver is not open; call open() or use `with`")
-        return self._ptu, self._rf, self._axes[0], self._axes[1]
+        pan, tilt = self._ptu.axes
+        return self._ptu, self._rf, pan, tilt
 
     def identify(self) -> DeviceInfo:
         """Both units' identity, the PTU's limits and resolution."""
@@ -242,24 +234,13 @@ class CompositeScannerDriver(ContextManagedDriver):
 
     def events(self) -> list[DeviceEvent]:
         """Take the PTU's unprompted limit events seen so far."""
-        ptu = self._require()[0]
-        taken = list(ptu.events)
-        ptu.events.clear()
-        return taken
+        return self._require()[0].events()
 
     # ------------------------------------------------------------------ motion and laser
 
     def _move_pos(self, pan_pos: int, tilt_pos: int) -> None:
         ptu = self._require()[0]
-        d_pan, d_tilt = pan_pos - self._pos[0], tilt_pos - self._pos[1]
-        ps, ts, pa, ta = self._speeds
-        wait_s = max(p.move_time_s(d_pan, ps, pa), p.move_time_s(d_tilt, ts, ta))
-        if d_pan:
-            ptu.exchange(p.Command("PP", pan_pos))
-        if d_tilt:
-            ptu.exchange(p.Command("TP", tilt_pos))
-        ptu.exchange(p.Command("A"), wait_s + self.timeouts.move_margin_s)
-        self._pos = (pan_pos, tilt_pos)
+        ptu.move(pan_pos, tilt_pos, self.timeouts.move_margin_s, skip_unchanged=True)
 
     def move_to(self, pan_deg: float, tilt_deg: float) -> None:
         """Move both axes and wait; raises LimitError before sending."""
@@ -289,11 +270,7 @@ class CompositeScannerDriver(ContextManagedDriver):
     def safe_stop(self) -> None:
         """Halt the PTU and switch the laser off; best effort, never raises."""
         if self._ptu is not None:
-            try:
-                self._ptu.write(b"H ")
-                self._ptu.drain(max_s=0.3)
-            except Exception as err:  # a safe stop must not raise on a dead link
-                log.warning("safe stop could not reach the pan-tilt: %s", err)
+            self._ptu.halt(max_s=0.3)
         if self._rf is not None:
             try:
                 self._rf.link.write(lwnx.write_request(lwnx.Command.LASER_FIRING, b"\x00"))

@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Generator, Iterator
-from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +34,7 @@ from drivers.errors import (
 )
 from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
 from drivers.lifecycle import ContextManagedDriver
+from drivers.ptu_head import PtuHead
 from drivers.raster_rows import AxisUnits, plan_raster
 from drivers.raster_stream import RasterStream
 from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
@@ -54,23 +53,6 @@ _END_TEXT = {
 
 # Device faults after which the head's laser is off (a laser fault switches it off).
 _LASER_DOWN = frozenset({int(p.ErrorCode.LASER_FAULT), int(p.ErrorCode.LASER_OFF)})
-
-
-@dataclass(frozen=True)
-class Motion:
-    """Speeds and accelerations read at connect, to time moves and rows."""
-
-    pan_speed: int
-    tilt_speed: int
-    pan_accel: int
-    tilt_accel: int
-
-    def move_s(self, d_pan: int, d_tilt: int) -> float:
-        """Time of a move by ``d_pan``/``d_tilt`` positions (both axes at once)."""
-        return max(
-            p.move_time_s(d_pan, self.pan_speed, self.pan_accel),
-            p.move_time_s(d_tilt, self.tilt_speed, self.tilt_accel),
-        )
 
 
 class SerialScannerDriver(ContextManagedDriver):
@@ -121,12 +103,8 @@ class SerialScannerDriver(ContextManagedDriver):
         self.max_resumes = max_resumes
         self.max_reconnects = max_reconnects
         self.reconnects = 0
-        self._link: SerialLink | None = None
+        self._head: PtuHead | None = None
         self._info: DeviceInfo | None = None
-        self._pan: AxisUnits | None = None
-        self._tilt: AxisUnits | None = None
-        self._motion = Motion(p.HOST_ASSUMES.speed_pos_s, p.HOST_ASSUMES.speed_pos_s, 2000, 2000)
-        self._pos = (0, 0)
         self._laser_on = False
         self._abort = threading.Event()
         self.resumes = 0
@@ -141,21 +119,26 @@ class SerialScannerDriver(ContextManagedDriver):
     @property
     def is_open(self) -> bool:
         """Whether the link is open (``with driver:`` opens it only if not)."""
-        return self._link is not None
+        return self._head is not None
+
+    @property
+    def _link(self) -> SerialLink | None:
+        return self._head.link if self._head is not None else None
 
     def open(self) -> DeviceInfo:
         """Open the link, force terse mode and echo off, drain, read identity and limits."""
-        if self._link is not None:
+        if self._head is not None:
             return self.identify()
         if isinstance(self._port_arg, serial.SerialBase):
-            self._link = SerialLink(self._port_arg, self.timeouts, self.retries)
+            link = SerialLink(self._port_arg, self.timeouts, self.retries)
+            self._head = PtuHead(link, "the head")
             self._connect_or_close()
             return self.identify()
         # A head left at link_baud by an earlier session (no power cycle) answers only there.
         rates = list(dict.fromkeys([self.baudrate] + ([self.link_baud] if self.link_baud else [])))
         for i, baud in enumerate(rates):
             port = open_port(self._port_arg, baud, self.timeouts)
-            self._link = SerialLink(port, self.timeouts, self.retries)
+            self._head = PtuHead(SerialLink(port, self.timeouts, self.retries), "the head")
             try:
                 self._connect_or_close()
                 break
@@ -179,11 +162,10 @@ class SerialScannerDriver(ContextManagedDriver):
             raise
 
     def _connect(self) -> None:
-        link = self._require_link()
+        head = self._require_head()
+        link = head.link
         link.write(p.encode_command(p.Command("$RX")))  # ends a stream a previous host left
-        link.drain()
-        link.exchange(p.Command("ED"))
-        link.exchange(p.Command("FT"))
+        head.handshake()
         if self.link_baud is not None and int(link.port.baudrate or 0) != self.link_baud:
             self._switch_baud(self.link_baud)
         try:
@@ -200,18 +182,15 @@ class SerialScannerDriver(ContextManagedDriver):
                 f"the head speaks protocol {identity.protocol_version}, this driver "
                 f"{p.PROTOCOL_VERSION}; update selscan or the head's firmware"
             )
-        self._pan = AxisUnits(link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
-        self._tilt = AxisUnits(link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
-        self._motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
-        self._pos = (link.query_int("PP"), link.query_int("TP"))
+        pan, tilt = head.read_axes()
         self._laser_on = link.exchange(p.Command("$LQ")) == "1"
         self._info = DeviceInfo(
             identity.model,
             identity.serial,
             identity.firmware,
             identity.protocol_version,
-            self._pan.info(),
-            self._tilt.info(),
+            pan.info(),
+            tilt.info(),
             {"port": str(getattr(link.port, "port", "") or ""), "baud": str(link.port.baudrate)},
             beam_offset_m=self.beam_offset_m,
         )
@@ -232,16 +211,19 @@ class SerialScannerDriver(ContextManagedDriver):
 
     def close(self) -> None:
         """Close the link; closing twice is harmless."""
-        if self._link is not None:
-            self._link.close()
-            self._link = None
+        if self._head is not None:
+            self._head.link.close()
+            self._head = None
 
     # ------------------------------------------------------------------ queries
 
-    def _require_link(self) -> SerialLink:
-        if self._link is None:
+    def _require_head(self) -> PtuHead:
+        if self._head is None:
             raise DeviceConnectionError("the driver is not open; call open() or use `with`")
-        return self._link
+        return self._head
+
+    def _require_link(self) -> SerialLink:
+        return self._require_head().link
 
     def identify(self) -> DeviceInfo:
         """Model, firmware, protocol version, limits and resolution read at connect."""
@@ -251,10 +233,7 @@ class SerialScannerDriver(ContextManagedDriver):
         return self._info
 
     def _axes(self) -> tuple[AxisUnits, AxisUnits]:
-        self._require_link()
-        if self._pan is None or self._tilt is None:
-            raise DeviceConnectionError("the driver is not connected")
-        return self._pan, self._tilt
+        return self._require_head().axes
 
     def device_seconds(self) -> float:
         """The head's clock (``$CK``), seconds since power-up."""
@@ -262,23 +241,16 @@ class SerialScannerDriver(ContextManagedDriver):
 
     def events(self) -> list[DeviceEvent]:
         """Take the unprompted events (limit hits, faults) seen so far."""
-        link = self._require_link()
-        taken = list(link.events)
-        link.events.clear()
-        return taken
+        return self._require_head().events()
 
     # ------------------------------------------------------------------ motion and laser
 
     def move_to(self, pan_deg: float, tilt_deg: float) -> None:
         """Move both axes and wait until they stand; raises LimitError before sending."""
-        pan, tilt = self._axes()
+        head = self._require_head()
+        pan, tilt = head.axes
         target = (pan.to_pos(pan_deg, "pan"), tilt.to_pos(tilt_deg, "tilt"))
-        link = self._require_link()
-        wait_s = self._motion.move_s(target[0] - self._pos[0], target[1] - self._pos[1])
-        link.exchange(p.Command("PP", target[0]))
-        link.exchange(p.Command("TP", target[1]))
-        link.exchange(p.Command("A"), wait_s + self.timeouts.move_margin_s)
-        self._pos = target
+        head.move(*target, self.timeouts.move_margin_s, skip_unchanged=False)
 
     def set_laser(self, on: bool) -> None:
         """Switch the laser on or off."""
@@ -306,15 +278,8 @@ class SerialScannerDriver(ContextManagedDriver):
 
     def safe_stop(self) -> None:
         """Halt the axes and switch the laser off; best effort, never raises."""
-        link = self._link
-        if link is None:
-            return
-        try:
-            link.write(b"H $LF ")
-            link.drain(max_s=0.5)
+        if self._head is not None and self._head.halt(p.Command("$LF"), max_s=0.5):
             self._laser_on = False
-        except Exception as err:  # a safe stop must not raise on a dead link
-            log.warning("safe stop could not reach the head: %s", err)
 
     # ------------------------------------------------------------------ raster
 
@@ -398,13 +363,13 @@ class SerialScannerDriver(ContextManagedDriver):
 
     def _refresh_state(self) -> None:
         """Re-read laser and axes before resuming: the head may have been reset meanwhile."""
-        link = self._require_link()
-        if link.exchange(p.Command("$LQ")) != "1":
+        head = self._require_head()
+        if head.link.exchange(p.Command("$LQ")) != "1":
             log.warning("the laser was off when resuming (the head was reset?); switching it on")
             self.set_laser(True)
         else:
             self._laser_on = True
-        self._pos = (link.query_int("PP"), link.query_int("TP"))
+        head.read_position()
 
     def _reconnect(self, cause: ScannerError) -> None:
         """Reopen a lost link (same URL) and bring the head back to terse, echo-off, laser on.
@@ -413,37 +378,29 @@ class SerialScannerDriver(ContextManagedDriver):
         ``link_baud`` again), until ``timeouts.reconnect_s`` has passed.
         """
         url = str(self._port_arg)
-        old = self._require_link()
-        events, rates = old.events, [int(old.port.baudrate or self.baudrate), self.baudrate]
-        old.close()
-        self._link = None
+        head = self._require_head()
+        rates = [head.link.baudrate or self.baudrate, self.baudrate]
         log.warning("link to %s lost during a raster (%s); reconnecting", url, cause)
-        deadline = time.monotonic() + self.timeouts.reconnect_s
-        last: ScannerError = cause
-        while time.monotonic() < deadline:
-            for baud in dict.fromkeys(rates):
-                try:
-                    self._link = SerialLink(open_port(url, baud, self.timeouts), self.timeouts)
-                    self._link.retries, self._link.events = self.retries, events
-                    self._link.write(p.encode_command(p.Command("$RX")))
-                    self._link.drain()
-                    self._link.exchange(p.Command("ED"))
-                    self._link.exchange(p.Command("FT"))
-                    if self.link_baud is not None and baud != self.link_baud:
-                        self._switch_baud(self.link_baud)
-                    self._refresh_state()
-                    self.reconnects += 1
-                    return
-                except ScannerError as err:
-                    last = err
-                    if self._link is not None:
-                        self._link.close()
-                        self._link = None
-            time.sleep(self.timeouts.busy_poll_s)
-        raise DeviceConnectionError(
-            f"lost the link to {url} during a raster and could not reconnect within "
-            f"{self.timeouts.reconnect_s:.3g} s ({last}); check the cable and the head's power"
-        ) from cause
+
+        def restore(baud: int) -> None:
+            head.link.write(p.encode_command(p.Command("$RX")))
+            head.handshake()
+            if self.link_baud is not None and baud != self.link_baud:
+                self._switch_baud(self.link_baud)
+            self._refresh_state()
+
+        try:
+            head.reconnect(
+                lambda baud: open_port(url, baud, self.timeouts),
+                rates,
+                restore,
+                where=url,
+                cause=cause,
+            )
+        except DeviceConnectionError:
+            self._head = None
+            raise
+        self.reconnects += 1
 
     def _check_end(self, stream: RasterStream) -> None:
         end, next_row = stream.end, stream.next_row
@@ -459,7 +416,8 @@ class SerialScannerDriver(ContextManagedDriver):
 
     def _row_timeout_s(self, command: p.RasterCommand, first: bool) -> float:
         cols = command.cols
-        motion = self._motion
+        head = self._require_head()
+        motion = head.motion
         if command.mode & p.RasterMode.CONTINUOUS:
             interval = max(command.pan_step / motion.pan_speed, p.HOST_ASSUMES.measure_s)
             row_s = cols * interval
@@ -468,8 +426,8 @@ class SerialScannerDriver(ContextManagedDriver):
             row_s = cols * (per_point + p.HOST_ASSUMES.measure_s)
         row_s += motion.move_s(command.pan_stop - command.pan_start, command.tilt_step)
         if first:
-            start = (command.pan_start - self._pos[0], command.tilt_start - self._pos[1])
+            start = (command.pan_start - head.pos[0], command.tilt_start - head.pos[1])
             row_s += motion.move_s(*start)
         frame_bytes = cols * p.RECORD_SIZE + 28 * (cols // p.MAX_SAMPLES_PER_FRAME + 1)
-        link_s = frame_bytes * 10.0 / max(int(self._require_link().port.baudrate or 0), 9600)
+        link_s = frame_bytes * 10.0 / max(head.link.baudrate, 9600)
         return row_s + link_s + self.timeouts.frame_margin_s

@@ -165,11 +165,12 @@ class SerialLink:
         timeouts: Timeouts | None = None,
         retries: int = 2,
         clock: Callable[[], float] = time.monotonic,
+        events: deque[DeviceEvent] | None = None,
     ) -> None:
         self.port = port
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
-        self.events: deque[DeviceEvent] = deque(maxlen=10000)
+        self.events: deque[DeviceEvent] = deque(maxlen=10000) if events is None else events
         self.stale_replies = 0
         self.clock = clock
         self._buffer = bytearray()
@@ -179,6 +180,21 @@ class SerialLink:
                 port.timeout = self.timeouts.poll_s
         except (serial.SerialException, OSError, ValueError) as err:
             raise DeviceConnectionError(f"cannot configure the port: {err}") from err
+
+    def reopened(self, port: serial.SerialBase) -> SerialLink:
+        """A link on ``port`` (a reopened one) with this link's timeouts, retries and events."""
+        return SerialLink(port, self.timeouts, self.retries, self.clock, self.events)
+
+    @property
+    def baudrate(self) -> int:
+        """The port's current rate (0 if the port does not say)."""
+        return int(self.port.baudrate or 0)
+
+    def take_events(self) -> list[DeviceEvent]:
+        """The unprompted events seen so far, removed from the queue."""
+        taken = list(self.events)
+        self.events.clear()
+        return taken
 
     # ---------------------------------------------------------------- the port boundary
 

@@ -21,6 +21,7 @@ from drivers.errors import (
     ProtocolError,
 )
 from drivers.interface import ScannerDriver
+from drivers.ptu_head import PtuHead
 from drivers.serial_driver import SerialScannerDriver
 from drivers.serial_link import SerialLink
 from selscan.windows import ScanWindow
@@ -324,7 +325,7 @@ def test_pyserial_errors_are_translated_at_the_port_boundary() -> None:
 def test_safe_stop_never_raises() -> None:
     with expected_protocol(connect_script()) as port:
         driver = open_driver(port)
-    driver._link = SerialLink(_DeadPort([]), FAST)
+    driver._head = PtuHead(SerialLink(_DeadPort([]), FAST))
     driver.safe_stop()
     driver.close()
     driver.close()

@@ -1,0 +1,171 @@
+"""The pan-tilt half of any head that speaks the PTU dialect, written once for every driver.
+
+The selscan head (:mod:`drivers.serial_driver`) and a plain FLIR PTU (:mod:`drivers.composite`)
+share the PTU commands of docs/protocol.md section 4. :class:`PtuHead` owns what both do with
+them: the handshake (echo off, terse), the axis queries (limits, resolutions, speeds,
+accelerations, positions), motion timing, moves, the event queue, reopening a lost link and the
+safe stop, all through the codec. The ``$`` extensions stay with the driver that has them.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import serial
+
+from drivers import protocol as p
+from drivers.errors import DeviceConnectionError, ScannerError
+from drivers.raster_rows import AxisUnits
+from drivers.serial_link import DeviceEvent, SerialLink
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Motion:
+    """Speeds (positions/s) and accelerations (positions/s^2) read at connect, to time moves."""
+
+    pan_speed: int
+    tilt_speed: int
+    pan_accel: int
+    tilt_accel: int
+
+    def move_s(self, d_pan: int, d_tilt: int) -> float:
+        """Time of a move by ``d_pan``/``d_tilt`` positions (both axes at once)."""
+        return max(
+            p.move_time_s(d_pan, self.pan_speed, self.pan_accel),
+            p.move_time_s(d_tilt, self.tilt_speed, self.tilt_accel),
+        )
+
+
+# What a host may assume until it has read PS/TS/PA/TA (docs/protocol.md section 2).
+ASSUMED_MOTION = Motion(p.HOST_ASSUMES.speed_pos_s, p.HOST_ASSUMES.speed_pos_s, 2000, 2000)
+
+
+class PtuHead:
+    """A PTU-dialect pan-tilt on a :class:`SerialLink`: axes, timing, moves, events, halt.
+
+    ``name`` says what the head is in log messages (``"the head"``, ``"the pan-tilt"``).
+    """
+
+    def __init__(self, link: SerialLink, name: str = "the pan-tilt") -> None:
+        self._link = link
+        self.name = name
+        self.motion = ASSUMED_MOTION
+        self.pos = (0, 0)
+        self._axes: tuple[AxisUnits, AxisUnits] | None = None
+
+    @property
+    def link(self) -> SerialLink:
+        """The link the head is reached on now (a reconnect replaces it)."""
+        return self._link
+
+    @property
+    def axes(self) -> tuple[AxisUnits, AxisUnits]:
+        """Pan and tilt in device units, as :meth:`read_axes` found them."""
+        if self._axes is None:
+            raise DeviceConnectionError("the driver is not connected")
+        return self._axes
+
+    # ------------------------------------------------------------------ connect
+
+    def handshake(self) -> None:
+        """Drain what is waiting (banner, echoes, stale frames), then echo off and terse."""
+        self._link.drain()
+        self._link.exchange(p.Command("ED"))
+        self._link.exchange(p.Command("FT"))
+
+    def read_axes(self) -> tuple[AxisUnits, AxisUnits]:
+        """Read limits and resolutions, speeds and accelerations, and the positions."""
+        link = self._link
+        pan = AxisUnits(link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
+        tilt = AxisUnits(link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
+        self.motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
+        self.read_position()
+        self._axes = (pan, tilt)
+        return pan, tilt
+
+    def read_position(self) -> tuple[int, int]:
+        """Ask both axes where they stand (after a reset they may not be where we left them)."""
+        self.pos = (self._link.query_int("PP"), self._link.query_int("TP"))
+        return self.pos
+
+    # ------------------------------------------------------------------ motion and events
+
+    def move(self, pan_pos: int, tilt_pos: int, margin_s: float, *, skip_unchanged: bool) -> None:
+        """Move both axes to absolute positions and wait (``A``) the modelled time + ``margin_s``.
+
+        ``skip_unchanged`` leaves out the target of an axis that does not move.
+        """
+        link = self._link
+        d_pan, d_tilt = pan_pos - self.pos[0], tilt_pos - self.pos[1]
+        wait_s = self.motion.move_s(d_pan, d_tilt)
+        if d_pan or not skip_unchanged:
+            link.exchange(p.Command("PP", pan_pos))
+        if d_tilt or not skip_unchanged:
+            link.exchange(p.Command("TP", tilt_pos))
+        link.exchange(p.Command("A"), wait_s + margin_s)
+        self.pos = (pan_pos, tilt_pos)
+
+    def events(self) -> list[DeviceEvent]:
+        """Take the unprompted events (limit hits, faults) seen so far, on any link."""
+        return self._link.take_events()
+
+    def halt(self, *also: p.Command, max_s: float) -> bool:
+        """Send ``H`` (and ``also``) at once and drain their replies; best effort, never raises.
+
+        Returns whether the bytes reached the link.
+        """
+        data = b"".join(p.encode_command(c) for c in (p.Command("H"), *also))
+        try:
+            self._link.write(data)
+            self._link.drain(max_s=max_s)
+        except Exception as err:  # a safe stop must not raise on a dead link
+            log.warning("safe stop could not reach %s: %s", self.name, err)
+            return False
+        return True
+
+    # ------------------------------------------------------------------ a lost link
+
+    def reconnect(
+        self,
+        open_at: Callable[[int], serial.SerialBase],
+        rates: Sequence[int],
+        restore: Callable[[int], None],
+        *,
+        where: str,
+        cause: ScannerError,
+    ) -> None:
+        """Reopen a lost link until ``timeouts.reconnect_s`` has passed, trying each rate.
+
+        ``open_at(baud)`` opens the port, ``restore(baud)`` brings the head back to a known
+        state on the new link (the driver's part: its extensions, the baud switch). Events
+        seen before the loss stay queued.
+
+        Raises
+        ------
+        DeviceConnectionError
+            Naming ``where`` and the last error, if no attempt succeeded in time.
+        """
+        old = self._link
+        old.close()
+        timeouts = old.timeouts
+        deadline = time.monotonic() + timeouts.reconnect_s
+        last: ScannerError = cause
+        while time.monotonic() < deadline:
+            for baud in dict.fromkeys(rates):
+                try:
+                    self._link = old.reopened(open_at(baud))
+                    restore(baud)
+                    return
+                except ScannerError as err:
+                    last = err
+                    self._link.close()
+            time.sleep(timeouts.busy_poll_s)
+        raise DeviceConnectionError(
+            f"lost the link to {where} during a raster and could not reconnect within "
+            f"{timeouts.reconnect_s:.3g} s ({last}); check the cable and the head's power"
+        ) from cause
