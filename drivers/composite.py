@@ -311,8 +311,8 @@ class CompositeScannerDriver(ContextManagedDriver):
             yield SampleBlock(
                 row=np.full(cols, row, dtype=np.int32),
                 col=np.arange(cols, dtype=np.int32),
-                pan_deg=pan_pos.astype(np.float64) * pan.deg_per_pos,
-                tilt_deg=np.full(cols, tilt_pos * tilt.deg_per_pos),
+                pan_deg=pan.degrees(pan_pos),
+                tilt_deg=np.full(cols, tilt.degree(tilt_pos)),
                 range_m=range_m,
                 strength=strength,
                 flags=flags,

@@ -29,13 +29,23 @@ class AxisUnits:
     @property
     def deg_per_pos(self) -> float:
         """Degrees per position."""
-        return self.arcsec_per_pos / p.ARCSEC_PER_DEGREE
+        return self.degree(1)
+
+    def degrees(self, positions: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Angles in degrees of device positions: the one conversion every driver uses.
+
+        It is :func:`drivers.protocol.degrees_from_positions`, which the emulator uses too, so
+        the host's angle of a position is the emulator's to the last bit.
+        """
+        return p.degrees_from_positions(positions, self.arcsec_per_pos)
+
+    def degree(self, position: int) -> float:
+        """The angle in degrees of one position."""
+        return float(self.degrees(position))
 
     def info(self) -> AxisInfo:
         """The axis in degrees, as :class:`DeviceInfo` reports it."""
-        return AxisInfo(
-            self.min_pos * self.deg_per_pos, self.max_pos * self.deg_per_pos, self.deg_per_pos
-        )
+        return AxisInfo(self.degree(self.min_pos), self.degree(self.max_pos), self.deg_per_pos)
 
     def to_pos(self, angle_deg: float, what: str) -> int:
         """The position of ``angle_deg``; raises LimitError outside the limits."""
@@ -43,7 +53,7 @@ class AxisUnits:
             raise LimitError(f"{what} {angle_deg} deg is not a finite angle")
         pos = p.positions_from_degrees(angle_deg, self.arcsec_per_pos)
         if not self.min_pos <= pos <= self.max_pos:
-            lo, hi = self.min_pos * self.deg_per_pos, self.max_pos * self.deg_per_pos
+            lo, hi = self.degree(self.min_pos), self.degree(self.max_pos)
             raise LimitError(
                 f"{what} {angle_deg:.4f} deg is outside the travel limits "
                 f"{lo:.4f} .. {hi:.4f} deg; choose a pose inside them"
@@ -85,7 +95,7 @@ def plan_raster(
     for pos, axis, what in ((p1, pan, "pan"), (t1, tilt, "tilt")):
         if not axis.min_pos <= pos <= axis.max_pos:
             raise LimitError(
-                f"the window's last {what} position {pos * axis.deg_per_pos:.4f} deg (steps "
+                f"the window's last {what} position {axis.degree(pos):.4f} deg (steps "
                 "rounded to whole positions) is outside the travel limits; shrink the window"
             )
     return p.RasterCommand(p0, p1, dp, t0, t1, dt, mode, start_row)
@@ -155,11 +165,11 @@ class RowAssembler:
         no_return = (self._range == 0) | ((self._flags & int(SampleFlags.NO_RETURN)) != 0)
         range_m: npt.NDArray[np.float64] = self._range.astype(np.float64) * p.RANGE_UNIT_M
         range_m[no_return] = np.nan
-        tilt_deg = np.full(n, float(self._tilt_pos or 0) * self._tilt.deg_per_pos)
+        tilt_deg = np.full(n, self._tilt.degree(self._tilt_pos or 0))
         return SampleBlock(
             row=np.full(n, self.next_row, dtype=np.int32),
             col=np.arange(n, dtype=np.int32),
-            pan_deg=self._pan_pos.astype(np.float64) * self._pan.deg_per_pos,
+            pan_deg=self._pan.degrees(self._pan_pos),
             tilt_deg=tilt_deg,
             range_m=range_m,
             strength=self._strength.copy(),

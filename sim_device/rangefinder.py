@@ -31,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from drivers.interface import SampleFlags
+from drivers.protocol import degrees_from_positions
 from selscan.geometry import beam_directions, beam_origins
 from sim_device.scene import MeshScene
 
@@ -197,8 +198,8 @@ class Rangefinder:
             np.atleast_1d(_integers(tilt_pos, "tilt_pos")),
             _integers(shot, "shot"),
         )
-        pan_deg = pan * (float(pan_res_arcsec) / 3600.0)
-        tilt_deg = tilt * (float(tilt_res_arcsec) / 3600.0)
+        pan_deg = degrees_from_positions(pan, float(pan_res_arcsec))
+        tilt_deg = degrees_from_positions(tilt, float(tilt_res_arcsec))
         directions = beam_directions(pan_deg, tilt_deg).reshape(-1, 3)
         origins = beam_origins(pan_deg, tilt_deg, self.config.offset_m).reshape(-1, 3)
         hits = self.scene.hits(origins, directions)

@@ -7,6 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from drivers import protocol as p
+from drivers.raster_rows import AxisUnits, RowAssembler
 from selscan.geometry import (
     beam_directions,
     beam_origins,
@@ -69,3 +70,29 @@ def test_no_return_stays_nan() -> None:
 def test_device_positions_round_trip_through_degrees(pos: int) -> None:
     res = D46_ARCSEC_PER_POS
     assert p.positions_from_degrees(float(p.degrees_from_positions(pos, res)), res) == pos
+
+
+resolutions = st.floats(1.0, 3600.0)
+
+
+@given(st.lists(st.integers(-100_000, 100_000), min_size=1, max_size=20), resolutions)
+def test_every_driver_path_converts_positions_with_the_codecs_function(
+    positions: list[int], res: float
+) -> None:
+    # Rows (serial driver), the composite's rasters and the emulator's rays all go through
+    # degrees_from_positions; a second formula would differ in the last bit for some res.
+    axis = AxisUnits(min(positions), max(positions), res)
+    want = p.degrees_from_positions(positions, res)
+    assert np.array_equal(axis.degrees(positions), want)
+    assert [axis.degree(q) for q in positions] == list(want)
+    info = axis.info()
+    assert (info.min_deg, info.max_deg) == (
+        axis.degree(min(positions)),
+        axis.degree(max(positions)),
+    )
+    command = p.RasterCommand(0, 2 * 7, 7, positions[0], positions[0], 1, p.RasterMode(0), 0)
+    frame = p.sample_frame(0, 1, 0, 0, positions[0], 0, 7, [10, 20, 30], [1, 2, 3], [1, 1, 1])
+    block = RowAssembler(command, 1, 0, AxisUnits(-99, 99, res), axis).add(frame)
+    assert block is not None
+    assert np.array_equal(block.pan_deg, p.degrees_from_positions([0, 7, 14], res))
+    assert np.array_equal(block.tilt_deg, p.degrees_from_positions([positions[0]] * 3, res))
