@@ -23,7 +23,13 @@ import serial
 from drivers import lwnx
 from drivers import protocol as p
 from drivers.errors import DeviceConnectionError, DeviceTimeoutError, ProtocolError
-from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
+from drivers.interface import (
+    DeviceInfo,
+    Measurement,
+    SampleBlock,
+    SampleFlags,
+    strength_from_device,
+)
 from drivers.lifecycle import ContextManagedDriver
 from drivers.ptu_head import PtuHead
 from drivers.raster_rows import AxisUnits, plan_raster
@@ -106,7 +112,7 @@ class LwnxRangefinder:
         except ValueError as err:
             raise ProtocolError(f"unexpected LWNX distance data: {err}") from err
         cm = fields[lwnx.DistanceOutput.FIRST_RAW_CM]
-        strength = max(0, fields[lwnx.DistanceOutput.FIRST_STRENGTH_PCT])
+        strength = int(strength_from_device(fields[lwnx.DistanceOutput.FIRST_STRENGTH_PCT], 100))
         if cm <= 0:
             return Measurement(float("nan"), strength, int(SampleFlags.NO_RETURN))
         return Measurement(cm / 100.0, strength, int(SampleFlags.VALID))

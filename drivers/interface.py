@@ -1,7 +1,9 @@
 """The scanner driver interface that the controller programs against.
 
 Any object with these methods is a driver; the serial protocol driver is one, the composite
-PTU + rangefinder driver another. Angles are degrees, ranges metres, "no return" is NaN.
+PTU + rangefinder driver another. Angles are degrees, ranges metres, "no return" is NaN, and
+strength is uint16 counts where :data:`STRENGTH_FULL_SCALE` (65535) is the rangefinder's
+full-scale return (:func:`strength_from_device`).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import enum
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Protocol, Self, runtime_checkable
+from typing import Final, Protocol, Self, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +28,30 @@ class SampleFlags(enum.IntFlag):
     WEAK = 0x04
     SATURATED = 0x08
     LIMIT = 0x10
+
+
+STRENGTH_FULL_SCALE: Final = 65535
+"""The strength of a full-scale (saturating) return; 0 is no return. Every driver reports this."""
+
+
+def strength_from_device(counts: npt.ArrayLike, device_full_scale: float) -> npt.NDArray[np.uint16]:
+    """A device's strength readings, whose full scale is ``device_full_scale``, as uint16 counts.
+
+    The selscan wire carries 0..255 (``device_full_scale=255``: a reading ``v`` becomes
+    ``257 v``), an LW20 a percentage (100). Readings are clipped to ``0..device_full_scale``
+    and rounded to the nearest count, so full scale on any device is 65535 here.
+
+    Raises
+    ------
+    ValueError
+        If ``device_full_scale`` is not positive.
+    """
+    if not device_full_scale > 0:
+        raise ValueError(
+            f"a device's full-scale strength must be positive, not {device_full_scale}"
+        )
+    values = np.clip(np.asarray(counts, dtype=np.float64), 0.0, device_full_scale)
+    return np.rint(values * (STRENGTH_FULL_SCALE / device_full_scale)).astype(np.uint16)
 
 
 @dataclass(frozen=True)
@@ -64,7 +90,10 @@ class DeviceInfo:
 
 @dataclass(frozen=True)
 class Measurement:
-    """One laser shot: range in metres (NaN for no return), strength and :class:`SampleFlags`."""
+    """One laser shot: range in metres (NaN for no return), strength and :class:`SampleFlags`.
+
+    ``strength`` is 0..:data:`STRENGTH_FULL_SCALE` (uint16 counts, 65535 a full-scale return).
+    """
 
     range_m: float
     strength: int
@@ -76,7 +105,8 @@ class SampleBlock:
     """A block of raster samples, all arrays of shape (n,).
 
     ``row`` and ``col`` index the sample in its window; ``range_m`` is NaN where there was no
-    return. Blocks arrive in row order and never split a row across a resume.
+    return; ``strength`` is uint16 counts, :data:`STRENGTH_FULL_SCALE` for a full-scale return.
+    Blocks arrive in row order and never split a row across a resume.
     """
 
     row: npt.NDArray[np.int32]

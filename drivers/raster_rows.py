@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from drivers import protocol as p
 from drivers.errors import LimitError
-from drivers.interface import AxisInfo, SampleBlock, SampleFlags
+from drivers.interface import AxisInfo, SampleBlock, SampleFlags, strength_from_device
 from selscan.windows import ScanWindow
 
 
@@ -172,6 +172,6 @@ class RowAssembler:
             pan_deg=self._pan.degrees(self._pan_pos),
             tilt_deg=tilt_deg,
             range_m=range_m,
-            strength=self._strength.copy(),
+            strength=strength_from_device(self._strength, p.WIRE_STRENGTH_FULL_SCALE),
             flags=self._flags.copy(),
         )

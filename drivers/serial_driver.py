@@ -32,7 +32,13 @@ from drivers.errors import (
     ProtocolError,
     ScannerError,
 )
-from drivers.interface import DeviceInfo, Measurement, SampleBlock, SampleFlags
+from drivers.interface import (
+    DeviceInfo,
+    Measurement,
+    SampleBlock,
+    SampleFlags,
+    strength_from_device,
+)
 from drivers.lifecycle import ContextManagedDriver
 from drivers.ptu_head import PtuHead
 from drivers.raster_rows import AxisUnits, plan_raster
@@ -264,7 +270,8 @@ class SerialScannerDriver(ContextManagedDriver):
         value = self._require_link().query(p.Command("$LM"), p.MeasurementValue.parse)
         no_return = value.range_units == 0 or value.flags & int(SampleFlags.NO_RETURN)
         range_m = float("nan") if no_return else value.range_units * p.RANGE_UNIT_M
-        return Measurement(range_m, value.strength, value.flags)
+        strength = int(strength_from_device(value.strength, p.WIRE_STRENGTH_FULL_SCALE))
+        return Measurement(range_m, strength, value.flags)
 
     def points(self, block: SampleBlock) -> npt.NDArray[np.float64]:
         """Scanner-frame points (n, 3) of ``block`` in metres; NaN rows for no return."""

@@ -22,6 +22,7 @@ PROTOCOL_VERSION: Final = "1.0"
 ARCSEC_PER_DEGREE: Final = 3600.0
 RANGE_UNIT_M: Final = 1e-4  # ranges travel in 0.1 mm
 MAX_RANGE_UNITS: Final = 0xFFFFFF  # u24 in SAMPLE records: 1677.7215 m
+WIRE_STRENGTH_FULL_SCALE: Final = 255  # u8 in $LM and SAMPLE records
 BAUD_RATES: Final = (9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 
 

@@ -13,7 +13,7 @@ from scripted_port import ScriptedPort, expected_protocol
 from drivers import lwnx
 from drivers.composite import CompositeScannerDriver
 from drivers.errors import DeviceTimeoutError, LimitError
-from drivers.interface import ScannerDriver
+from drivers.interface import ScannerDriver, strength_from_device
 from drivers.registry import create_driver
 from selscan.windows import ScanWindow
 
@@ -118,7 +118,7 @@ def test_move_and_measure_in_both_dialects() -> None:
             driver.move_to(10.0, 0.0)
             shot = driver.measure()
             assert shot.range_m == pytest.approx(1.52)
-            assert shot.strength == 87
+            assert shot.strength == round(87 * 65535 / 100)  # 87 % of full scale, in u16
             assert math.isnan(driver.measure().range_m)
 
 
@@ -151,3 +151,12 @@ def test_silent_rangefinder_times_out_with_a_clear_message() -> None:
     driver = _driver(ptu, rf)
     with pytest.raises(DeviceTimeoutError, match="no LWNX rangefinder answered"):
         driver.open()
+
+
+def test_strength_is_the_interfaces_u16_from_every_device_scale() -> None:
+    # Before: the serial driver gave the wire's u8, the composite LWNX percent, for one field.
+    assert strength_from_device([0, 1, 255], 255).tolist() == [0, 257, 65535]
+    assert strength_from_device([-3, 0, 50, 100, 120], 100).tolist() == [0, 0, 32768, 65535, 65535]
+    assert strength_from_device(255, 255).dtype == np.uint16
+    with pytest.raises(ValueError, match="full-scale"):
+        strength_from_device([1], 0)

@@ -109,7 +109,7 @@ def test_measure_switches_the_laser_on_and_reports_no_return_as_nan() -> None:
     with expected_protocol(script) as port, open_driver(port) as driver:
         first = driver.measure()
         assert first.range_m == pytest.approx(1.5234)
-        assert (first.strength, first.flags) == (187, 1)
+        assert (first.strength, first.flags) == (187 * 257, 1)  # u8 on the wire, u16 here
         assert math.isnan(driver.measure().range_m)
 
 
@@ -150,6 +150,10 @@ def test_golden_raster_yields_whole_rows_in_order() -> None:
         expected[expected == 0] = np.nan
         np.testing.assert_allclose(block.range_m, expected)
         assert block.flags.tolist() == np.asarray(vector["flags"])[order].tolist()
+        # The wire's u8 strength becomes the interface's u16 (255 is full scale, 65535).
+        wire = np.asarray(vector["strength"])[order]
+        assert block.strength.dtype == np.uint16
+        assert block.strength.tolist() == (wire * 257).tolist()
 
 
 def block_columns(vector: dict[str, Any]) -> list[int]:
