@@ -5,6 +5,7 @@
     ScannerError(Exception)                  optional device ``code`` rendered into str()
     ├── DeviceConnectionError                port open failed or link lost
     ├── DeviceTimeoutError(TimeoutError)     no (complete) reply in time
+    │   └── LateReplyError                   replies come, but after the timeout
     ├── ProtocolError                        malformed frame, bad CRC, unexpected reply
     ├── DeviceFault                          the device replied ``! E<nnn> <text>``
     └── LimitError(ValueError)               pose outside travel limits, checked before sending
@@ -35,6 +36,10 @@ class DeviceConnectionError(ScannerError):
 
 class DeviceTimeoutError(ScannerError, TimeoutError):
     """The device did not answer (completely) within the timeout."""
+
+
+class LateReplyError(DeviceTimeoutError):
+    """The device answers, but each reply comes after the timeout (it is dropped, not paired)."""
 
 
 class ProtocolError(ScannerError):

@@ -79,10 +79,18 @@ class PtuHead:
         self._link.exchange(p.Command("FT"))
 
     def read_axes(self) -> tuple[AxisUnits, AxisUnits]:
-        """Read limits and resolutions, speeds and accelerations, and the positions."""
+        """Read limits and resolutions, speeds and accelerations, and the positions.
+
+        Raises
+        ------
+        ProtocolError
+            If a limit or resolution is impossible (:meth:`AxisUnits.checked`).
+        """
         link = self._link
-        pan = AxisUnits(link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
-        tilt = AxisUnits(link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
+        pan_limits = (link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
+        tilt_limits = (link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
+        pan = AxisUnits.checked(*pan_limits, "pan")
+        tilt = AxisUnits.checked(*tilt_limits, "tilt")
         self.motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
         self.read_position()
         self._axes = (pan, tilt)

@@ -8,14 +8,19 @@ possibly run backwards) become one :class:`~drivers.interface.SampleBlock` per w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 import numpy.typing as npt
 
 from drivers import protocol as p
-from drivers.errors import LimitError
+from drivers.errors import LimitError, ProtocolError
 from drivers.interface import AxisInfo, SampleBlock, SampleFlags, strength_from_device
 from selscan.windows import ScanWindow
+
+POSITION_RANGE: Final = (-(2**31), 2**31 - 1)  # a signed 32-bit argument (docs/protocol.md 3)
+MAX_ANGLE_DEG: Final = {"pan": 360.0, "tilt": 180.0}  # what a pan-tilt can travel either way
+MAX_ARCSEC_PER_POS: Final = 3600.0  # one degree per position: coarser is no pan-tilt
 
 
 @dataclass(frozen=True)
@@ -25,6 +30,43 @@ class AxisUnits:
     min_pos: int
     max_pos: int
     arcsec_per_pos: float
+
+    @classmethod
+    def checked(cls, min_pos: int, max_pos: int, arcsec_per_pos: float, axis: str) -> AxisUnits:
+        """The axis as the head reported it, refused if no real head could report it.
+
+        A reply taken for another command's (a late one) or a broken head gives limits and
+        resolutions like these; scanning with them would aim every shot wrong.
+
+        Raises
+        ------
+        ProtocolError
+            Naming the value: a resolution not in (0, 3600] arc-s per position, limits not
+            in increasing order, outside a 32-bit position or beyond +-360 deg (pan) /
+            +-180 deg (tilt).
+        """
+        what = f"the head reported {axis}"
+        if not 0.0 < arcsec_per_pos <= MAX_ARCSEC_PER_POS:
+            raise ProtocolError(
+                f"{what} resolution {arcsec_per_pos!r} arc-s per position; it must be above 0 "
+                f"and at most {MAX_ARCSEC_PER_POS:g}: the head or the link is faulty"
+            )
+        if not min_pos < max_pos:
+            raise ProtocolError(
+                f"{what} limits {min_pos} .. {max_pos} (positions); the minimum must be below "
+                "the maximum: the head or the link is faulty"
+            )
+        axis_units = cls(min_pos, max_pos, arcsec_per_pos)
+        limit = MAX_ANGLE_DEG.get(axis, 360.0)
+        lo, hi = axis_units.degree(min_pos), axis_units.degree(max_pos)
+        inside = POSITION_RANGE[0] <= min_pos and max_pos <= POSITION_RANGE[1]
+        if not inside or lo < -limit or hi > limit:
+            raise ProtocolError(
+                f"{what} limits {lo:.4f} .. {hi:.4f} deg (positions {min_pos} .. {max_pos}); "
+                f"the dialect allows 32-bit positions within +-{limit:g} deg: the head or "
+                "the link is faulty"
+            )
+        return axis_units
 
     @property
     def deg_per_pos(self) -> float:

@@ -16,7 +16,9 @@ row it lacks, so rows reach the caller whole, in order and without silent loss.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import threading
 from collections.abc import Generator, Iterator
 
@@ -29,6 +31,7 @@ from drivers.errors import (
     DeviceConnectionError,
     DeviceFault,
     DeviceTimeoutError,
+    LateReplyError,
     ProtocolError,
     ScannerError,
 )
@@ -79,6 +82,9 @@ class SerialScannerDriver(ContextManagedDriver):
         :meth:`points`.
     timeouts, retries
         Per-class timeouts, and how often idempotent commands are retried after a timeout.
+    query_timeout_s
+        If set, the timeout of queries and settings instead of ``timeouts.query_s`` (1 s), for
+        a link or head whose replies come later than that.
     max_resumes
         Resumes in a row without progress before a raster gives up with a ProtocolError.
     max_reconnects
@@ -94,6 +100,7 @@ class SerialScannerDriver(ContextManagedDriver):
         mode: p.RasterMode = p.RasterMode.STOP_AND_SHOOT,
         beam_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
         timeouts: Timeouts | None = None,
+        query_timeout_s: float | None = None,
         retries: int = 2,
         max_resumes: int = 5,
         max_reconnects: int = 3,
@@ -105,6 +112,12 @@ class SerialScannerDriver(ContextManagedDriver):
         x, y, z = (float(v) for v in beam_offset_m)
         self.beam_offset_m = (x, y, z)
         self.timeouts = timeouts or Timeouts()
+        if query_timeout_s is not None:
+            if not 0 < query_timeout_s < math.inf:
+                raise ValueError(
+                    f"query_timeout_s must be a positive number of seconds, not {query_timeout_s}"
+                )
+            self.timeouts = dataclasses.replace(self.timeouts, query_s=float(query_timeout_s))
         self.retries = retries
         self.max_resumes = max_resumes
         self.max_reconnects = max_reconnects
@@ -148,6 +161,8 @@ class SerialScannerDriver(ContextManagedDriver):
             try:
                 self._connect_or_close()
                 break
+            except LateReplyError:
+                raise  # the head answers at this rate, only too late
             except DeviceTimeoutError as err:
                 if i + 1 == len(rates):
                     raise DeviceTimeoutError(

@@ -22,12 +22,21 @@ import serial
 from serial.urlhandler.protocol_socket import Serial as _SocketPort
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError, ProtocolError
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    DeviceTimeoutError,
+    LateReplyError,
+    ProtocolError,
+)
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 MAX_LINE_BYTES = 4096
+# After a timeout, how many more timeouts to wait for the late reply before the next command:
+# replies up to three timeouts late still pair with their own command.
+LATE_REPLY_WAITS = 2.0
 
 
 # Commands whose repetition cannot change the outcome (queries, absolute settings, waits).
@@ -175,6 +184,12 @@ class SerialLink:
         self.clock = clock
         self._buffer = bytearray()
         self.dropped_bytes = 0
+        # Commands that timed out, oldest first, with when they were sent: the head answers
+        # every command once and in order (docs/protocol.md 3.1), so the next reply lines
+        # belong to these, not to whatever is sent next.
+        self._owed: deque[tuple[str, float]] = deque()
+        self.late_replies = 0
+        self.last_late: tuple[str, float] | None = None  # (command, seconds after sending)
         try:
             if port.timeout != self.timeouts.poll_s:  # None would block, 0 would spin
                 port.timeout = self.timeouts.poll_s
@@ -286,7 +301,10 @@ class SerialLink:
                 self._buffer += data
             while (line := self._pop_line()) is not None:
                 dropped += len(line) + 1
-                self._note_events(p.parse_reply_line(line).events)
+                parsed = p.parse_reply_line(line)
+                self._note_events(parsed.events)
+                if parsed.reply is not None:
+                    self._settle_owed()
         dropped += len(self.take_pending())
         self.dropped_bytes += dropped
         return dropped
@@ -302,9 +320,44 @@ class SerialLink:
         while (line := self._pop_line()) is not None:
             parsed = p.parse_reply_line(line)
             self._note_events(parsed.events)
-            if parsed.reply is not None:
+            if parsed.reply is not None and not self._settle_owed():
                 self.stale_replies += 1
                 log.info("discarding a stale reply %r", parsed.reply)
+
+    def _settle_owed(self) -> bool:
+        """Pair a reply line with the oldest timed-out command, if one is owed a reply."""
+        if not self._owed:
+            return False
+        command, sent_at = self._owed.popleft()
+        late_s = self.clock() - sent_at
+        self.late_replies += 1
+        self.last_late = (command, late_s)
+        log.warning(
+            "the reply to %r came %.3g s after it was sent; dropped as late", command, late_s
+        )
+        return True
+
+    def resync(self, wait_s: float) -> int:
+        """Before the next command: wait up to ``wait_s`` for the replies still owed, drop them.
+
+        A line that is no reply (a garbled one) settles a debt too: the head sends one line
+        per command. A reply owed longer than ``wait_s`` is taken as lost (a dropped line, a
+        reset head) and forgotten, so one lost reply does not shift every later pairing.
+        Returns how many were forgotten.
+        """
+        deadline = self.clock() + wait_s
+        while self._owed and self.clock() < deadline:
+            self._buffer += self.read_chunk()
+            while self._owed and (line := self._pop_line()) is not None:
+                parsed = p.parse_reply_line(line)
+                self._note_events(parsed.events)
+                if parsed.reply is not None or parsed.noise is not None:
+                    self._settle_owed()
+        forgotten = len(self._owed)
+        if forgotten:
+            log.info("forgetting %d replies that never came", forgotten)
+            self._owed.clear()
+        return forgotten
 
     def _note_events(self, events: tuple[p.LimitEvent, ...]) -> None:
         for event in events:
@@ -327,7 +380,7 @@ class SerialLink:
                 parsed = p.parse_reply_line(text)
                 if keep_events:
                     self._note_events(parsed.events)
-                if parsed.reply is not None:
+                if parsed.reply is not None and not self._settle_owed():
                     return parsed.reply
                 if parsed.noise is not None:
                     log.debug("ignoring device line %r", parsed.noise)
@@ -377,19 +430,28 @@ class SerialLink:
         attempts = 1 + (self.retries if retry else 0)
         timeout = self.timeouts.query_s if timeout_s is None else timeout_s
         busy_until = self.clock() + self.timeouts.reset_s
-        failed = 0
+        failed = forgotten = 0
+        text = data.strip().decode("ascii", errors="replace")
+        late_before = self.late_replies
         while True:
+            forgotten += self.resync(LATE_REPLY_WAITS * timeout)
             self._discard_stale()
+            sent_at = self.clock()
             self.write(data)
             try:
                 reply = self.read_reply(data, timeout, keep_events=keep_events)
-            except DeviceTimeoutError:
+            except DeviceTimeoutError as err:
+                self._owed.append((text, sent_at))
                 failed += 1
-                if failed >= attempts:
-                    raise
-                log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
-                continue
-            if failed:  # the first reply may only have been late: let it arrive, then drop it
+                if failed < attempts:
+                    log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
+                    continue
+                # Let a late reply in, so that it pairs with its own command and names the delay.
+                self.resync(LATE_REPLY_WAITS * timeout)
+                if self.late_replies > late_before:
+                    raise self._late_error(text, timeout, failed) from err
+                raise
+            if forgotten:  # a reply later than the resync may still come: let it, then drop it
                 self.drain(quiet_s=timeout, max_s=2 * timeout)
             if isinstance(reply, p.OkReply):
                 return reply.value
@@ -400,6 +462,16 @@ class SerialLink:
             raise DeviceFault(
                 f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
             )
+
+    def _late_error(self, command: str, timeout_s: float, attempts: int) -> LateReplyError:
+        late_s = self.last_late[1] if self.last_late else float("nan")
+        return LateReplyError(
+            f"the head answers, but late: its reply to {command!r} came {late_s:.2f} s after "
+            f"the command, past the {timeout_s:.3g} s timeout ({attempts} attempts); late "
+            "replies are dropped, never taken for the next command's. Check what slows the "
+            "link or the head (a loaded terminal server or network, an emulator run with "
+            "--delay-ms), or give the driver option query_timeout_s a value above the delay"
+        )
 
     def query(self, command: p.Command, parse: Callable[[str], T]) -> T:
         """Send an idempotent ``command`` and parse its value, asking again if it is garbled.
