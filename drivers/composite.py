@@ -22,7 +22,12 @@ import serial
 
 from drivers import lwnx
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, DeviceTimeoutError, ProtocolError
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceTimeoutError,
+    ProtocolError,
+    escape_device_text,
+)
 from drivers.interface import (
     DeviceInfo,
     Measurement,
@@ -199,6 +204,9 @@ class CompositeScannerDriver(ContextManagedDriver):
         version = ptu.link.exchange(p.Command("V"))
         name, serial_no, firmware = rf.connect()
         rf.set_laser(False)
+        # Both units' texts reach terminals and manifests: no raw control bytes in them.
+        version, name = escape_device_text(version), escape_device_text(name)
+        serial_no, firmware = escape_device_text(serial_no), escape_device_text(firmware)
         self._info = DeviceInfo(
             model=f"PTU + {name}",
             serial=serial_no,

@@ -11,15 +11,37 @@
     └── LimitError(ValueError)               pose outside travel limits, checked before sending
 
 Errors are translated from pyserial's only at the port boundary, always ``raise ... from err``.
+Messages quote device bytes; :class:`ScannerError` escapes every non-printable character in
+them (:func:`escape_device_text`), so no ESC or BEL from a device reaches a terminal or a
+stored manifest raw.
 """
 
 from __future__ import annotations
 
 
+def escape_device_text(text: str) -> str:
+    """``text`` with every non-printable character (ESC, BEL, CR, DEL, ...) as ``\\xNN``."""
+    if text.isprintable():
+        return text
+    out = []
+    for char in text:
+        if char.isprintable():
+            out.append(char)
+        elif ord(char) < 0x100:
+            out.append(f"\\x{ord(char):02x}")
+        else:
+            out.append(f"\\u{ord(char):04x}")
+    return "".join(out)
+
+
 class ScannerError(Exception):
-    """Base of every driver error; ``code`` is the device's numeric error code, if any."""
+    """Base of every driver error; ``code`` is the device's numeric error code, if any.
+
+    The message is escaped (:func:`escape_device_text`): it may quote what a device sent.
+    """
 
     def __init__(self, message: str, code: int | None = None) -> None:
+        message = escape_device_text(message)
         super().__init__(message)
         self.message = message
         self.code = code

@@ -73,10 +73,27 @@ class PtuHead:
     # ------------------------------------------------------------------ connect
 
     def handshake(self) -> None:
-        """Drain what is waiting (banner, echoes, stale frames), then echo off and terse."""
-        self._link.drain()
-        self._link.exchange(p.Command("ED"))
-        self._link.exchange(p.Command("FT"))
+        """Drain what is waiting (banner, echoes, stale frames), then echo off and terse.
+
+        Raises
+        ------
+        DeviceConnectionError
+            If the other end closes the link at once after a line of text: a TCP bridge or
+            emulator serving another host says so and hangs up ("Port already in use").
+        """
+        link = self._link
+        try:
+            link.drain()
+            link.exchange(p.Command("ED"))
+            link.exchange(p.Command("FT"))
+        except DeviceConnectionError as err:
+            if link.last_noise is None:
+                raise
+            raise DeviceConnectionError(
+                f"{link.port_name} refused this connection, saying {link.last_noise!r}: "
+                "another host is connected to the head (another selscan, a terminal); stop "
+                "it or wait until it has finished, then try again"
+            ) from err
 
     def read_axes(self) -> tuple[AxisUnits, AxisUnits]:
         """Read limits and resolutions, speeds and accelerations, and the positions.

@@ -14,7 +14,12 @@ import threading
 from collections.abc import Generator
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, DeviceTimeoutError, ProtocolError
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceTimeoutError,
+    LateReplyError,
+    ProtocolError,
+)
 from drivers.interface import SampleBlock
 from drivers.raster_rows import AxisUnits, RowAssembler, RowMismatch
 from drivers.serial_link import SerialLink, event_from_frame
@@ -154,9 +159,19 @@ class RasterStream:
                 return
         # No END: the stream had already ended (its END was lost) and "*" came in ASCII.
         link.drain()
+        heard = link.received_bytes
         try:
             progress = link.query(p.Command("$RQ"), p.Progress.parse)
         except (DeviceTimeoutError, ProtocolError) as err:
+            if isinstance(err, LateReplyError):
+                raise
+            if isinstance(err, ProtocolError) or link.received_bytes > heard:
+                self.active = False  # given up on: the driver's safe stop halts the head
+                raise ProtocolError(
+                    "the head answers, but with garbled bytes: after $RX neither an END frame "
+                    f"nor a readable $RQ reply came ({err}); the link corrupts what it carries: "
+                    "check the cable, lower the baud rate, or look for electrical noise"
+                ) from err
             raise DeviceConnectionError(
                 f"the head stopped answering during a raster (no END after $RX, no $RQ): {err}"
             ) from err

@@ -189,6 +189,8 @@ class SerialLink:
         # belong to these, not to whatever is sent next.
         self._owed: deque[tuple[str, float]] = deque()
         self.late_replies = 0
+        self.last_noise: str | None = None  # the last line that was no reply (banner, garbage)
+        self.received_bytes = 0
         self.last_late: tuple[str, float] | None = None  # (command, seconds after sending)
         try:
             if port.timeout != self.timeouts.poll_s:  # None would block, 0 would spin
@@ -199,6 +201,11 @@ class SerialLink:
     def reopened(self, port: serial.SerialBase) -> SerialLink:
         """A link on ``port`` (a reopened one) with this link's timeouts, retries and events."""
         return SerialLink(port, self.timeouts, self.retries, self.clock, self.events)
+
+    @property
+    def port_name(self) -> str:
+        """The port's URL or device path, for messages."""
+        return str(getattr(self.port, "port", "") or "the port")
 
     @property
     def baudrate(self) -> int:
@@ -235,7 +242,9 @@ class SerialLink:
         try:
             sock = _pyserial_socket(self.port)
             if sock is not None:
-                return _recv_chunk(sock, self.port.timeout, limit)
+                chunk = _recv_chunk(sock, self.port.timeout, limit)
+                self.received_bytes += len(chunk)
+                return chunk
             waiting = self.port.in_waiting
             data: bytes = self.port.read(max(1, min(waiting, limit)))
             if data:
@@ -244,6 +253,7 @@ class SerialLink:
                     data += self.port.read(min(more, limit))
         except (serial.SerialException, OSError, ValueError, TypeError) as err:
             raise DeviceConnectionError(f"the link was lost while reading: {err}") from err
+        self.received_bytes += len(data)
         return data
 
     def set_baudrate(self, baud: int) -> None:
@@ -303,6 +313,8 @@ class SerialLink:
                 dropped += len(line) + 1
                 parsed = p.parse_reply_line(line)
                 self._note_events(parsed.events)
+                if parsed.noise is not None:
+                    self.last_noise = parsed.noise
                 if parsed.reply is not None:
                     self._settle_owed()
         dropped += len(self.take_pending())
@@ -383,6 +395,7 @@ class SerialLink:
                 if parsed.reply is not None and not self._settle_owed():
                     return parsed.reply
                 if parsed.noise is not None:
+                    self.last_noise = parsed.noise
                     log.debug("ignoring device line %r", parsed.noise)
             if self.clock() >= deadline:
                 command = sent.strip().decode(errors="replace")
@@ -455,6 +468,19 @@ class SerialLink:
                 self.drain(quiet_s=timeout, max_s=2 * timeout)
             if isinstance(reply, p.OkReply):
                 return reply.value
+            if not reply.message.isascii() or not reply.message.isprintable():
+                # Line noise that happens to start with "!": the head's own lines are
+                # printable ASCII (docs/protocol.md 1), so this is garbage, not a refusal.
+                failed += 1
+                if failed < attempts:
+                    log.warning("garbled error reply %r to %r, asking again", reply.message, data)
+                    self.drain(quiet_s=timeout, max_s=2 * timeout)
+                    continue
+                raise ProtocolError(
+                    f"garbled reply to {text!r}: {'! ' + reply.message!r} (not the printable "
+                    "ASCII the head sends): the link corrupts bytes; check the cable, the "
+                    "baud rate and for electrical noise"
+                )
             if reply.code == p.ErrorCode.BUSY_HOMING and retry and self.clock() < busy_until:
                 log.info("the head is homing; asking again in %.2g s", self.timeouts.busy_poll_s)
                 time.sleep(self.timeouts.busy_poll_s)

@@ -222,7 +222,9 @@ class Identity:
 
     @classmethod
     def parse(cls, value: str) -> Identity:
-        """From the reply value; raises ProtocolError when it has not four fields."""
+        """From the reply value; raises ProtocolError unless it is four printable fields."""
+        if not (value.isascii() and value.isprintable()):
+            raise ProtocolError(f"$ID reply is not printable ASCII: {value!r}")
         return cls(*_fields(value, 4, "$ID"))
 
     def format(self) -> str:

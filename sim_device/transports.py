@@ -11,7 +11,10 @@ link is cut by a fault, while the device keeps its state (a head unplugged and p
   cut makes the device deaf and mute until the client closes the port and opens it again, or
   ``outage_s`` (2 s) has passed, whichever comes first.
 - **TCP**: ``socket://127.0.0.1:PORT`` for pyserial; port 0 picks a free port and
-  :attr:`TcpServer.url` names the real one. A link cut closes the connection.
+  :attr:`TcpServer.url` names the real one. A link cut closes the connection. While a client
+  is served, another one that connects gets :data:`BUSY_LINE` and is closed at once, as a
+  serial port's exclusive lock refuses a second program (and as ser2net says "Port already in
+  use"), instead of waiting unseen in the listen queue.
 
 Without ``realtime`` every byte goes out as fast as the client reads; with it, bytes are paced
 to the baud rate and replies wait for the device time their command took.
@@ -43,6 +46,8 @@ _REALTIME_HIGH_WATER = 2048
 """A real head buffers about a row ahead of the line: an abort then takes effect soon."""
 _SLICE = 256
 _READ_CHUNK = 65536
+BUSY_LINE = b"Port already in use: another host is connected to this sim-device head\r\n"
+"""What a second TCP client reads before its connection is closed (not a reply line)."""
 
 _BAUD_CONSTANTS = {
     getattr(termios, f"B{rate}"): rate
@@ -141,16 +146,19 @@ def _serve_connection(
     write: Callable[[bytes], int],
     stop: threading.Event,
     host_baud: Callable[[], int | None] = lambda: None,
+    between: Callable[[], None] = lambda: None,
 ) -> str:
     """Serve one client on ``fd`` until it leaves, the link is cut or ``stop`` is set.
 
-    ``read`` returns None when nothing is there and ``b""`` when the client has gone. Returns
+    ``read`` returns None when nothing is there and ``b""`` when the client has gone;
+    ``between`` runs once per turn (the TCP server refuses other clients there). Returns
     ``"closed"``, ``"dropped"`` or ``"stopped"``.
     """
     box = _Outbox(link)
     high_water = _REALTIME_HIGH_WATER if link.realtime else _HIGH_WATER
     poller = select.poll()
     while not stop.is_set():
+        between()
         if link.streaming and box.size < high_water and not box.drop_after:
             box.add(link.pump())
         # Ask for POLLOUT only when a slice is due: else a paced stream would spin.
@@ -255,13 +263,29 @@ class TcpServer:
 
         log.info("client connected to %s", self.url)
         try:
-            reason = _serve_connection(self.link, client.fileno(), read, client.send, stop)
+            reason = _serve_connection(
+                self.link, client.fileno(), read, client.send, stop, between=self._refuse_others
+            )
             _log_end(self.url, reason)
         finally:
             self.link.disconnect()
             with contextlib.suppress(OSError):
                 client.shutdown(socket.SHUT_RDWR)
             client.close()
+
+    def _refuse_others(self) -> None:
+        """Tell every client waiting to connect that the head is taken, and close it."""
+        while select.select([self._sock], [], [], 0)[0]:
+            try:
+                other, _ = self._sock.accept()
+            except OSError:
+                return
+            log.warning("refused a second client on %s: one host at a time", self.url)
+            with contextlib.suppress(OSError):
+                other.settimeout(_POLL_S)
+                other.sendall(BUSY_LINE)
+                other.shutdown(socket.SHUT_RDWR)
+            other.close()
 
     def close(self) -> None:
         """Stop listening (``serve_forever`` closes the socket itself on exit)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -17,7 +18,7 @@ from sim_device.faults import FaultConfig, FaultInjector
 from sim_device.link import DeviceLink
 from sim_device.rangefinder import NoiseModel, Rangefinder, RangefinderConfig
 from sim_device.scene import Mesh, MeshScene
-from sim_device.transports import PtyServer, TcpServer
+from sim_device.transports import BUSY_LINE, PtyServer, TcpServer
 from sim_device.urlhandler import register_url_handler
 from sim_device.urlhandler.protocol_scansim import release
 
@@ -245,3 +246,21 @@ def test_scansim_link_drop_then_reopen_the_named_head() -> None:
             assert exchange(port, "PP") == b"* 55\r\n"
     finally:
         release("cut-test")
+
+
+def test_a_second_tcp_client_is_refused_with_a_message_while_one_is_served() -> None:
+    for server in serve(TcpServer(make_link())):
+        host, port = server.host, server.port
+        with serial.serial_for_url(server.url, timeout=1) as first:
+            first.write(b"$ID ")
+            assert first.readline().startswith(b"* SELSCAN-H1")
+            with socket.create_connection((host, port), timeout=2) as second:
+                heard = b""
+                while chunk := second.recv(256):  # the server closes after its line
+                    heard += chunk
+            assert heard == BUSY_LINE
+            first.write(b"PP ")  # the first client is still served
+            assert first.readline() == b"* 0\r\n"
+        with serial.serial_for_url(server.url, timeout=1) as later:  # free again once it left
+            later.write(b"$ID ")
+            assert later.readline().startswith(b"* SELSCAN-H1")
