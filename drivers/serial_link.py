@@ -189,6 +189,7 @@ class SerialLink:
         # belong to these, not to whatever is sent next.
         self._owed: deque[tuple[str, float]] = deque()
         self.late_replies = 0
+        self.replies_seen = 0  # reply lines heard on this link: has the head ever answered?
         self.last_noise: str | None = None  # the last line that was no reply (banner, garbage)
         self.received_bytes = 0
         self.last_late: tuple[str, float] | None = None  # (command, seconds after sending)
@@ -336,17 +337,20 @@ class SerialLink:
                 self.stale_replies += 1
                 log.info("discarding a stale reply %r", parsed.reply)
 
-    def _settle_owed(self) -> bool:
-        """Pair a reply line with the oldest timed-out command, if one is owed a reply."""
+    def _settle_owed(self, *, taken: bool = False) -> bool:
+        """Pair a reply line with the oldest timed-out command, if one is owed a reply.
+
+        ``taken``: the reply is used as that command's answer (else it is dropped).
+        """
+        self.replies_seen += 1
         if not self._owed:
             return False
         command, sent_at = self._owed.popleft()
         late_s = self.clock() - sent_at
         self.late_replies += 1
         self.last_late = (command, late_s)
-        log.warning(
-            "the reply to %r came %.3g s after it was sent; dropped as late", command, late_s
-        )
+        what = "taken; the retry's reply is now due" if taken else "dropped as late"
+        log.warning("the reply to %r came %.3g s after it was sent; %s", command, late_s, what)
         return True
 
     def resync(self, wait_s: float) -> int:
@@ -392,7 +396,8 @@ class SerialLink:
                 parsed = p.parse_reply_line(text)
                 if keep_events:
                     self._note_events(parsed.events)
-                if parsed.reply is not None and not self._settle_owed():
+                if parsed.reply is not None:
+                    self.replies_seen += 1
                     return parsed.reply
                 if parsed.noise is not None:
                     self.last_noise = parsed.noise
@@ -443,11 +448,11 @@ class SerialLink:
         attempts = 1 + (self.retries if retry else 0)
         timeout = self.timeouts.query_s if timeout_s is None else timeout_s
         busy_until = self.clock() + self.timeouts.reset_s
-        failed = forgotten = 0
+        failed = 0
         text = data.strip().decode("ascii", errors="replace")
         late_before = self.late_replies
+        forgotten = self.resync(LATE_REPLY_WAITS * timeout)  # what earlier commands still owe
         while True:
-            forgotten += self.resync(LATE_REPLY_WAITS * timeout)
             self._discard_stale()
             sent_at = self.clock()
             self.write(data)
@@ -456,14 +461,25 @@ class SerialLink:
             except DeviceTimeoutError as err:
                 self._owed.append((text, sent_at))
                 failed += 1
+                # A head that has answered on this link may only be late: let its reply come
+                # before asking again. One that never answered is asked again at once (a dead
+                # head is reported as fast as before), its earlier attempts still owed.
+                waits = self.replies_seen > 0
                 if failed < attempts:
                     log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
+                    if waits:
+                        forgotten += self.resync(LATE_REPLY_WAITS * timeout)
                     continue
-                # Let a late reply in, so that it pairs with its own command and names the delay.
-                self.resync(LATE_REPLY_WAITS * timeout)
+                if waits:  # let a late reply in: it pairs with its own command, names the delay
+                    self.resync(LATE_REPLY_WAITS * timeout)
                 if self.late_replies > late_before:
                     raise self._late_error(text, timeout, failed) from err
                 raise
+            if self._owed:
+                # Only this command's earlier attempts can be owed here: the reply answers the
+                # oldest of them (one reply per command, in order), and this attempt's is due.
+                self._settle_owed(taken=True)
+                self._owed.append((text, sent_at))
             if forgotten:  # a reply later than the resync may still come: let it, then drop it
                 self.drain(quiet_s=timeout, max_s=2 * timeout)
             if isinstance(reply, p.OkReply):

@@ -89,12 +89,38 @@ class _LatePort(ScriptedPort):
 
 
 def test_a_reply_that_comes_after_its_timeout_is_never_the_next_commands() -> None:
-    # PN is answered 0.3 s late (timeout 0.2 s); PX at once. Before, PX read PN's -3090.
-    port = _LatePort([(b"PN ", b"* -3090\r\n", 0.3), (b"PX ", b"* 3090\r\n", 0.0)])
+    # TN at once, then PN answered 0.3 s late (timeout 0.2 s), PX at once. Before, PX read
+    # PN's late -3090 as its own answer.
+    port = _LatePort(
+        [
+            (b"TN ", b"* -907\r\n", 0.0),
+            (b"PN ", b"* -3090\r\n", 0.3),
+            (b"PX ", b"* 3090\r\n", 0.0),
+        ]
+    )
     link = SerialLink(port, FAST, retries=0)
+    assert link.query_int("TN") == -907
     with pytest.raises(LateReplyError, match=r"reply to 'PN' came 0\.3"):
         link.query_int("PN")
     assert link.query_int("PX") == 3090
+    port.assert_done()
+
+
+def test_on_a_head_not_heard_yet_a_retry_takes_the_late_first_reply() -> None:
+    # A silent link is not waited on (a dead head is reported as fast as before), but the
+    # order still holds: PN's first reply answers PN, the retry's reply is dropped, PX gets
+    # its own.
+    port = _LatePort(
+        [
+            (b"PN ", b"* -3090\r\n", 0.3),
+            (b"PN ", b"* -3090\r\n", 0.3),
+            (b"PX ", b"* 3090\r\n", 0.0),
+        ]
+    )
+    link = SerialLink(port, FAST, retries=1)
+    assert link.query_int("PN") == -3090
+    assert link.query_int("PX") == 3090
+    assert link.late_replies == 2  # the first attempt's (taken) and the retry's (dropped)
     port.assert_done()
 
 
