@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import serial
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, ScannerError
+from drivers.errors import DeviceConnectionError, ProtocolError, ScannerError
 from drivers.raster_rows import AxisUnits
 from drivers.serial_link import DeviceEvent, SerialLink
 
@@ -101,17 +101,26 @@ class PtuHead:
         Raises
         ------
         ProtocolError
-            If a limit or resolution is impossible (:meth:`AxisUnits.checked`).
+            If a limit or resolution is impossible twice in a row (:meth:`AxisUnits.checked`).
         """
+        try:
+            pan, tilt = self._read_limits()
+        except ProtocolError as err:
+            # A corrupted digit still parses: ask once more before refusing the head.
+            log.warning("impossible axis limits (%s); asking again", err)
+            self._link.drain()
+            pan, tilt = self._read_limits()
         link = self._link
-        pan_limits = (link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
-        tilt_limits = (link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
-        pan = AxisUnits.checked(*pan_limits, "pan")
-        tilt = AxisUnits.checked(*tilt_limits, "tilt")
         self.motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
         self.read_position()
         self._axes = (pan, tilt)
         return pan, tilt
+
+    def _read_limits(self) -> tuple[AxisUnits, AxisUnits]:
+        link = self._link
+        pan_limits = (link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
+        tilt_limits = (link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
+        return AxisUnits.checked(*pan_limits, "pan"), AxisUnits.checked(*tilt_limits, "tilt")
 
     def read_position(self) -> tuple[int, int]:
         """Ask both axes where they stand (after a reset they may not be where we left them)."""

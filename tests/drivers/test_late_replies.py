@@ -132,13 +132,24 @@ def test_on_a_head_not_heard_yet_a_retry_takes_the_late_first_reply() -> None:
         (5, b"* 99999999\r\n", "pan limits"),
     ],
 )
-def test_impossible_identification_is_a_protocol_error_naming_the_value(
+def test_impossible_limits_read_twice_are_a_protocol_error_naming_the_value(
     index: int, reply: bytes, named: str
 ) -> None:
     script = connect_script()
     script[index] = (script[index][0], reply)
-    script = script[:10]  # the six limit queries come first, then the checks
+    script = script[:10] + script[4:10]  # the six limit queries, checked, asked again once
     with expected_protocol(script) as port:
         driver = SerialScannerDriver(port, timeouts=FAST)
         with pytest.raises(ProtocolError, match=named):
             driver.open()
+
+
+def test_impossible_limits_read_once_are_asked_again() -> None:
+    # A corrupted digit that still parses (PR 9185.1428) is asked again, not scanned with.
+    script = connect_script()
+    good = script[6]
+    script[6] = (good[0], b"* 9185.1428\r\n")
+    script = [*script[:10], *connect_script()[4:]]
+    with expected_protocol(script) as port:
+        driver = SerialScannerDriver(port, timeouts=FAST)
+        assert driver.open().pan.resolution_deg == pytest.approx(185.1428 / 3600)
