@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import Counter
 from collections.abc import Generator, Iterator
 
 import numpy as np
@@ -53,12 +54,33 @@ class LwnxRangefinder:
         self.link = link
         self.connect_attempts = connect_attempts
         self._decoder = lwnx.PacketDecoder()
+        # Responses still owed to requests that timed out, by command id: a late distance
+        # must never be taken for the next point's (one response per request, in order).
+        self._owed: Counter[int] = Counter()
+        self._answered = False  # whether the rangefinder has answered on this link
+
+    def _resync(self) -> None:
+        """Wait up to two query timeouts for owed responses and drop them; then forget the rest.
+
+        Not before the rangefinder has answered once: an LW20 ignores its first request.
+        """
+        deadline = self.link.clock() + 2 * self.link.timeouts.query_s
+        while self._owed and self._answered and self.link.clock() < deadline:
+            packet = self._decoder.next_packet()
+            if packet is None:
+                self._decoder.feed(self.link.read_chunk())
+            elif self._owed[packet.command] > 0:
+                self._owed[packet.command] -= 1
+                self._owed += Counter()  # drops ids no longer owed
+                log.warning("dropped a late LWNX response to command %d", packet.command)
+        self._owed.clear()
 
     def request(self, command: int, data: bytes = b"", *, write: bool = False) -> lwnx.Packet:
         """Send a request and return the response with the same id (retried on timeout)."""
         raw = lwnx.encode_packet(lwnx.Packet(command, data, write))
         attempts = 1 + self.link.retries
         for attempt in range(attempts):
+            self._resync()
             self.link.write(raw)
             deadline = self.link.clock() + self.link.timeouts.query_s
             while self.link.clock() < deadline:
@@ -67,8 +89,10 @@ class LwnxRangefinder:
                     self._decoder.feed(self.link.read_chunk())
                     continue
                 if packet.command == command:
+                    self._answered = True
                     return packet
                 log.debug("ignoring LWNX packet %d while waiting for %d", packet.command, command)
+            self._owed[command] += 1
             log.warning("LWNX request %d unanswered (%d/%d)", command, attempt + 1, attempts)
         raise DeviceTimeoutError(
             f"the rangefinder did not answer LWNX command {command}; check its port, baud "

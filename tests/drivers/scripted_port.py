@@ -87,6 +87,38 @@ class ScriptedPort(serial.SerialBase):
             raise AssertionError(f"unprocessed transcript entries remain: {self._script}")
 
 
+class TimedPort(ScriptedPort):
+    """A transcript whose replies become readable ``delay_s`` after their request."""
+
+    def __init__(self, script: list[tuple[bytes, bytes | None, float]]) -> None:
+        super().__init__([(request, None) for request, _, _ in script])
+        self._later = [(reply, delay) for _, reply, delay in script]
+        self._due: list[tuple[float, bytes]] = []
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        before = len(self._script)
+        n = super().write(data)
+        for _ in range(before - len(self._script)):
+            reply, delay = self._later.pop(0)
+            if reply is not None:
+                self._due.append((time.monotonic() + delay, reply))
+        return n
+
+    def _release(self) -> None:
+        now = time.monotonic()
+        while self._due and self._due[0][0] <= now:
+            self._rx += self._due.pop(0)[1]
+
+    @property
+    def in_waiting(self) -> int:
+        self._release()
+        return len(self._rx)
+
+    def read(self, size: int = 1) -> bytes:
+        self._release()
+        return super().read(size)
+
+
 @contextmanager
 def expected_protocol(script: Script, **kwargs: object) -> Iterator[ScriptedPort]:
     """A :class:`ScriptedPort` that must have played its whole transcript at the end."""

@@ -8,13 +8,14 @@ import struct
 import numpy as np
 import pytest
 from driver_scripts import FAST
-from scripted_port import ScriptedPort, expected_protocol
+from scripted_port import ScriptedPort, TimedPort, expected_protocol
 
 from drivers import lwnx
-from drivers.composite import CompositeScannerDriver
+from drivers.composite import CompositeScannerDriver, LwnxRangefinder
 from drivers.errors import DeviceTimeoutError, LimitError
 from drivers.interface import ScannerDriver, strength_from_device
 from drivers.registry import create_driver
+from drivers.serial_link import SerialLink
 from selscan.windows import ScanWindow
 
 PTU_CONNECT = [
@@ -160,3 +161,23 @@ def test_strength_is_the_interfaces_u16_from_every_device_scale() -> None:
     assert strength_from_device(255, 255).dtype == np.uint16
     with pytest.raises(ValueError, match="full-scale"):
         strength_from_device([1], 0)
+
+
+def test_a_late_distance_is_never_taken_for_the_next_points() -> None:
+    # The second reading comes 0.3 s late (timeout 0.2 s): before, the third request read it.
+    name = _response(lwnx.Command.PRODUCT_NAME, lwnx.format_text("LW20"))
+    port = TimedPort(
+        [
+            (lwnx.read_request(lwnx.Command.PRODUCT_NAME), name, 0.0),
+            (READ_44, _distance(100, 50), 0.0),
+            (READ_44, _distance(200, 50), 0.3),
+            (READ_44, _distance(300, 50), 0.0),
+        ]
+    )
+    rangefinder = LwnxRangefinder(SerialLink(port, FAST, retries=0))
+    rangefinder.request(lwnx.Command.PRODUCT_NAME)
+    assert rangefinder.measure().range_m == pytest.approx(1.0)
+    with pytest.raises(DeviceTimeoutError):
+        rangefinder.measure()
+    assert rangefinder.measure().range_m == pytest.approx(3.0)
+    port.assert_done()

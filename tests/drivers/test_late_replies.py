@@ -8,11 +8,10 @@ with a limits error. The emulator plays the delay here (``scansim://?delay_ms=``
 from __future__ import annotations
 
 import itertools
-import time
 
 import pytest
 from driver_scripts import FAST, connect_script
-from scripted_port import ScriptedPort, expected_protocol
+from scripted_port import TimedPort, expected_protocol
 
 from drivers.errors import DeviceTimeoutError, LateReplyError, ProtocolError
 from drivers.serial_driver import SerialScannerDriver
@@ -56,42 +55,10 @@ def test_with_a_longer_timeout_the_same_head_identifies_correctly() -> None:
     assert info.pan.min_deg == pytest.approx(-158.914, abs=1e-3)
 
 
-class _LatePort(ScriptedPort):
-    """A transcript whose replies become readable ``delay_s`` after their request."""
-
-    def __init__(self, script: list[tuple[bytes, bytes | None, float]]) -> None:
-        super().__init__([(request, None) for request, _, _ in script])
-        self._later = [(reply, delay) for _, reply, delay in script]
-        self._due: list[tuple[float, bytes]] = []
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        before = len(self._script)
-        n = super().write(data)
-        for _ in range(before - len(self._script)):
-            reply, delay = self._later.pop(0)
-            if reply is not None:
-                self._due.append((time.monotonic() + delay, reply))
-        return n
-
-    def _release(self) -> None:
-        now = time.monotonic()
-        while self._due and self._due[0][0] <= now:
-            self._rx += self._due.pop(0)[1]
-
-    @property
-    def in_waiting(self) -> int:
-        self._release()
-        return len(self._rx)
-
-    def read(self, size: int = 1) -> bytes:
-        self._release()
-        return super().read(size)
-
-
 def test_a_reply_that_comes_after_its_timeout_is_never_the_next_commands() -> None:
     # TN at once, then PN answered 0.3 s late (timeout 0.2 s), PX at once. Before, PX read
     # PN's late -3090 as its own answer.
-    port = _LatePort(
+    port = TimedPort(
         [
             (b"TN ", b"* -907\r\n", 0.0),
             (b"PN ", b"* -3090\r\n", 0.3),
@@ -110,7 +77,7 @@ def test_on_a_head_not_heard_yet_a_retry_takes_the_late_first_reply() -> None:
     # A silent link is not waited on (a dead head is reported as fast as before), but the
     # order still holds: PN's first reply answers PN, the retry's reply is dropped, PX gets
     # its own.
-    port = _LatePort(
+    port = TimedPort(
         [
             (b"PN ", b"* -3090\r\n", 0.3),
             (b"PN ", b"* -3090\r\n", 0.3),
