@@ -43,13 +43,9 @@ from selscan.merge import LevelCloud, merge_clouds
 from selscan.neural_gas import NGParams, train_ng
 from selscan.normalize import fit_normalization
 from selscan.planning import AngularLimits, GridOrigin
-from selscan.selection import (
-    MapModel,
-    ScanCloud,
-    SelectionRequest,
-    available_strategies,
-    make_strategy,
-)
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import available_strategies, make_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
 from selscan.windows import ScanWindow
 from sim_device.placement import auto_place, export_ply
 from sim_device.scene import Mesh, read_mesh

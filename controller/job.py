@@ -45,7 +45,8 @@ from selscan.gng import train_gng
 from selscan.merge import LevelCloud, MergedModel, merge_clouds
 from selscan.normalize import fit_normalization
 from selscan.planning import check_limits as check_window_limits
-from selscan.selection import MapModel, ScanCloud
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel
 from selscan.windows import ScanWindow
 
 RECOVERABLE: tuple[type[Exception], ...] = (

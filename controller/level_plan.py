@@ -21,7 +21,9 @@ from controller.store import window_to_dict
 from selscan.device_grid import SessionGrid
 from selscan.planning import AngularLimits, Plan, PlanParams, RoiRequest, plan_windows
 from selscan.planning import check_limits as check_window_limits
-from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
 
 
 @dataclass(frozen=True)

@@ -7,16 +7,12 @@ or the grid run out, it returns before touching the signal and this class grows 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 import numpy.typing as npt
 
 from selscan import _gng_kernel as k
+from selscan.gng_params import GNGParams
 from selscan.neural_map import NeuralMap
-
-if TYPE_CHECKING:
-    from selscan.gng import GNGParams
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -181,8 +177,6 @@ def warm_up() -> None:
     global _warm
     if _warm:
         return
-    from selscan.gng import GNGParams
-
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(64, 3))
     params = GNGParams(lam=2, a_max=2, max_signals=64)

@@ -1,9 +1,17 @@
-"""ROI selection strategies beyond the paper's rule, registered in :mod:`selscan.selection`.
+"""ROI selection strategies, registered by name in :mod:`selscan.selection`.
 
+- :mod:`selscan.strategies.base`: the interface every strategy implements (map, request,
+  selected regions, selection) and ``plan_selected``, the common last step of a rule;
+- :mod:`selscan.strategies.paper`: the paper's section III.B rule (``paper``);
 - :mod:`selscan.strategies.range_image`: the coarse scan as a pan/tilt grid of cells;
 - :mod:`selscan.strategies.range_cues`: silhouettes, depth steps and creases of that grid;
+- :mod:`selscan.strategies.scaled_creases`: creases over a baseline the range noise cannot
+  bend, so that a fine level still finds them;
 - :mod:`selscan.strategies.map_cues`: cues of the GNG map (edges long against their angular
   separation, node curvature) drawn onto the same grid;
 - :mod:`selscan.strategies.cell_regions`: flagged cells -> connected regions -> fine windows;
-- :mod:`selscan.strategies.range_edges` and :mod:`selscan.strategies.gng_edges`: the rules.
+- :mod:`selscan.strategies.range_cue_options`: the options the range-cue rules share, and how
+  they plan their cells;
+- :mod:`selscan.strategies.range_edges`, :mod:`selscan.strategies.gng_edges` and
+  :mod:`selscan.strategies.refine_edges`: the range-cue rules.
 """

@@ -15,13 +15,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from selscan.selection import (
-    ScanCloud,
-    SelectedRoi,
-    Selection,
-    SelectionRequest,
-    plan_selected,
-)
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import SelectedRoi, Selection, SelectionRequest, plan_selected
 from selscan.strategies.range_image import RangeImage
 
 BoolArray = npt.NDArray[np.bool_]

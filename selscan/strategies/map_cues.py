@@ -25,7 +25,7 @@ import numpy as np
 import numpy.typing as npt
 
 from selscan.geometry import polar_from_points
-from selscan.selection import MapModel
+from selscan.strategies.base import MapModel
 from selscan.strategies.range_image import RangeImage
 
 BoolArray = npt.NDArray[np.bool_]

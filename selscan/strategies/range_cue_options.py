@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from selscan.selection import ScanCloud, Selection, SelectionRequest
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import Selection, SelectionRequest
 from selscan.strategies.cell_regions import cell_selection
 from selscan.strategies.range_cues import RangeCueParams
 from selscan.strategies.range_image import RangeImage

@@ -1,6 +1,6 @@
 """A raster scan as a pan/tilt grid of cells: the range image the cue detectors work on.
 
-Every sample of a :class:`~selscan.selection.ScanCloud` was taken on a regular grid (a coarse
+Every sample of a :class:`~selscan.scan_cloud.ScanCloud` was taken on a regular grid (a coarse
 raster, or the union of the fine windows of one level, which share a grid origin), so its
 pan/tilt pose rounds to a (row, column) cell. Cells no sample was taken at are *unmeasured*;
 measured cells without a return are *misses*.
@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from selscan.selection import ScanCloud
+from selscan.scan_cloud import ScanCloud
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

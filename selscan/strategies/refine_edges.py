@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from selscan.selection import MapModel, ScanCloud, Selection, SelectionRequest
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel, Selection, SelectionRequest
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import range_image

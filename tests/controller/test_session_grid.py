@@ -18,7 +18,9 @@ from controller.store import SessionStore
 from selscan.device_grid import SessionGrid
 from selscan.geometry import points_from_polar
 from selscan.planning import AngularLimits
-from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
 
 from session_helpers import assert_same_model, small_config  # isort: skip
 

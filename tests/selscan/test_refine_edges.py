@@ -13,7 +13,9 @@ from selscan.geometry import beam_directions
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
 from selscan.planning import GridOrigin
-from selscan.selection import MapModel, ScanCloud, SelectionRequest, make_strategy
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
 from selscan.strategies.range_cues import RangeCueParams, range_cues
 from selscan.strategies.range_image import range_image
 from selscan.strategies.refine_edges import RefineEdgesStrategy

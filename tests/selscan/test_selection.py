@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,15 +13,10 @@ from selscan.gng import GNGParams, train_gng
 from selscan.merge import inside_windows
 from selscan.normalize import fit_normalization
 from selscan.planning import AngularLimits, GridOrigin
-from selscan.selection import (
-    MapModel,
-    PaperStrategy,
-    ScanCloud,
-    SelectionRequest,
-    available_strategies,
-    make_strategy,
-    register_strategy,
-)
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import available_strategies, make_strategy, register_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
+from selscan.strategies.paper import PaperStrategy
 
 
 def bumpy_raster(step: float = 1.0) -> ScanCloud:
@@ -71,3 +69,13 @@ def test_registry_names_and_errors():
         make_strategy("paper", {"colour": "red"})
     with pytest.raises(ValueError, match="already registered"):
         register_strategy("paper", PaperStrategy)
+
+
+def test_strategies_package_lists_every_module():
+    import selscan.strategies as package
+
+    folder = Path(package.__file__).parent
+    modules = {p.stem for p in folder.glob("*.py") if p.stem != "__init__"}
+    listed = set(re.findall(r":mod:`selscan\.strategies\.(\w+)`", package.__doc__ or ""))
+    assert modules - listed == set(), "add them to selscan/strategies/__init__.py's docstring"
+    assert listed - modules == set(), "the docstring names modules that do not exist"

@@ -12,13 +12,9 @@ from selscan.geometry import beam_directions
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
 from selscan.planning import AngularLimits, GridOrigin, check_limits
-from selscan.selection import (
-    MapModel,
-    ScanCloud,
-    SelectionRequest,
-    available_strategies,
-    make_strategy,
-)
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import available_strategies, make_strategy
+from selscan.strategies.base import MapModel, SelectionRequest
 from selscan.strategies.map_cues import edge_ratios, node_variation
 from selscan.strategies.range_cues import RangeCueParams, range_cues
 from selscan.strategies.range_image import range_image
