@@ -39,7 +39,7 @@ from drivers.registry import create_driver
 from selscan.evaluation import GroundTruth, evaluate_cloud
 from selscan.geometry import points_from_polar, polar_from_points
 from selscan.gng import train_gng
-from selscan.merge import LevelCloud, merge_clouds
+from selscan.merge import merge_clouds
 from selscan.neural_gas import NGParams, train_ng
 from selscan.normalize import fit_normalization
 from selscan.planning import AngularLimits, GridOrigin
@@ -231,7 +231,7 @@ def selective(
     steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
     second = float(cells) * steps[0] if cells else setup.margin
     margins = [setup.margin] if not ratio else [setup.margin, second]
-    parts = [LevelCloud(0, -1, coarse.step_deg, coarse.pan_deg, coarse.tilt_deg, coarse.points, ())]
+    parts = [coarse.at_level(0, -1, ())]
     rays, seconds = coarse_cost
     source = coarse
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
@@ -241,10 +241,7 @@ def selective(
         if windows not in cache:
             cache[windows] = [scanner.raster(w) for w in windows]
         fine = cache[windows]
-        parts += [
-            LevelCloud(level, 0, step, c.pan_deg, c.tilt_deg, c.points, (w,))
-            for (c, _), w in zip(fine, windows, strict=True)
-        ]
+        parts += [c.at_level(level, 0, (w,)) for (c, _), w in zip(fine, windows, strict=True)]
         rays += sum(w.n_points for w in windows)
         seconds += sum(s for _, s in fine)
         source = union_cloud([c for c, _ in fine], step)

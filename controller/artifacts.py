@@ -9,8 +9,9 @@ import numpy as np
 import numpy.typing as npt
 
 from drivers.interface import DeviceInfo
-from selscan.merge import LevelCloud, MergedModel, merge_clouds
+from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import AngularLimits
+from selscan.scan_cloud import ScanCloud
 
 
 def limits_of(info: DeviceInfo) -> AngularLimits:
@@ -35,7 +36,7 @@ def model_attributes(merged: MergedModel) -> dict[str, npt.NDArray[Any]]:
     }
 
 
-def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[LevelCloud]) -> None:
+def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[ScanCloud]) -> None:
     """Write a stage's own cloud (all its points with a return), if it has enough of them."""
     model = merge_clouds(parts, "keep")
     if len(model) >= 3:

@@ -42,7 +42,7 @@ from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.geometry import points_from_polar
 from selscan.gng import train_gng
-from selscan.merge import LevelCloud, MergedModel, merge_clouds
+from selscan.merge import MergedModel, merge_clouds
 from selscan.normalize import fit_normalization
 from selscan.planning import check_limits as check_window_limits
 from selscan.scan_cloud import ScanCloud
@@ -409,7 +409,7 @@ class ScanJob:
     # ----------------------------------------------------------------- levels
     def _levels(self) -> None:
         sources = [self._coarse_source]
-        self._fine_parts: list[LevelCloud] = []
+        self._fine_parts: list[ScanCloud] = []
         for level in range(1, self.config.levels + 1):
             models = self._model(level, sources)
             self.machine.send("modelled")
@@ -518,9 +518,7 @@ class ScanJob:
         lv["rois"] += 1
         lv["rays"] += rays
         lv["points"] += n_valid
-        self._fine_parts.append(
-            LevelCloud(level, roi_id, step, scan.pan_deg, scan.tilt_deg, scan.points, windows)
-        )
+        self._fine_parts.append(scan.at_level(level, roi_id, windows))
         self.emit(
             "stage_summary",
             stage="fine_scanning",
@@ -538,9 +536,7 @@ class ScanJob:
         self._safe_point()
         started = time.perf_counter()
         c = self._coarse_source
-        coarse = LevelCloud(
-            0, -1, c.scan.step_deg, c.scan.pan_deg, c.scan.tilt_deg, c.scan.points, c.windows
-        )
+        coarse = c.scan.at_level(0, -1, c.windows)
         parts = [coarse, *getattr(self, "_fine_parts", [])]
         merged = merge_clouds(parts, self.config.merge.rule)
         self.merged = merged

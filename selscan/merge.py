@@ -20,39 +20,11 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
 
 FloatArray = npt.NDArray[np.float64]
 MergeRule = Literal["replace", "keep"]
-
-
-@dataclass(frozen=True)
-class LevelCloud:
-    """One stage's cloud: the points of a raster (or a region's rasters) and their windows.
-
-    Attributes
-    ----------
-    level : int
-        0 for the coarse scan, 1.. for fine levels.
-    roi_id : int
-        -1 for the coarse scan.
-    step_deg : float
-        Raster step that measured it.
-    pan_deg, tilt_deg : (n,) float
-        Pose of each sample.
-    points : (n, 3) float
-        Scanner-frame points in metres, NaN rows for no return.
-    windows : tuple of ScanWindow
-        The windows scanned; they decide which lower-level points are replaced.
-    """
-
-    level: int
-    roi_id: int
-    step_deg: float
-    pan_deg: FloatArray
-    tilt_deg: FloatArray
-    points: FloatArray
-    windows: tuple[ScanWindow, ...]
 
 
 @dataclass(frozen=True)
@@ -93,8 +65,11 @@ def inside_windows(
     return inside
 
 
-def merge_clouds(parts: Sequence[LevelCloud], rule: MergeRule = "replace") -> MergedModel:
+def merge_clouds(parts: Sequence[ScanCloud], rule: MergeRule = "replace") -> MergedModel:
     """Merge stage clouds into one model, in the order given (stable), applying ``rule``.
+
+    Each part's ``level``, ``roi_id`` and ``windows`` say where it stands (see
+    :meth:`ScanCloud.at_level`); a point keeps its part's ``step_deg``.
 
     Raises
     ------

@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from selscan.geometry import points_from_polar
-from selscan.merge import LevelCloud, merge_clouds
+from selscan.merge import merge_clouds
+from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
 
 
-def raster(window: ScanWindow, level: int, roi_id: int, range_m: float = 1.0) -> LevelCloud:
+def raster(window: ScanWindow, level: int, roi_id: int, range_m: float = 1.0) -> ScanCloud:
     pan, tilt = np.meshgrid(window.pan_values(), window.tilt_values())
     pan, tilt = pan.ravel(), tilt.ravel()
-    pts = points_from_polar(pan, tilt, np.full(pan.shape, range_m))
-    return LevelCloud(level, roi_id, window.pan_step_deg, pan, tilt, pts, (window,))
+    rng = np.full(pan.shape, range_m)
+    cloud = ScanCloud(window.pan_step_deg, pan, tilt, rng, points_from_polar(pan, tilt, rng))
+    return cloud.at_level(level, roi_id, (window,))
 
 
 COARSE = ScanWindow.square((-5, 5), (-5, 5), 1.0)
@@ -39,7 +43,7 @@ def test_keep_keeps_everything_and_drops_no_returns():
     coarse = raster(COARSE, 0, -1)
     pts = coarse.points.copy()
     pts[:5] = np.nan
-    coarse = LevelCloud(0, -1, 1.0, coarse.pan_deg, coarse.tilt_deg, pts, coarse.windows)
+    coarse = replace(coarse, points=pts)
     merged = merge_clouds([coarse, raster(FINE, 1, 0)], rule="keep")
     assert len(merged) == 121 - 5 + FINE.n_points
     assert np.isfinite(merged.points).all()

@@ -120,7 +120,7 @@ def test_two_levels_beat_uniform_at_equal_points_on_the_figurine():
     from drivers.registry import create_driver
     from selscan.evaluation import GroundTruth, evaluate_cloud
     from selscan.geometry import points_from_polar, polar_from_points
-    from selscan.merge import LevelCloud, merge_clouds
+    from selscan.merge import merge_clouds
     from selscan.windows import ScanWindow
     from sim_device.scenes import build_scene
     from sim_device.urlhandler import register_url_handler
@@ -144,15 +144,14 @@ def test_two_levels_beat_uniform_at_equal_points_on_the_figurine():
     try:
         whole = ScanWindow.square((box[0], top[0]), (box[1], top[1]), coarse_step)
         source = raster(whole)
-        parts = [LevelCloud(0, -1, coarse_step, source.pan_deg, source.tilt_deg,
-                            source.points, ())]  # fmt: skip
+        parts = [source.at_level(0, -1, ())]
         origin = GridOrigin(float(source.pan_deg.min()), float(source.tilt_deg.min()))
         rule = RefineEdgesStrategy()
         for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
             req = SelectionRequest(origin, None, step, margin, 4)
             windows = [w.window for w in rule.select(source, no_map(source), req).plan.windows]
             clouds = [raster(w) for w in windows]
-            parts += [LevelCloud(level, 0, step, c.pan_deg, c.tilt_deg, c.points, (w,))
+            parts += [c.at_level(level, 0, (w,))
                       for c, w in zip(clouds, windows, strict=True)]  # fmt: skip
             source = ScanCloud(step, *(np.concatenate([getattr(c, k) for c in clouds])
                                for k in ("pan_deg", "tilt_deg", "range_m", "points")))  # fmt: skip
