@@ -22,10 +22,16 @@ Speed comes from four data structures, none of which changes the result:
   ``wins[u] + wins[v] - stamp``, where ``stamp`` is that sum when the edge was last set to 0.
   Step 3 (age every edge of the winner) becomes ``wins[s1] += 1``.
 
-Edges live in fixed-width adjacency rows (neighbour id and stamp, both directions). When a new
-winner/second edge would overflow a row, or a node would not fit, or the grid needs refining, the
+Edges live in adjacency rows (neighbour id and stamp, both directions) held in one pool
+(:mod:`selscan._graph_rows`): a full row moves alone to twice its size at the pool's top, so a
+node joined to most others (a degenerate cloud) costs memory for its own edges only. When a
+moved row would not fit in the pool, or a node would not fit, or the grid needs refining, the
 kernel returns a status *before* touching the signal, the caller grows the arrays, and calls
 again: nothing is dropped and the run is the same as with unbounded storage.
+
+Degenerate clouds (most points on one spot) pile coincident nodes into one cell. The grid
+cannot split them, so each cell's chain is kept in ascending node order and a walk stops once
+two nodes sit exactly on the signal: the nearest two are then known without visiting the rest.
 """
 
 from __future__ import annotations
@@ -34,19 +40,26 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from selscan._graph_rows import edge_add, row_drop, row_find
+from selscan._graph_rows import (
+    pool_edge_add,
+    pool_edge_drop,
+    pool_find,
+    pool_move_row,
+    pool_slots,
+)
 
 # Kernel return codes.
 DONE = 0  # processed every signal asked for
 MAX_NODES = 1  # the map reached max_nodes (after finishing that signal)
 NEED_NODES = 2  # node arrays are full: grow, then call again
-NEED_WIDTH = 3  # an adjacency row is full: widen, then call again
+NEED_WIDTH = 3  # a full adjacency row does not fit in the pool: repack it, then call again
 NEED_GRID = 4  # the grid is too coarse: refine, then call again
 
 # Integer state slots (istate array).
 I_N = 0  # live nodes
 I_T = 1  # signals processed so far (the step counter t of Fritzke's algorithm)
 I_OCC = 2  # occupied grid cells
+I_TOP = 3  # first free slot at the top of the adjacency pool
 # Float state slots (fstate array).
 F_S = 0  # global error scale S (true error = stored * S)
 
@@ -126,30 +139,61 @@ def _cell_of(w, node, glo, inv_h, gdim):  # type: ignore[no-untyped-def]
 
 @nb.njit(cache=True)
 def _grid_link(node, cell, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
+    """Put ``node`` into ``cell``'s chain, which is kept in ascending node order.
+
+    ``nxt`` ends a chain with -1; ``prv`` of a chain's first node points at its last, so a new
+    node (always the highest index) is appended in O(1), as is a prepend.
+    """
+    ncell[node] = cell
     first = head[cell]
     if first < 0:
         istate[I_OCC] += 1
-    else:
+        head[cell] = node
+        nxt[node] = -1
+        prv[node] = node
+        return
+    last = prv[first]
+    if node > last:
+        nxt[last] = node
+        prv[node] = last
+        nxt[node] = -1
         prv[first] = node
-    nxt[node] = first
-    prv[node] = -1
-    head[cell] = node
-    ncell[node] = cell
+    elif node < first:
+        nxt[node] = first
+        prv[node] = last
+        prv[first] = node
+        head[cell] = node
+    else:
+        p = first
+        q = int(nxt[p])
+        while q < node:
+            p = q
+            q = int(nxt[q])
+        nxt[p] = node
+        prv[node] = p
+        nxt[node] = q
+        prv[q] = node
 
 
 @nb.njit(cache=True)
 def _grid_unlink(node, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
     cell = ncell[node]
-    p = prv[node]
+    first = head[cell]
     q = int(nxt[node])
-    if p >= 0:
-        nxt[p] = q
-    else:
-        head[cell] = q
+    if node == first:
         if q < 0:
+            head[cell] = -1
             istate[I_OCC] -= 1
+        else:
+            prv[q] = prv[node]
+            head[cell] = q
+        return
+    p = prv[node]
+    nxt[p] = q
     if q >= 0:
         prv[q] = p
+    else:
+        prv[first] = p
 
 
 @nb.njit(cache=True)
@@ -212,9 +256,13 @@ def _box_bound(r, c0, c1, c2, x0, x1, x2, glo, gh, gdim):  # type: ignore[no-unt
 def _walk_cell(node, w, x0, x1, x2, d1, b1, d2, b2):  # type: ignore[no-untyped-def]
     """Update the nearest two ``(d1, b1, d2, b2)`` with one cell's chain from ``node`` on.
 
-    A cell's nodes are chained through ``w[:, 3]`` (-1 ends the chain). Ties go to the lower
-    node index, so the result does not depend on the order cells are visited in.
+    A cell's nodes are chained through ``w[:, 3]`` (-1 ends the chain) in ascending node order.
+    Ties go to the lower node index, so the result does not depend on the order cells are
+    visited in. Once two nodes sit exactly on x, no later (higher) node of the chain can beat
+    them: the walk stops there, so a cell of many coincident nodes costs O(1), not O(nodes).
     """
+    if d2 == 0.0 and node > b2:
+        return d1, b1, d2, b2  # two nodes on x already, and all of this chain sort after them
     while node >= 0:
         dx = x0 - w[node, 0]
         dy = x1 - w[node, 1]
@@ -228,6 +276,8 @@ def _walk_cell(node, w, x0, x1, x2, d1, b1, d2, b2):  # type: ignore[no-untyped-
         elif dd < d2 or (dd == d2 and node < b2):
             d2 = dd
             b2 = node
+            if dd == 0.0:
+                break  # b1 and b2 sit on x; the rest of the chain sorts after b2
         node = int(w[node, 3])
     return d1, b1, d2, b2
 
@@ -330,14 +380,9 @@ def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ign
 
 
 @nb.njit(cache=True)
-def _edge_remove(nbr, nage, deg, u, v):  # type: ignore[no-untyped-def]
-    row_drop(nbr, nage, deg, u, row_find(nbr, deg, u, v))
-    row_drop(nbr, nage, deg, v, row_find(nbr, deg, v, u))
-
-
-@nb.njit(cache=True)
-def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
-    """Swap-remove node k (isolated): the last node takes index k."""
+def _node_remove(k, w, es, wins, pn, pa, off, rcap, deg, heap, hpos, head, nxt, prv, ncell, istate):  # type: ignore[no-untyped-def]
+    """Swap-remove node k (isolated): the last node takes index k, and k's row, now unused,
+    goes to the free slot ``last`` (every slot keeps a row of its own)."""
     n = istate[I_N]
     last = n - 1
     _grid_unlink(k, head, nxt, prv, ncell, istate)
@@ -356,23 +401,17 @@ def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, nce
         es[k] = es[last]
         wins[k] = wins[last]
         d = deg[last]
+        base = off[last]
         for j in range(d):
-            nbr[k, j] = nbr[last, j]
-            nage[k, j] = nage[last, j]
-            o = nbr[last, j]
-            nbr[o, row_find(nbr, deg, o, last)] = k
+            o = pn[base + j]
+            pn[off[o] + pool_find(pn, off, deg, o, last)] = k
+        off[k], off[last] = off[last], off[k]
+        rcap[k], rcap[last] = rcap[last], rcap[k]
         deg[k] = d
-        p = prv[last]
-        q = int(nxt[last])
-        if p >= 0:
-            nxt[p] = k
-        else:
-            head[ncell[last]] = k
-        if q >= 0:
-            prv[q] = k
-        prv[k] = p
-        nxt[k] = q
-        ncell[k] = ncell[last]
+        # k sorts before last: relink it at its place in the cell's ascending chain.
+        cell = ncell[last]
+        _grid_unlink(last, head, nxt, prv, ncell, istate)
+        _grid_link(k, cell, head, nxt, prv, ncell, istate)
         hl = hpos[last]
         heap[hl] = k
         hpos[k] = hl
@@ -384,30 +423,33 @@ def _node_remove(k, w, es, wins, nbr, nage, deg, heap, hpos, head, nxt, prv, nce
 
 @nb.njit(cache=True)
 def _insert(  # type: ignore[no-untyped-def]
-    w, es, wins, nbr, nage, deg, heap, hpos,
+    w, es, wins, pn, pa, off, deg, heap, hpos,
     glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
 ):  # fmt: skip
     """Step 8: a node r halfway between the max-error node q and q's max-error neighbour f.
 
     Returns the new node count (unchanged when q has no neighbour, which only the two
-    unconnected start nodes can lack).
+    unconnected start nodes can lack). No row grows: q and f each lose the q-f edge before
+    gaining one to r, and r's slot has a row of its own.
     """
     n = istate[I_N]
     q = heap[0]
     f = -1
+    jf = -1
     for j in range(deg[q]):
-        o = nbr[q, j]
+        o = pn[off[q] + j]
         if f < 0 or es[o] > es[f] or (es[o] == es[f] and o < f):
             f = o
+            jf = j
     if f < 0:
         return n
     r = n
     for a in range(3):
         w[r, a] = 0.5 * (w[q, a] + w[f, a])
-    _edge_remove(nbr, nage, deg, q, f)
+    pool_edge_drop(pn, pa, off, deg, q, jf)
     wins[r] = 0
-    edge_add(nbr, nage, deg, q, r, wins[q])
-    edge_add(nbr, nage, deg, r, f, wins[f])
+    pool_edge_add(pn, pa, off, deg, q, r, wins[q])
+    pool_edge_add(pn, pa, off, deg, r, f, wins[f])
     # Fix the heap after each change: a sift assumes the rest is a valid heap.
     es[q] *= alpha
     heap_sift_down(heap, hpos, es, hpos[q], n)
@@ -428,7 +470,7 @@ def _insert(  # type: ignore[no-untyped-def]
 @nb.njit(cache=True)
 def run_gng(  # type: ignore[no-untyped-def]
     points, order, pos, end,
-    w, es, wins, nbr, nage, deg,
+    w, es, wins, pn, pa, off, rcap, deg,
     heap, hpos,
     glo, gh, gdim, head, nxt, prv, ncell, grid_max_cells, grid_density,
     istate, fstate,
@@ -436,8 +478,7 @@ def run_gng(  # type: ignore[no-untyped-def]
 ):  # fmt: skip
     """Process signals points[order[pos:end]]; returns (status, next pos)."""
     cap = w.shape[0]
-    width = nbr.shape[1]
-    removed = np.zeros(width, np.int64)
+    removed = np.zeros(rcap[: istate[I_N]].max(), np.int64)
     sc_node = np.zeros(27, np.int64)
     sc_gap = np.zeros(28, np.float64)
     ncells_now = gdim[0] * gdim[1] * gdim[2]
@@ -452,9 +493,21 @@ def run_gng(  # type: ignore[no-untyped-def]
             return NEED_NODES, pos
         x = points[order[pos]]
         s1, s2, d1 = nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap)
-        j12 = row_find(nbr, deg, s1, s2)
-        if j12 < 0 and (deg[s1] >= width or deg[s2] >= width):
-            return NEED_WIDTH, pos
+        j12, j21 = pool_slots(pn, off, deg, s1, s2)
+        if j12 < 0 and (deg[s1] >= rcap[s1] or deg[s2] >= rcap[s2]):
+            # The new s1-s2 edge needs room: move each full row to the pool's top.
+            full1 = deg[s1] >= rcap[s1]
+            full2 = deg[s2] >= rcap[s2]
+            top = istate[I_TOP]
+            if top + 2 * (full1 * rcap[s1] + full2 * rcap[s2]) > pn.shape[0]:
+                return NEED_WIDTH, pos
+            if full1:
+                top = pool_move_row(pn, pa, off, rcap, deg, s1, top)
+            if full2:
+                top = pool_move_row(pn, pa, off, rcap, deg, s2, top)
+            istate[I_TOP] = top
+            if max(rcap[s1], rcap[s2]) > removed.shape[0]:
+                removed = np.zeros(max(rcap[s1], rcap[s2]), np.int64)
         # Step 3: age the winner's edges. An edge ages whenever either end wins, so its age is
         # wins[u] + wins[v] - stamp, where stamp is that sum when the edge was (re)set to 0.
         wins[s1] += 1
@@ -469,8 +522,9 @@ def run_gng(  # type: ignore[no-untyped-def]
         cell = _cell_of(w, s1, glo, inv_h, gdim)
         if cell != ncell[s1]:
             _grid_move(w, s1, cell, head, nxt, prv, ncell, istate)
+        row = off[s1]
         for j in range(deg[s1]):
-            o = nbr[s1, j]
+            o = pn[row + j]
             for a in range(3):
                 w[o, a] += eps_n * (x[a] - w[o, a])
             cell = _cell_of(w, o, glo, inv_h, gdim)
@@ -479,16 +533,16 @@ def run_gng(  # type: ignore[no-untyped-def]
         # Step 6: refresh or create the winner/second edge.
         stamp = wins[s1] + wins[s2]
         if j12 >= 0:
-            nage[s1, j12] = stamp
-            nage[s2, row_find(nbr, deg, s2, s1)] = stamp
+            pa[off[s1] + j12] = stamp
+            pa[off[s2] + j21] = stamp
         else:
-            edge_add(nbr, nage, deg, s1, s2, stamp)
+            pool_edge_add(pn, pa, off, deg, s1, s2, stamp)
         # Step 7: only the winner's edges aged, so only they can exceed a_max.
         nrem = 0
         for j in range(deg[s1] - 1, -1, -1):
-            o = nbr[s1, j]
-            if wins[s1] + wins[o] - nage[s1, j] > a_max:
-                _edge_remove(nbr, nage, deg, s1, o)
+            o = pn[row + j]
+            if wins[s1] + wins[o] - pa[row + j] > a_max:
+                pool_edge_drop(pn, pa, off, deg, s1, j)
                 if deg[o] == 0:
                     removed[nrem] = o
                     nrem += 1
@@ -497,14 +551,14 @@ def run_gng(  # type: ignore[no-untyped-def]
             removed[:nrem].sort()
             for i in range(nrem - 1, -1, -1):
                 _node_remove(
-                    removed[i], w, es, wins, nbr, nage, deg, heap, hpos,
+                    removed[i], w, es, wins, pn, pa, off, rcap, deg, heap, hpos,
                     head, nxt, prv, ncell, istate,
                 )  # fmt: skip
         # Step 8: insertion every lam signals.
         hit_max = False
         if insert_now:
             n_new = _insert(
-                w, es, wins, nbr, nage, deg, heap, hpos,
+                w, es, wins, pn, pa, off, deg, heap, hpos,
                 glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
             )  # fmt: skip
             hit_max = max_nodes > 0 and n_new >= max_nodes

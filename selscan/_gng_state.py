@@ -1,8 +1,9 @@
 """The arrays a GNG run keeps between kernel calls, and how they grow.
 
-The compiled kernel (`selscan._gng_kernel.run_gng`) never allocates: when nodes, an adjacency row
-or the grid run out, it returns before touching the signal and this class grows the storage
-(doubling, or refining the grid by 1.5), so a run behaves as if storage were unbounded.
+The compiled kernel (`selscan._gng_kernel.run_gng`) never allocates: when nodes, the adjacency
+pool or the grid run out, it returns before touching the signal and this class grows the storage
+(doubling the nodes, repacking the pool with room to spare, or refining the grid by 1.5), so a
+run behaves as if storage were unbounded. Every node slot, live or free, owns a row in the pool.
 """
 
 from __future__ import annotations
@@ -32,14 +33,17 @@ class GNGState:
         self.w[:, 3] = -1.0
         self.es = np.zeros(capacity, np.float64)
         self.wins = np.zeros(capacity, np.int64)
-        self.nbr = np.zeros((capacity, INITIAL_WIDTH), I32)
-        self.nage = np.zeros((capacity, INITIAL_WIDTH), np.int64)
         self.deg = np.zeros(capacity, I32)
+        self.rcap = np.full(capacity, INITIAL_WIDTH, np.int64)
+        self.off = np.zeros(capacity, np.int64)
+        self.pn = np.zeros(0, I32)
+        self.pa = np.zeros(0, np.int64)
         self.heap = np.zeros(capacity, I32)
         self.hpos = np.zeros(capacity, I32)
         self.prv = np.full(capacity, -1, I32)
         self.ncell = np.zeros(capacity, I32)
-        self.istate = np.zeros(3, np.int64)
+        self.istate = np.zeros(4, np.int64)
+        self._repack()
         self.fstate = np.ones(1, np.float64)
         lo = pts.min(axis=0)
         hi = pts.max(axis=0)
@@ -92,7 +96,8 @@ class GNGState:
         p = self.params
         status, new_pos = k.run_gng(
             pts, order, pos, end,
-            self.w, self.es, self.wins, self.nbr, self.nage, self.deg, self.heap, self.hpos,
+            self.w, self.es, self.wins, self.pn, self.pa, self.off, self.rcap, self.deg,
+            self.heap, self.hpos,
             self.glo, self.gh, self.gdim, self.head, self.w[:, 3], self.prv, self.ncell,
             self.max_cells, k.GRID_DENSITY, self.istate, self.fstate,
             p.eps_b, p.eps_n, p.alpha, p.d, p.lam, p.a_max,
@@ -105,7 +110,8 @@ class GNGState:
         new = 2 * self.w.shape[0]
         if self.params.max_nodes is not None:
             new = min(new, self.params.max_nodes + 1)
-        for name in ("es", "wins", "nbr", "nage", "deg", "heap", "hpos", "ncell"):
+        old_capacity = self.w.shape[0]
+        for name in ("es", "wins", "deg", "heap", "hpos", "ncell", "off"):
             old = getattr(self, name)
             grown = np.zeros((new, *old.shape[1:]), old.dtype)
             grown[: old.shape[0]] = old
@@ -114,20 +120,46 @@ class GNGState:
         w[:, 3] = -1.0
         w[: self.w.shape[0]] = self.w
         self.w = w
-        for name in ("prv",):
+        for name, fill in (("prv", -1), ("rcap", INITIAL_WIDTH)):
             old = getattr(self, name)
-            grown = np.full(new, -1, old.dtype)
+            grown = np.full(new, fill, old.dtype)
             grown[: old.shape[0]] = old
             setattr(self, name, grown)
+        self._repack(old_capacity)
 
     def widen(self) -> None:
-        """Double the adjacency row width."""
-        width = self.nbr.shape[1]
-        for name in ("nbr", "nage"):
-            old = getattr(self, name)
-            wide = np.zeros((old.shape[0], 2 * width), old.dtype)
-            wide[:, :width] = old
-            setattr(self, name, wide)
+        """Repack the adjacency pool, with room for rows to move to its top."""
+        self._repack()
+
+    def _repack(self, filled: int | None = None) -> None:
+        """Lay every slot's row out afresh (dropping moved rows' old slots) in a new pool.
+
+        ``filled``: slots whose rows hold edges (default all); the rest start empty. The pool
+        gets an eighth more than its rows need plus four times the largest row, so repacks stay
+        rare (amortised O(1) per moved entry) and the two rows that asked for room get it.
+        """
+        filled = self.w.shape[0] if filled is None else filled
+        start = np.zeros(self.rcap.shape[0], np.int64)
+        np.cumsum(self.rcap[:-1], out=start[1:])
+        used = int(self.rcap.sum())
+        size = used + used // 8 + 4 * int(self.rcap.max())
+        pn = np.zeros(size, I32)
+        pa = np.zeros(size, np.int64)
+        deg = self.deg[:filled].astype(np.int64)
+        if deg.sum() > 0:
+            within = np.arange(int(deg.sum())) - np.repeat(np.cumsum(deg) - deg, deg)
+            src = np.repeat(self.off[:filled], deg) + within
+            dst = np.repeat(start[:filled], deg) + within
+            pn[dst] = self.pn[src]
+            pa[dst] = self.pa[src]
+        self.pn, self.pa, self.off = pn, pa, start
+        self.istate[k.I_TOP] = used
+
+    def row(self, u: int) -> tuple[npt.NDArray[np.int32], IntArray]:
+        """Neighbours of node u and their edges' stamps (views into the pool)."""
+        lo = int(self.off[u])
+        hi = lo + int(self.deg[u])
+        return self.pn[lo:hi], self.pa[lo:hi]
 
     def refine_grid(self) -> None:
         """Shrink the cell edge by the refinement factor and rebuild the cell lists."""
@@ -143,11 +175,15 @@ class GNGState:
         """Edges (e, 2) with i < j sorted, and their ages (e,)."""
         n = self.n
         deg = self.deg[:n].astype(np.int64)
-        slots = np.arange(self.nbr.shape[1]) < deg[:, None]
-        src = np.broadcast_to(np.arange(n)[:, None], slots.shape)[slots]
-        dst = self.nbr[:n][slots].astype(np.int64)
+        src = np.repeat(np.arange(n), deg)
+        slots = (
+            np.repeat(self.off[:n], deg)
+            + np.arange(src.size)
+            - np.repeat(np.cumsum(deg) - deg, deg)
+        )
+        dst = self.pn[slots].astype(np.int64)
         wins = self.wins[:n]
-        age = wins[src] + wins[dst] - self.nage[:n][slots]
+        age = wins[src] + wins[dst] - self.pa[slots]
         keep = src < dst
         src, dst, age = src[keep], dst[keep], age[keep]
         idx = np.lexsort((dst, src))

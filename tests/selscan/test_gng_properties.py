@@ -131,9 +131,12 @@ coords = st.sampled_from([0.0, 0.25, 0.5, 1.0, -0.75, 2.0])  # few values: many 
 def test_grid_search_equals_linear_scan_with_ties(
     nodes: np.ndarray, x: np.ndarray, refinements: int
 ) -> None:
+    _assert_grid_search_is_linear_scan(nodes, x, refinements)
+
+
+def _assert_grid_search_is_linear_scan(nodes: np.ndarray, x: np.ndarray, refinements: int) -> None:
     pts = np.vstack([nodes, [[-1.0, -1.0, -1.0], [2.0, 2.0, 2.0]]])
-    params = GNGParams()
-    state = _gng_state.GNGState(pts, params, nodes.shape[0])
+    state = _gng_state.GNGState(pts, GNGParams(), nodes.shape[0])
     state.w[:, :3] = nodes
     state.istate[_gng_kernel.I_N] = nodes.shape[0]
     for _ in range(refinements):
@@ -141,16 +144,9 @@ def test_grid_search_equals_linear_scan_with_ties(
         state._allocate_grid()
     state._fill_grid()
     s1, s2, d1 = _gng_kernel.nearest_two(
-        x,
-        state.w,
-        state.glo,
-        state.gh,
-        1.0 / state.gh,
-        state.gdim,
-        state.head,
-        np.zeros(27, np.int64),
-        np.zeros(28),
-    )
+        x, state.w, state.glo, state.gh, 1.0 / state.gh, state.gdim, state.head,
+        np.zeros(27, np.int64), np.zeros(28),
+    )  # fmt: skip
     d = ((nodes - x) ** 2).sum(axis=1)
     order = np.lexsort((np.arange(d.size), d))
     assert (s1, s2) == (order[0], order[1])
@@ -182,10 +178,7 @@ def test_adjacency_rows_are_symmetric_and_the_grid_holds_every_node(
     order = np.random.default_rng(seed).permutation(300)
     _run_until(state, pts, order, signals)
     n = state.n
-    rows = {
-        u: dict(zip(state.nbr[u, : state.deg[u]], state.nage[u, : state.deg[u]], strict=True))
-        for u in range(n)
-    }
+    rows = {u: dict(zip(*state.row(u), strict=True)) for u in range(n)}
     for u, row in rows.items():
         for v, stamp in row.items():
             assert 0 <= v < n
@@ -200,9 +193,95 @@ def test_adjacency_rows_are_symmetric_and_the_grid_holds_every_node(
             assert state.ncell[node] == cell
             inv_h = 1.0 / state.gh
             assert _gng_kernel._cell_of(state.w, node, state.glo, inv_h, state.gdim) == cell
-            node = int(state.w[node, 3])
+            following = int(state.w[node, 3])
+            assert following < 0 or following > node, "a cell's chain ascends"
+            node = following
     assert sorted(seen) == list(range(n))
     assert state.istate[_gng_kernel.I_OCC] == np.count_nonzero(state.head >= 0)
     # The heap's top is the max-error node (lowest index on ties).
     errors = state.es[:n]
     assert state.heap[0] == int(np.flatnonzero(errors == errors.max())[0])
+
+
+# Degenerate clouds (issue 13, item 2): most points on one spot, a few tight clusters, points on a
+# line. Coincident data make coincident nodes (one grid cell holding most of the map, which the
+# grid cannot split) and a node joined to most others (a row far wider than the rest).
+
+
+def _clustered(rng: np.random.Generator, n: int, spread: float) -> np.ndarray:
+    centres = rng.normal(size=(int(rng.integers(1, 4)), 3))
+    return centres[rng.integers(0, centres.shape[0], size=n)] + spread * rng.normal(size=(n, 3))
+
+
+def _coincident(rng: np.random.Generator, n: int, spread: float) -> np.ndarray:
+    pts = np.tile(rng.normal(size=(1, 3)), (n, 1))
+    few = int(rng.integers(1, 4))
+    pts[:few] = rng.normal(size=(few, 3)) + spread
+    return pts
+
+
+def _collinear(rng: np.random.Generator, n: int, spread: float) -> np.ndarray:
+    t = rng.integers(0, 8, size=n) if spread == 0.0 else rng.uniform(size=n)
+    return np.outer(t, rng.normal(size=3)) + rng.normal(size=3)
+
+
+DEGENERATE = {"clustered": _clustered, "coincident": _coincident, "collinear": _collinear}
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.sampled_from(sorted(DEGENERATE)),
+    seeds,
+    st.integers(20, 200),
+    st.sampled_from([0.0, 1e-12, 1e-3]),
+    st.integers(1, 6),
+    st.integers(0, 20),
+)
+def test_degenerate_clouds_give_the_reference_graph(
+    kind: str, seed: int, n: int, spread: float, lam: int, a_max: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    pts = np.ascontiguousarray(DEGENERATE[kind](rng, n, spread))
+    if np.unique(pts, axis=0).shape[0] < 2:
+        pts[0] += 1.0  # training starts at two distinct points
+    params = GNGParams(lam=lam, a_max=a_max, max_signals=800)
+    a = train_gng(pts, params, np.random.default_rng(seed))
+    b = reference_train_gng(pts, params, np.random.default_rng(seed))
+    _assert_valid(a, params)
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    np.testing.assert_array_equal(a.edge_ages, b.edge_ages)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    arrays(
+        np.float64, st.tuples(st.integers(2, 60), st.just(3)), elements=st.sampled_from([0.0, 1.0])
+    ),
+    st.integers(0, 59),
+    st.integers(0, 8),
+)
+def test_grid_search_on_coincident_nodes_equals_linear_scan(
+    nodes: np.ndarray, at: int, refinements: int
+) -> None:
+    # The signal sits exactly on a node, so the walk's early stop on two zero distances runs.
+    _assert_grid_search_is_linear_scan(nodes, nodes[at % nodes.shape[0]].copy(), refinements)
+
+
+def test_one_spot_cloud_grows_one_wide_row_not_every_row() -> None:
+    # The issue's cloud in small: copies of one point plus one distinct point. One node gains
+    # an edge to most others; storage must follow the edges, not nodes x that node's degree.
+    pts = np.vstack([np.tile([[0.1, 0.2, 1.5]], (6000, 1)), [[0.3, -0.1, 1.2]]])
+    params = GNGParams()
+    rng = np.random.default_rng(0)
+    state = _gng_state.GNGState.start(pts, rng.choice(pts.shape[0], 2, replace=False), params, 6001)
+    _run_until(state, pts, rng.permutation(pts.shape[0]), pts.shape[0])
+    edges, _ = state.edges()
+    degree = np.bincount(edges.ravel())
+    assert degree.max() > 64 * _gng_state.INITIAL_WIDTH  # a row far wider than the rest ...
+    slots = state.w.shape[0] * _gng_state.INITIAL_WIDTH + 2 * edges.shape[0]
+    assert state.pn.size <= 2 * slots  # ... and the pool holds what the edges need
+    m = train_gng(pts, params, np.random.default_rng(0))
+    b = reference_train_gng(pts, params, np.random.default_rng(0))
+    np.testing.assert_array_equal(m.nodes, b.nodes)
+    np.testing.assert_array_equal(m.edges, b.edges)
