@@ -39,7 +39,7 @@ from controller.session import start_session
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
-from selscan.selection import ScanCloud
+from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
 from sim_device.scene import Mesh
 from sim_device.urlhandler import register_url_handler

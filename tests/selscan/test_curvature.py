@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from selscan.planning import GridOrigin
-from selscan.selection import ScanCloud, SelectionRequest, make_strategy
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import SelectionRequest
 from selscan.strategies.curvature import RefineCurvatureStrategy
 from selscan.strategies.curvature_cues import CurvatureParams, curvature_cells, surface_variation
 from selscan.strategies.range_image import range_image
