@@ -20,7 +20,7 @@ from __future__ import annotations
 
 
 def escape_device_text(text: str) -> str:
-    """``text`` with every non-printable character (ESC, BEL, CR, DEL, ...) as ``\\xNN``."""
+    r"""``text`` with every non-printable character (ESC, BEL, CR, DEL, ...) as ``\xNN``."""
     if text.isprintable():
         return text
     out = []

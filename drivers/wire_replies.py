@@ -87,7 +87,7 @@ PRINTABLE_ASCII: Final = range(0x20, 0x7F)
 
 
 def printable_ascii(text: str, what: str) -> bytes:
-    """``text`` as wire bytes, checked to be printable 7-bit ASCII.
+    r"""``text`` as wire bytes, checked to be printable 7-bit ASCII.
 
     A line must stay one 7-bit line (no CR or LF inside, no 0xAA start byte), so anything else
     is refused rather than replaced: replacing would hide a device bug behind a silently

@@ -283,7 +283,7 @@ def _walk_cell(node, w, x0, x1, x2, d1, b1, d2, b2):  # type: ignore[no-untyped-
 
 
 @nb.njit(cache=True)
-def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ignore[no-untyped-def]
+def nearest_two(x, w, glo, gh, inv_h, gdim, head, sc_node, sc_gap):  # type: ignore[no-untyped-def]  # noqa: C901 (one compiled search loop: see pyproject's mccabe note)
     """Exact two nearest nodes of x: (s1, s2, squared distance to s1), ties to the lower index.
 
     First the 3 x 3 x 3 block of cells around x's cell: every cell head (and its first node)
@@ -468,7 +468,7 @@ def _insert(  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True)
-def run_gng(  # type: ignore[no-untyped-def]
+def run_gng(  # type: ignore[no-untyped-def]  # noqa: C901 (the compiled training loop: see pyproject's mccabe note)
     points, order, pos, end,
     w, es, wins, pn, pa, off, rcap, deg,
     heap, hpos,
