@@ -35,9 +35,10 @@ from controller.store import DamagedFileError, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
-from selscan.merge import LevelCloud, MergedModel, merge_clouds
+from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
-from selscan.selection import MapModel, ScanCloud
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel
 from selscan.windows import ScanWindow
 
 MIN_COARSE_POINTS = 3
@@ -63,12 +64,9 @@ class Source:
     scan: ScanCloud
     windows: tuple[ScanWindow, ...]
 
-    def level_cloud(self) -> LevelCloud:
+    def level_cloud(self) -> ScanCloud:
         """The cloud as the merge takes it (level 0 and ROI -1 for the coarse scan)."""
-        s = self.scan
-        return LevelCloud(
-            self.level, self.roi_id, s.step_deg, s.pan_deg, s.tilt_deg, s.points, self.windows
-        )
+        return self.scan.at_level(self.level, self.roi_id, self.windows)
 
 
 @dataclass

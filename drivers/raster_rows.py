@@ -8,14 +8,19 @@ possibly run backwards) become one :class:`~drivers.interface.SampleBlock` per w
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 import numpy.typing as npt
 
 from drivers import protocol as p
-from drivers.errors import LimitError
-from drivers.interface import AxisInfo, SampleBlock, SampleFlags
+from drivers.errors import LimitError, ProtocolError
+from drivers.interface import AxisInfo, SampleBlock, SampleFlags, strength_from_device
 from selscan.windows import ScanWindow
+
+POSITION_RANGE: Final = (-(2**31), 2**31 - 1)  # a signed 32-bit argument (docs/protocol.md 3)
+MAX_ANGLE_DEG: Final = {"pan": 360.0, "tilt": 180.0}  # what a pan-tilt can travel either way
+MAX_ARCSEC_PER_POS: Final = 3600.0  # one degree per position: coarser is no pan-tilt
 
 
 @dataclass(frozen=True)
@@ -26,16 +31,63 @@ class AxisUnits:
     max_pos: int
     arcsec_per_pos: float
 
+    @classmethod
+    def checked(cls, min_pos: int, max_pos: int, arcsec_per_pos: float, axis: str) -> AxisUnits:
+        """The axis as the head reported it, refused if no real head could report it.
+
+        A reply taken for another command's (a late one) or a broken head gives limits and
+        resolutions like these; scanning with them would aim every shot wrong.
+
+        Raises
+        ------
+        ProtocolError
+            Naming the value: a resolution not in (0, 3600] arc-s per position, limits not
+            in increasing order, outside a 32-bit position or beyond +-360 deg (pan) /
+            +-180 deg (tilt).
+        """
+        what = f"the head reported {axis}"
+        if not 0.0 < arcsec_per_pos <= MAX_ARCSEC_PER_POS:
+            raise ProtocolError(
+                f"{what} resolution {arcsec_per_pos!r} arc-s per position; it must be above 0 "
+                f"and at most {MAX_ARCSEC_PER_POS:g}: the head or the link is faulty"
+            )
+        if not min_pos < max_pos:
+            raise ProtocolError(
+                f"{what} limits {min_pos} .. {max_pos} (positions); the minimum must be below "
+                "the maximum: the head or the link is faulty"
+            )
+        axis_units = cls(min_pos, max_pos, arcsec_per_pos)
+        limit = MAX_ANGLE_DEG.get(axis, 360.0)
+        lo, hi = axis_units.degree(min_pos), axis_units.degree(max_pos)
+        inside = POSITION_RANGE[0] <= min_pos and max_pos <= POSITION_RANGE[1]
+        if not inside or lo < -limit or hi > limit:
+            raise ProtocolError(
+                f"{what} limits {lo:.4f} .. {hi:.4f} deg (positions {min_pos} .. {max_pos}); "
+                f"the dialect allows 32-bit positions within +-{limit:g} deg: the head or "
+                "the link is faulty"
+            )
+        return axis_units
+
     @property
     def deg_per_pos(self) -> float:
         """Degrees per position."""
-        return self.arcsec_per_pos / p.ARCSEC_PER_DEGREE
+        return self.degree(1)
+
+    def degrees(self, positions: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Angles in degrees of device positions: the one conversion every driver uses.
+
+        It is :func:`drivers.protocol.degrees_from_positions`, which the emulator uses too, so
+        the host's angle of a position is the emulator's to the last bit.
+        """
+        return p.degrees_from_positions(positions, self.arcsec_per_pos)
+
+    def degree(self, position: int) -> float:
+        """The angle in degrees of one position."""
+        return float(self.degrees(position))
 
     def info(self) -> AxisInfo:
         """The axis in degrees, as :class:`DeviceInfo` reports it."""
-        return AxisInfo(
-            self.min_pos * self.deg_per_pos, self.max_pos * self.deg_per_pos, self.deg_per_pos
-        )
+        return AxisInfo(self.degree(self.min_pos), self.degree(self.max_pos), self.deg_per_pos)
 
     def to_pos(self, angle_deg: float, what: str) -> int:
         """The position of ``angle_deg``; raises LimitError outside the limits."""
@@ -43,7 +95,7 @@ class AxisUnits:
             raise LimitError(f"{what} {angle_deg} deg is not a finite angle")
         pos = p.positions_from_degrees(angle_deg, self.arcsec_per_pos)
         if not self.min_pos <= pos <= self.max_pos:
-            lo, hi = self.min_pos * self.deg_per_pos, self.max_pos * self.deg_per_pos
+            lo, hi = self.degree(self.min_pos), self.degree(self.max_pos)
             raise LimitError(
                 f"{what} {angle_deg:.4f} deg is outside the travel limits "
                 f"{lo:.4f} .. {hi:.4f} deg; choose a pose inside them"
@@ -85,7 +137,7 @@ def plan_raster(
     for pos, axis, what in ((p1, pan, "pan"), (t1, tilt, "tilt")):
         if not axis.min_pos <= pos <= axis.max_pos:
             raise LimitError(
-                f"the window's last {what} position {pos * axis.deg_per_pos:.4f} deg (steps "
+                f"the window's last {what} position {axis.degree(pos):.4f} deg (steps "
                 "rounded to whole positions) is outside the travel limits; shrink the window"
             )
     return p.RasterCommand(p0, p1, dp, t0, t1, dt, mode, start_row)
@@ -155,13 +207,13 @@ class RowAssembler:
         no_return = (self._range == 0) | ((self._flags & int(SampleFlags.NO_RETURN)) != 0)
         range_m: npt.NDArray[np.float64] = self._range.astype(np.float64) * p.RANGE_UNIT_M
         range_m[no_return] = np.nan
-        tilt_deg = np.full(n, float(self._tilt_pos or 0) * self._tilt.deg_per_pos)
+        tilt_deg = np.full(n, self._tilt.degree(self._tilt_pos or 0))
         return SampleBlock(
             row=np.full(n, self.next_row, dtype=np.int32),
             col=np.arange(n, dtype=np.int32),
-            pan_deg=self._pan_pos.astype(np.float64) * self._pan.deg_per_pos,
+            pan_deg=self._pan.degrees(self._pan_pos),
             tilt_deg=tilt_deg,
             range_m=range_m,
-            strength=self._strength.copy(),
+            strength=strength_from_device(self._strength, p.WIRE_STRENGTH_FULL_SCALE),
             flags=self._flags.copy(),
         )

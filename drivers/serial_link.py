@@ -22,12 +22,21 @@ import serial
 from serial.urlhandler.protocol_socket import Serial as _SocketPort
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, DeviceFault, DeviceTimeoutError, ProtocolError
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    DeviceTimeoutError,
+    LateReplyError,
+    ProtocolError,
+)
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 MAX_LINE_BYTES = 4096
+# After a timeout, how many more timeouts to wait for the late reply before the next command:
+# replies up to three timeouts late still pair with their own command.
+LATE_REPLY_WAITS = 2.0
 
 
 # Commands whose repetition cannot change the outcome (queries, absolute settings, waits).
@@ -165,20 +174,50 @@ class SerialLink:
         timeouts: Timeouts | None = None,
         retries: int = 2,
         clock: Callable[[], float] = time.monotonic,
+        events: deque[DeviceEvent] | None = None,
     ) -> None:
         self.port = port
         self.timeouts = timeouts or Timeouts()
         self.retries = retries
-        self.events: deque[DeviceEvent] = deque(maxlen=10000)
+        self.events: deque[DeviceEvent] = deque(maxlen=10000) if events is None else events
         self.stale_replies = 0
         self.clock = clock
         self._buffer = bytearray()
         self.dropped_bytes = 0
+        # Commands that timed out, oldest first, with when they were sent: the head answers
+        # every command once and in order (docs/protocol.md 3.1), so the next reply lines
+        # belong to these, not to whatever is sent next.
+        self._owed: deque[tuple[str, float]] = deque()
+        self.late_replies = 0
+        self.replies_seen = 0  # reply lines heard on this link: has the head ever answered?
+        self.last_noise: str | None = None  # the last line that was no reply (banner, garbage)
+        self.received_bytes = 0
+        self.last_late: tuple[str, float] | None = None  # (command, seconds after sending)
         try:
             if port.timeout != self.timeouts.poll_s:  # None would block, 0 would spin
                 port.timeout = self.timeouts.poll_s
         except (serial.SerialException, OSError, ValueError) as err:
             raise DeviceConnectionError(f"cannot configure the port: {err}") from err
+
+    def reopened(self, port: serial.SerialBase) -> SerialLink:
+        """A link on ``port`` (a reopened one) with this link's timeouts, retries and events."""
+        return SerialLink(port, self.timeouts, self.retries, self.clock, self.events)
+
+    @property
+    def port_name(self) -> str:
+        """The port's URL or device path, for messages."""
+        return str(getattr(self.port, "port", "") or "the port")
+
+    @property
+    def baudrate(self) -> int:
+        """The port's current rate (0 if the port does not say)."""
+        return int(self.port.baudrate or 0)
+
+    def take_events(self) -> list[DeviceEvent]:
+        """The unprompted events seen so far, removed from the queue."""
+        taken = list(self.events)
+        self.events.clear()
+        return taken
 
     # ---------------------------------------------------------------- the port boundary
 
@@ -204,7 +243,9 @@ class SerialLink:
         try:
             sock = _pyserial_socket(self.port)
             if sock is not None:
-                return _recv_chunk(sock, self.port.timeout, limit)
+                chunk = _recv_chunk(sock, self.port.timeout, limit)
+                self.received_bytes += len(chunk)
+                return chunk
             waiting = self.port.in_waiting
             data: bytes = self.port.read(max(1, min(waiting, limit)))
             if data:
@@ -213,6 +254,7 @@ class SerialLink:
                     data += self.port.read(min(more, limit))
         except (serial.SerialException, OSError, ValueError, TypeError) as err:
             raise DeviceConnectionError(f"the link was lost while reading: {err}") from err
+        self.received_bytes += len(data)
         return data
 
     def set_baudrate(self, baud: int) -> None:
@@ -270,7 +312,12 @@ class SerialLink:
                 self._buffer += data
             while (line := self._pop_line()) is not None:
                 dropped += len(line) + 1
-                self._note_events(p.parse_reply_line(line).events)
+                parsed = p.parse_reply_line(line)
+                self._note_events(parsed.events)
+                if parsed.noise is not None:
+                    self.last_noise = parsed.noise
+                if parsed.reply is not None:
+                    self._settle_owed()
         dropped += len(self.take_pending())
         self.dropped_bytes += dropped
         return dropped
@@ -286,9 +333,47 @@ class SerialLink:
         while (line := self._pop_line()) is not None:
             parsed = p.parse_reply_line(line)
             self._note_events(parsed.events)
-            if parsed.reply is not None:
+            if parsed.reply is not None and not self._settle_owed():
                 self.stale_replies += 1
                 log.info("discarding a stale reply %r", parsed.reply)
+
+    def _settle_owed(self, *, taken: bool = False) -> bool:
+        """Pair a reply line with the oldest timed-out command, if one is owed a reply.
+
+        ``taken``: the reply is used as that command's answer (else it is dropped).
+        """
+        self.replies_seen += 1
+        if not self._owed:
+            return False
+        command, sent_at = self._owed.popleft()
+        late_s = self.clock() - sent_at
+        self.late_replies += 1
+        self.last_late = (command, late_s)
+        what = "taken; the retry's reply is now due" if taken else "dropped as late"
+        log.warning("the reply to %r came %.3g s after it was sent; %s", command, late_s, what)
+        return True
+
+    def resync(self, wait_s: float) -> int:
+        """Before the next command: wait up to ``wait_s`` for the replies still owed, drop them.
+
+        A line that is no reply (a garbled one) settles a debt too: the head sends one line
+        per command. A reply owed longer than ``wait_s`` is taken as lost (a dropped line, a
+        reset head) and forgotten, so one lost reply does not shift every later pairing.
+        Returns how many were forgotten.
+        """
+        deadline = self.clock() + wait_s
+        while self._owed and self.clock() < deadline:
+            self._buffer += self.read_chunk()
+            while self._owed and (line := self._pop_line()) is not None:
+                parsed = p.parse_reply_line(line)
+                self._note_events(parsed.events)
+                if parsed.reply is not None or parsed.noise is not None:
+                    self._settle_owed()
+        forgotten = len(self._owed)
+        if forgotten:
+            log.info("forgetting %d replies that never came", forgotten)
+            self._owed.clear()
+        return forgotten
 
     def _note_events(self, events: tuple[p.LimitEvent, ...]) -> None:
         for event in events:
@@ -312,8 +397,10 @@ class SerialLink:
                 if keep_events:
                     self._note_events(parsed.events)
                 if parsed.reply is not None:
+                    self.replies_seen += 1
                     return parsed.reply
                 if parsed.noise is not None:
+                    self.last_noise = parsed.noise
                     log.debug("ignoring device line %r", parsed.noise)
             if self.clock() >= deadline:
                 command = sent.strip().decode(errors="replace")
@@ -362,21 +449,54 @@ class SerialLink:
         timeout = self.timeouts.query_s if timeout_s is None else timeout_s
         busy_until = self.clock() + self.timeouts.reset_s
         failed = 0
+        text = data.strip().decode("ascii", errors="replace")
+        late_before = self.late_replies
+        forgotten = self.resync(LATE_REPLY_WAITS * timeout)  # what earlier commands still owe
         while True:
             self._discard_stale()
+            sent_at = self.clock()
             self.write(data)
             try:
                 reply = self.read_reply(data, timeout, keep_events=keep_events)
-            except DeviceTimeoutError:
+            except DeviceTimeoutError as err:
+                self._owed.append((text, sent_at))
                 failed += 1
-                if failed >= attempts:
-                    raise
-                log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
-                continue
-            if failed:  # the first reply may only have been late: let it arrive, then drop it
+                # A head that has answered on this link may only be late: let its reply come
+                # before asking again. One that never answered is asked again at once (a dead
+                # head is reported as fast as before), its earlier attempts still owed.
+                waits = self.replies_seen > 0
+                if failed < attempts:
+                    log.warning("no reply to %r, retrying (%d/%d)", data, failed, self.retries)
+                    if waits:
+                        forgotten += self.resync(LATE_REPLY_WAITS * timeout)
+                    continue
+                if waits:  # let a late reply in: it pairs with its own command, names the delay
+                    self.resync(LATE_REPLY_WAITS * timeout)
+                if self.late_replies > late_before:
+                    raise self._late_error(text, timeout, failed) from err
+                raise
+            if self._owed:
+                # Only this command's earlier attempts can be owed here: the reply answers the
+                # oldest of them (one reply per command, in order), and this attempt's is due.
+                self._settle_owed(taken=True)
+                self._owed.append((text, sent_at))
+            if forgotten:  # a reply later than the resync may still come: let it, then drop it
                 self.drain(quiet_s=timeout, max_s=2 * timeout)
             if isinstance(reply, p.OkReply):
                 return reply.value
+            if not reply.message.isascii() or not reply.message.isprintable():
+                # Line noise that happens to start with "!": the head's own lines are
+                # printable ASCII (docs/protocol.md 1), so this is garbage, not a refusal.
+                failed += 1
+                if failed < attempts:
+                    log.warning("garbled error reply %r to %r, asking again", reply.message, data)
+                    self.drain(quiet_s=timeout, max_s=2 * timeout)
+                    continue
+                raise ProtocolError(
+                    f"garbled reply to {text!r}: {'! ' + reply.message!r} (not the printable "
+                    "ASCII the head sends): the link corrupts bytes; check the cable, the "
+                    "baud rate and for electrical noise"
+                )
             if reply.code == p.ErrorCode.BUSY_HOMING and retry and self.clock() < busy_until:
                 log.info("the head is homing; asking again in %.2g s", self.timeouts.busy_poll_s)
                 time.sleep(self.timeouts.busy_poll_s)
@@ -384,6 +504,16 @@ class SerialLink:
             raise DeviceFault(
                 f"the head rejected {data.strip().decode()!r}: {reply.message}", reply.code
             )
+
+    def _late_error(self, command: str, timeout_s: float, attempts: int) -> LateReplyError:
+        late_s = self.last_late[1] if self.last_late else float("nan")
+        return LateReplyError(
+            f"the head answers, but late: its reply to {command!r} came {late_s:.2f} s after "
+            f"the command, past the {timeout_s:.3g} s timeout ({attempts} attempts); late "
+            "replies are dropped, never taken for the next command's. Check what slows the "
+            "link or the head (a loaded terminal server or network, an emulator run with "
+            "--delay-ms), or give the driver option query_timeout_s a value above the delay"
+        )
 
     def query(self, command: p.Command, parse: Callable[[str], T]) -> T:
         """Send an idempotent ``command`` and parse its value, asking again if it is garbled.

@@ -87,7 +87,7 @@ PRINTABLE_ASCII: Final = range(0x20, 0x7F)
 
 
 def printable_ascii(text: str, what: str) -> bytes:
-    """``text`` as wire bytes, checked to be printable 7-bit ASCII.
+    r"""``text`` as wire bytes, checked to be printable 7-bit ASCII.
 
     A line must stay one 7-bit line (no CR or LF inside, no 0xAA start byte), so anything else
     is refused rather than replaced: replacing would hide a device bug behind a silently
@@ -222,7 +222,9 @@ class Identity:
 
     @classmethod
     def parse(cls, value: str) -> Identity:
-        """From the reply value; raises ProtocolError when it has not four fields."""
+        """From the reply value; raises ProtocolError unless it is four printable fields."""
+        if not (value.isascii() and value.isprintable()):
+            raise ProtocolError(f"$ID reply is not printable ASCII: {value!r}")
         return cls(*_fields(value, 4, "$ID"))
 
     def format(self) -> str:
