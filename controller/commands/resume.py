@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+from controller.commands.ui import add_run_flags, live_starter
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -25,6 +26,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("session_dir", type=Path, metavar="DIR", help="the session directory")
     p.add_argument("--device", metavar="URL", help="the device's URL now, if it changed")
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    add_run_flags(p)
     p.set_defaults(handler=handle)
 
 
@@ -37,4 +39,6 @@ def handle(args: argparse.Namespace) -> int:
     def starter(**kwargs: Any) -> SessionOutcome:
         return resume_session(args.session_dir, device_url=args.device, **kwargs)
 
+    if args.ui is not None:
+        return execute("resume", live_starter(starter, args.ui, args.ui_remote), args.json)
     return execute("resume", starter, args.json)

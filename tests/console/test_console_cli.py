@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -106,6 +107,24 @@ def test_run_with_ui_prints_the_url_first_and_gives_the_same_model(
     first = done.stderr.splitlines()[0]
     assert URL.search(first), done.stderr  # before anything else, so before the head moves
     assert json.loads(done.stdout)["state"] == "done"  # stdout stays the one JSON object
+    assert_same_model(out, finished)
+
+
+def test_resume_with_ui_finishes_an_aborted_session(door: str, finished: Path, tmp_path: Path):
+    out = tmp_path / "aborted"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "controller", *run_args(door, out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not list((out / "rasters").glob("*/rows-*.npz")) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)  # aborts at once, the head made safe
+    proc.communicate(timeout=60)
+    assert json.loads((out / "manifest.json").read_text())["state"] in ("aborted", "done")
+    done = selscan("resume", str(out), "--ui", "127.0.0.1:0", "--json")
+    assert done.returncode == 0, done.stderr
+    assert URL.search(done.stderr.splitlines()[0])
     assert_same_model(out, finished)
 
 
