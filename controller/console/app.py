@@ -31,6 +31,8 @@ REDRAW_S = 0.2
 """Redraw period: at most 5 updates a second (the issue allows ~10)."""
 POLL_S = 0.5
 """How often the store is looked at for new chunks, plans and maps."""
+REPLAY_S = 1.0
+"""How often a stored session's events are looked at again (another process may be running it)."""
 REPORT_FILES = {"report": "report/report.html", "merged model": "merged.ply"}
 
 
@@ -258,6 +260,7 @@ class StoredConsole(_Console):
         self.folder = None if (path / "manifest.json").is_file() else path
         super().__init__(address, token, str(path), None)
         self._events_size = -1
+        self._refreshed = -REPLAY_S
         self.sessions: list[Path] = find_sessions(path) if self.folder else [path]
         self.gateway.api["sessions"] = self._api_sessions
         if self.folder is not None:
@@ -294,6 +297,7 @@ class StoredConsole(_Console):
         self.feed = SessionFeed()
         self.watcher = StoreWatcher(root)
         self._events_size = -1
+        self._refreshed = -REPLAY_S
         self._result_shown = False
         self.view.title.content = f"**selscan console** · `{root}`"
 
@@ -303,6 +307,10 @@ class StoredConsole(_Console):
             return
         from controller.store import SessionStore
 
+        now = time.monotonic()
+        if now - self._refreshed < REPLAY_S:
+            return
+        self._refreshed = now
         events = self.root / "events.jsonl"
         size = events.stat().st_size if events.is_file() else 0
         if size == self._events_size:

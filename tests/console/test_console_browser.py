@@ -156,3 +156,19 @@ def test_stored_session_page_draws_it_and_toggles_the_gng_map(
         wait_for(lambda: coloured_share(canvas_pixels(page), MAP_COLOUR) > 0.0005,
                  what="the GNG map drawn after the toggle")  # fmt: skip
         shot(page, tmp_path, "console-stored-gng")
+
+
+def test_a_remote_console_opens_with_its_token_and_only_with_it(reference: Path, browser: Any):
+    from controller.console.address import ListenAddress
+    from controller.console.app import StoredConsole
+
+    with StoredConsole(reference, ListenAddress("0.0.0.0", 0), token="t0ken-for-the-test") as c:
+        url = c.start().replace("0.0.0.0", "127.0.0.1")
+        assert url.endswith("/?token=t0ken-for-the-test")
+        context = browser.new_context()
+        page = context.new_page()
+        open_console(page, url)  # the page, its assets and its websocket (cookie) all pass
+        assert shown_state(page) == "done"
+        stranger = browser.new_context().new_page()
+        assert stranger.goto(url.split("?")[0]).status == 403
+        context.close()
