@@ -63,6 +63,25 @@ class FeedSnapshot:
     stages: list[StageProgress]
     log: list[dict[str, Any]]
     visited: list[str] = field(default_factory=list)
+    results: list[str] = field(default_factory=list)
+
+
+def summary_line(event: dict[str, Any]) -> str | None:
+    """One line for a stage that is not a raster: a map trained, ROIs chosen, the merge."""
+    stage = event.get("stage")
+    if stage == "modelling":
+        return (
+            f"map {event.get('key')}: {event.get('nodes')} nodes, {event.get('edges')} edges "
+            f"({event.get('stop_reason')})"
+        )
+    if stage == "selecting_rois":
+        return (
+            f"ROIs L{event.get('level')}: {event.get('rois')} of {event.get('candidates')} "
+            f"candidates, {event.get('rays')} rays planned"
+        )
+    if stage == "merging":
+        return f"merged: {event.get('points')} points"
+    return None
 
 
 def stage_group(stage: str) -> str:
@@ -85,6 +104,7 @@ class SessionFeed:
         self._stages: dict[str, StageProgress] = {}
         self._current: StageProgress | None = None
         self._log: deque[dict[str, Any]] = deque(maxlen=LOG_LENGTH)
+        self._results: list[str] = []
 
     # ------------------------------------------------------------- machine listener
     def after_transition(
@@ -120,7 +140,9 @@ class SessionFeed:
                 self._begin(event)
             elif kind == "connected":
                 self._device = dict(event.get("device") or {})
-            elif kind == "stage_summary" and event.get("stage") == "selecting_rois":
+            if kind == "stage_summary" and (line := summary_line(event)):
+                self._results.append(line)
+            if kind == "stage_summary" and event.get("stage") == "selecting_rois":
                 name = f"fine L{event['level']}"
                 self._stages.setdefault(name, StageProgress(name)).planned_rays = int(
                     event.get("rays", 0)
@@ -199,6 +221,7 @@ class SessionFeed:
                 stages=[replace(s) for s in self._stages.values()],
                 log=list(self._log),
                 visited=list(self._visited),
+                results=list(self._results),
             )
 
 

@@ -101,6 +101,13 @@ def stage_rows(stages: list[StageProgress]) -> str:
     return "".join(rows) or "<i>no scan yet</i>"
 
 
+def result_lines(results: list[str]) -> str:
+    """The stages that are not rasters (maps, ROI selection, merge), one line each."""
+    return "".join(
+        f"<div class='stage-result' style='font-size:0.8em'>{html.escape(r)}</div>" for r in results
+    )
+
+
 def log_lines(log: list[dict[str, Any]]) -> str:
     """The newest events first, one line each."""
     lines = []
@@ -204,7 +211,9 @@ class ConsoleView:
     def show(self, snapshot: FeedSnapshot) -> None:
         """Redraw the panel from a snapshot (unchanged widgets are not sent again)."""
         self._set("state", self.state, state_chips(snapshot))
-        self._set("progress", self.progress, stage_rows(snapshot.stages))
+        self._set(
+            "progress", self.progress, stage_rows(snapshot.stages) + result_lines(snapshot.results)
+        )
         self._set("device", self.device, device_text(snapshot.device))
         self._set("log", self.log, log_lines(snapshot.log))
         if self.control_buttons:

@@ -74,12 +74,13 @@ def test_feed_counts_rays_points_and_the_pace():
 def test_feed_groups_fine_rasters_by_level():
     feed = SessionFeed(clock=lambda: 0.0)
     feed.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,
-                       "rays": 50})  # fmt: skip
+                       "rays": 50, "rois": 2, "candidates": 3})  # fmt: skip
     for roi in (0, 1):
         feed.on_job_event({"kind": "raster_begin", "stage": f"fine L1 ROI {roi}", "rays": 25})
         feed.on_job_event({"kind": "block", "rays": 25, "points": 20})
     (fine,) = feed.snapshot().stages
     assert (fine.name, fine.rays, fine.planned_rays, fine.finished) == ("fine L1", 50, 50, True)
+    assert feed.snapshot().results == ["ROIs L1: 2 of 3 candidates, 50 rays planned"]
 
 
 def test_decimate_keeps_at_most_the_limit_evenly():
