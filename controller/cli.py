@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.resume",
     "controller.commands.status",
     "controller.commands.report",
+    "controller.commands.export",
     "controller.commands.diagram",
     "controller.commands.config",
 )
