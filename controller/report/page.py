@@ -1,7 +1,8 @@
 """The report page: one self-contained HTML file (figures embedded as base64 PNG data URIs).
 
-It opens from anywhere (a mail attachment, a lab notebook) with no files beside it, no scripts
-and no network: plain HTML and a little inline CSS.
+It opens from anywhere (a mail attachment, a lab notebook) with no files beside it and no
+network: HTML, a little inline CSS, and the interactive 3D view of
+:mod:`~controller.report.view3d` with plotly.js inline (the page's one script).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 
 from controller.report.data import SessionView
 from controller.report.scene import FigureSpec
+from controller.report.view3d import view_html
 
 _CSS = """
 body { font-family: sans-serif; margin: 2em auto; max-width: 960px; color: #222; }
@@ -24,6 +26,7 @@ figure { margin: 1.5em 0; } figcaption { color: #444; }
 img { max-width: 100%; border: 1px solid #ddd; }
 pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 85%; }
 .note { color: #8a5a00; }
+#view3d-figure { border: 1px solid #ddd; }
 """
 
 
@@ -115,6 +118,11 @@ def _figure(fig: RenderedFigure) -> str:
     )
 
 
+def _interactive(view: SessionView) -> str:
+    fragment, caption = view_html(view)
+    return f"<figure id='view3d-figure'>{fragment}<figcaption>{_e(caption)}</figcaption></figure>"
+
+
 def render_page(
     view: SessionView, figures: list[RenderedFigure], missing: list[str], renderer_note: str
 ) -> str:
@@ -134,6 +142,7 @@ def render_page(
         f"{_e(m.get('created', '?'))}. Figures rendered with {_e(renderer_note)}; all are seen "
         "from the scanner (looking down +Z, +Y up, +X to the left), in metres.</p>"
         f"<h2>Numbers</h2><table>{_rows(session_numbers(view))}</table>"
+        f"<h2>Interactive 3D view</h2>{_interactive(view)}"
         f"<h2>Figures</h2>{missing_html}{''.join(_figure(f) for f in figures)}"
         f"<h2>Regions of interest</h2>{_roi_tables(view) or '<p>none selected yet</p>'}"
         f"<h2>Configuration</h2><pre>{_e(config)}</pre>"

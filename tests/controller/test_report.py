@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import base64
 import json
-import re
 import shutil
 import struct
 from pathlib import Path
@@ -23,6 +22,7 @@ from controller.session_keys import ModelKey
 from controller.store import SessionStore
 
 from session_helpers import small_config  # isort: skip
+from report_helpers import page_tags  # isort: skip
 
 FIGURES = ["coarse", "gng_map", "high_density", "rois", "merged"]
 TITLES = [
@@ -71,15 +71,19 @@ def test_every_figure_is_a_non_blank_png_of_the_expected_size(report_dir: Path):
 
 def test_the_page_is_self_contained_and_embeds_the_same_pngs(report_dir: Path):
     page = (report_dir / "report.html").read_text()
-    assert "<script" not in page
-    assert "<link" not in page
-    sources = re.findall(r"src='([^']*)'", page)
+    tags = page_tags(page)
+    assert not [t for t, _ in tags if t == "link"]
+    sources = [dict(a)["src"] for t, a in tags if t == "img"]
     assert len(sources) == len(FIGURES)
     for src, name in zip(sources, FIGURES, strict=True):
         assert src.startswith("data:image/png;base64,")
         embedded = base64.b64decode(src.removeprefix("data:image/png;base64,"))
         assert embedded == (report_dir / f"{name}.png").read_bytes()
-    assert not re.search(r"(href|src)=['\"](?!data:)", page)
+    external = [(t, k, v) for t, a in tags for k, v in a if k in ("src", "href")]
+    assert all(v.startswith(("data:", "#")) for _, _, v in external), external
+    scripts = [dict(a) for t, a in tags if t == "script"]
+    assert scripts  # the interactive view's plotly.js and its call, inline
+    assert not [s for s in scripts if "src" in s]
 
 
 def test_the_page_names_the_figures_numbers_and_configuration(session: Path, report_dir: Path):
