@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from controller.export.source import RasterScan, SessionSource
+from drivers.interface import STRENGTH_FULL_SCALE
 
-STRENGTH_FULL_SCALE = 65535  # drivers.interface: strength counts, full-scale return 65535
 EXTENSION_PREFIX = "selscan"
 EXTENSION_URI = "https://github.com/selscan/selscan/e57/session/1"
 _GPS_EPOCH = datetime(1980, 1, 6, tzinfo=UTC)

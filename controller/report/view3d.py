@@ -104,7 +104,7 @@ def view_html(view: SessionView) -> tuple[str, str]:
             "yaxis_title": "y (m)",
             "zaxis_title": "z (m)",
             # from behind the scanner, looking down +Z with +Y up, as the PNG figures
-            "camera": {"up": {"x": 0, "y": 1, "z": 0}, "eye": {"x": 0.0, "y": 0.3, "z": -1.6}},
+            "camera": {"up": {"x": 0, "y": 1, "z": 0}, "eye": {"x": 0.0, "y": 0.35, "z": -2.1}},
         },
     )
     fragment = pio.to_html(

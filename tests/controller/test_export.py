@@ -24,6 +24,7 @@ from controller.export.las import SCALE_M
 from controller.session import start_session
 from controller.session_keys import RasterKey
 from controller.store import SessionStore
+from drivers.interface import STRENGTH_FULL_SCALE
 from selscan.cloud_io import read_cloud
 from selscan.geometry import beam_directions, points_from_polar
 
@@ -85,7 +86,7 @@ def test_e57_holds_one_structured_scan_per_raster(session: Path, tmp_path: Path)
         assert header["name"].value() == key.name
         np.testing.assert_array_equal(header.rotation, [1.0, 0.0, 0.0, 0.0])
         np.testing.assert_array_equal(header.translation, [0.0, 0.0, 0.0])
-        assert header["intensityLimits"]["intensityMaximum"].value() == 65535
+        assert header["intensityLimits"]["intensityMaximum"].value() == STRENGTH_FULL_SCALE
         assert header["sensorSerialNumber"].value() == manifest["device"]["serial"]
         assert header["sensorModel"].value() == manifest["device"]["model"]
         data = e57.read_scan_raw(index)
@@ -101,6 +102,7 @@ def test_e57_holds_one_structured_scan_per_raster(session: Path, tmp_path: Path)
         np.testing.assert_array_equal(data["rowIndex"], raster.row)
         np.testing.assert_array_equal(data["columnIndex"], raster.col)
         np.testing.assert_array_equal(data["intensity"], raster.strength)
+        assert data["intensity"][hit].min() > 0  # every return has a strength
         assert header["indexBounds"]["rowMaximum"].value() == raster.window.n_rows - 1
         assert header["indexBounds"]["columnMaximum"].value() == raster.window.n_cols - 1
 
@@ -161,6 +163,8 @@ def test_clouds_read_back_equal_to_the_merged_model(
     np.testing.assert_array_equal(cloud.points, merged["xyz"])
     for name in ATTRIBUTES:
         np.testing.assert_array_equal(cloud.attributes[name], merged[name], err_msg=name)
+    if suffix == ".ply" and not extra:
+        assert out.read_bytes() == (session / "merged.ply").read_bytes()  # as stored
     if suffix == ".ply":
         from plyfile import PlyData
 
