@@ -85,6 +85,8 @@ def export_session(
     """
     out = Path(out)
     fmt = format_for(out, fmt)
+    if not binary and fmt not in ("ply", "pcd"):
+        raise ExportUsageError(f"--ascii is for ply and pcd; {fmt} has one encoding: drop it")
     check_output(out, force=force)
     source = SessionSource.open(Path(session_dir))
     if fmt == "e57":

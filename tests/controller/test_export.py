@@ -286,6 +286,9 @@ def test_a_format_the_extension_contradicts_is_a_usage_error(session: Path, tmp_
     code = main(["export", str(session), "--format", "las", "--out", str(tmp_path / "m.ply")])
     assert code == ExitCode.USAGE
     assert "does not end in .las" in capsys.readouterr().err
+    code = main(["export", str(session), "--out", str(tmp_path / "m.e57"), "--ascii"])
+    assert code == ExitCode.USAGE
+    assert "--ascii is for ply and pcd; e57 has one encoding" in capsys.readouterr().err
     code = main(["export", str(session), "--out", str(tmp_path / "m.obj")])
     assert code == ExitCode.USAGE
     assert "cannot tell the format from '.obj'; add --format" in capsys.readouterr().err
