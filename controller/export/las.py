@@ -9,6 +9,7 @@ LAS 1.4 reader (PDAL, CloudCompare, lidR) names it.
 
 from __future__ import annotations
 
+from datetime import date, datetime
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,7 @@ def write_las(path: Path, cloud: PointCloud, manifest: dict[str, Any]) -> None:
     header.system_identifier = _ascii(str((manifest.get("device") or {}).get("model", "")), 32)
     version = (manifest.get("versions") or {}).get("selscan", "?")
     header.generating_software = _ascii(f"selscan {version}", 32)
+    header.creation_date = _created(manifest.get("created")) or header.creation_date
     header.add_extra_dims(
         [
             laspy.ExtraBytesParams(
@@ -62,6 +64,14 @@ def write_las(path: Path, cloud: PointCloud, manifest: dict[str, Any]) -> None:
 def _las_type(values: np.ndarray) -> np.dtype[Any]:
     """int32 for integer attributes, float64 otherwise (the extra-bytes types LAS 1.4 has)."""
     return np.dtype(np.int32) if np.issubdtype(values.dtype, np.integer) else np.dtype(np.float64)
+
+
+def _created(created: object) -> date | None:
+    """The session's creation day (so an export made again is the same file), or None."""
+    try:
+        return datetime.fromisoformat(str(created)).date()
+    except ValueError:
+        return None
 
 
 def _ascii(text: str, size: int) -> str:

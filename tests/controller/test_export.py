@@ -128,6 +128,7 @@ def test_e57_valid_points_hold_the_merged_model_and_the_session_metadata(
     (tmp_path / "again").mkdir()
     again = _e57(session, tmp_path / "again")
     assert e57.root["guid"].value() == again.root["guid"].value()  # the session's identity
+    assert (tmp_path / "again" / "session.e57").read_bytes() == Path(e57.path).read_bytes()
 
 
 def test_las_14_holds_the_merged_model_with_extra_bytes(
@@ -146,6 +147,11 @@ def test_las_14_holds_the_merged_model_with_extra_bytes(
     for name in ATTRIBUTES:
         np.testing.assert_array_equal(np.asarray(las[name]), merged[name], err_msg=name)
     assert las.header.generating_software.startswith("selscan ")
+    manifest = json.loads((session / "manifest.json").read_text())
+    assert las.header.creation_date.isoformat() == manifest["created"][:10]
+    again = tmp_path / "again.las"
+    export_session(session, again)
+    assert again.read_bytes() == out.read_bytes()  # the same session, the same file
 
 
 @pytest.mark.parametrize(
