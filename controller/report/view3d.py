@@ -4,8 +4,9 @@ plotly embeds its whole library inline (``include_plotlyjs=True``), so the page 
 that opens offline: no CDN, no file beside it. Points are sent as base64 float32 typed arrays
 (16 bytes a point) and decimated to :data:`MAX_POINTS`, which with plotly.js (about 4.8 MB) and
 the PNG figures keeps ``report.html`` under about 20 MB for a session of any size. One trace per
-level, so a click on the legend hides or shows a level. Before a session is merged, the view
-shows what was scanned so far (the coarse cloud and each level's fine points).
+level, so a click on the legend hides or shows a level, and the coarse scan's GNG map as a
+trace shown on a click. Before a session is merged, the view shows what was scanned so far (the
+coarse cloud and each level's fine points).
 """
 
 from __future__ import annotations
@@ -73,6 +74,31 @@ def _label(level: int) -> str:
     return "coarse (level 0)" if level == 0 else f"fine level {level}"
 
 
+def map_polyline(nodes: npt.NDArray[np.float64], edges: npt.NDArray[np.int64]) -> np.ndarray:
+    """(3m, 3) float32: each edge's two ends then a NaN row, which breaks the line there."""
+    e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    gaps = np.full((e.shape[0], 3), np.nan)
+    line = np.stack([nodes[e[:, 0]], nodes[e[:, 1]], gaps], axis=1)
+    return line.reshape(-1, 3).astype(np.float32)
+
+
+def _map_trace(nodes: npt.NDArray[np.float64], edges: npt.NDArray[np.int64]) -> object:
+    """The coarse scan's GNG map (edges), hidden until its legend entry is clicked."""
+    import plotly.graph_objects as go
+
+    line = map_polyline(nodes, edges)
+    return go.Scatter3d(
+        x=line[:, 0],
+        y=line[:, 1],
+        z=line[:, 2],
+        mode="lines",
+        name=f"GNG map: {nodes.shape[0]} nodes, {len(edges)} edges",
+        line={"color": "#40404c", "width": 3},
+        visible="legendonly",
+        hoverinfo="skip",
+    )
+
+
 def view_html(view: SessionView) -> tuple[str, str]:
     """The view as an HTML fragment (plotly.js inline) and its caption."""
     import plotly.graph_objects as go
@@ -94,6 +120,8 @@ def view_html(view: SessionView) -> tuple[str, str]:
                 + "</extra>",
             )
         )
+    if view.map is not None:
+        fig.add_trace(_map_trace(view.map.nodes_m, view.map.edges))
     fig.update_layout(
         height=640,
         margin={"l": 0, "r": 0, "t": 0, "b": 0},
@@ -121,7 +149,8 @@ def view_html(view: SessionView) -> tuple[str, str]:
     )
     caption = (
         f"Interactive 3D view of {what}, coloured by level: {share}. Drag to rotate, scroll to "
-        "zoom, click a level in the legend to hide or show it; it opens from the scanner's "
+        "zoom, click a level in the legend to hide or show it (or the GNG map to show it); it "
+        "opens from the scanner's "
         "viewpoint (+Y up)."
     )
     return fragment, caption

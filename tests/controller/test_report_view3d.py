@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from controller.report import write_report
+from controller.report.data import load_session
 from controller.report.view3d import MAX_POINTS, decimate
 from controller.session import start_session
 from selscan.cloud_io import read_cloud, write_cloud
@@ -17,6 +18,11 @@ from report_helpers import page_tags, trace_points, view_traces  # isort: skip
 from session_helpers import small_config  # isort: skip
 
 SIZE_BOUND = 20 * 1024 * 1024
+
+
+def level_traces(page: str) -> list[dict]:
+    """The traces of the model's points (one per level), without the map's lines."""
+    return [t for t in view_traces(page) if t["mode"] == "markers"]
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +41,7 @@ def test_the_view_holds_every_merged_point_by_level(session: Path, tmp_path: Pat
     merged = read_cloud(session / "merged.ply")
     level = merged.attributes["level"]
     page = write_report(session, tmp_path, "matplotlib").html.read_text()
-    traces = view_traces(page)
+    traces = level_traces(page)
     assert [t["type"] for t in traces] == ["scatter3d"] * len(traces)
     assert len(traces) == len(np.unique(level))
     for trace, lv in zip(traces, np.unique(level), strict=True):
@@ -71,11 +77,11 @@ def test_a_large_session_is_decimated_under_the_size_bound(session: Path, tmp_pa
     html = write_report(big, tmp_path / "out", "matplotlib").html
     assert html.stat().st_size < SIZE_BOUND
     page = html.read_text()
-    drawn = np.concatenate([trace_points(t) for t in view_traces(page)])
+    drawn = np.concatenate([trace_points(t) for t in level_traces(page)])
     assert drawn.shape[0] == MAX_POINTS
     assert _rows(drawn) <= _rows(points)  # a sample of the model, not made-up points
     level = attributes["level"]
-    for trace, lv in zip(view_traces(page), np.unique(level), strict=True):
+    for trace, lv in zip(level_traces(page), np.unique(level), strict=True):
         share = trace_points(trace).shape[0] / MAX_POINTS
         assert abs(share - float((level == lv).mean())) < 0.01  # every level keeps its share
     assert f"{MAX_POINTS} of {n} points (uniform sample)" in page
@@ -86,9 +92,23 @@ def test_an_unmerged_session_shows_what_was_scanned(session: Path, tmp_path: Pat
     shutil.copytree(session, partial, ignore=shutil.ignore_patterns("report", "merged.ply"))
     page = write_report(partial, tmp_path / "out", "matplotlib").html.read_text()
     assert "the points scanned so far (the session is not merged yet)" in page
-    names = [t["name"] for t in view_traces(page)]
+    names = [t["name"] for t in level_traces(page)]
     assert names[0].startswith("coarse (level 0): ")
     assert names[1].startswith("fine level 1: ")
+
+
+def test_the_gng_map_is_a_trace_shown_on_a_click(session: Path, tmp_path: Path):
+    view = load_session(session)
+    assert view.map is not None
+    page = write_report(session, tmp_path, "matplotlib").html.read_text()
+    (trace,) = [t for t in view_traces(page) if t["mode"] == "lines"]
+    assert trace["visible"] == "legendonly"
+    edges = view.map.edges
+    assert trace["name"] == f"GNG map: {view.map.nodes_m.shape[0]} nodes, {len(edges)} edges"
+    line = trace_points(trace).reshape(-1, 3, 3)  # (start, end, NaN gap) per edge
+    assert np.isnan(line[:, 2]).all()
+    expected = view.map.nodes_m[np.asarray(edges)].astype(np.float32)
+    np.testing.assert_array_equal(line[:, :2], expected)
 
 
 def test_decimation_is_a_repeatable_ordered_sample():
@@ -128,7 +148,7 @@ def test_the_view_renders_offline_in_a_real_browser(session: Path, tmp_path: Pat
         finally:
             browser.close()
     assert [u for u in fetched if not u.startswith(("file:", "data:", "blob:"))] == []
-    assert [t.split(":")[0] for t in legend] == ["coarse (level 0)", "fine level 1"]
+    assert [t.split(":")[0] for t in legend] == ["coarse (level 0)", "fine level 1", "GNG map"]
     pixels = imread(shot)[:, :, :3]
     orange = (pixels[:, :, 0] > 0.9) & (pixels[:, :, 1] > 0.4) & (pixels[:, :, 2] < 0.2)
     orange[:60, :300] = False  # the legend's swatch (about 100 pixels) is not a drawn point
