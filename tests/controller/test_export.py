@@ -131,6 +131,26 @@ def test_e57_valid_points_hold_the_merged_model_and_the_session_metadata(
     assert (tmp_path / "again" / "session.e57").read_bytes() == Path(e57.path).read_bytes()
 
 
+def test_a_second_e57_implementation_reads_the_same_points(session: Path, tmp_path: Path):
+    """The Rust ``e57`` crate (PyPI ``e57``) shares no code with libE57, which wrote the file."""
+    rust_e57 = pytest.importorskip("e57")
+    store = SessionStore(session)
+    offset = beam_offset_of(store.read_manifest())
+    e57 = _e57(session, tmp_path)
+    keys = [e57.get_header(i)["name"].value() for i in range(e57.scan_count)]
+    expected = []
+    for name in keys:
+        key = RasterKey.parse(name)
+        assert key is not None
+        raster = store.read_raster(key)
+        hit = np.isfinite(raster.range_m)
+        points = points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset)
+        expected.append(points[hit])
+    read = rust_e57.read_points(str(tmp_path / "session.e57"))
+    # its reader skips the rays flagged invalid (no return), as E57 asks of a reader
+    np.testing.assert_array_equal(read.points, np.concatenate(expected))
+
+
 def test_las_14_holds_the_merged_model_with_extra_bytes(
     session: Path, tmp_path: Path, merged: dict[str, np.ndarray]
 ):
