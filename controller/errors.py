@@ -6,7 +6,8 @@
     ├── ConfigError(ValueError)          an impossible or unknown configuration value
     │   └── EmptyScanError               the coarse window held (almost) no returns
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
-    │   └── NotASessionError             the directory holds no (readable) session
+    │   ├── NotASessionError             the directory holds no (readable) session
+    │   └── InconsistentSessionError     its files contradict each other or the plan
     ├── SessionAborted                   the operator aborted; the session can be resumed
     └── CliError                         a bad command line or input, with its exit code
 
@@ -41,6 +42,15 @@ class SessionStorageError(ControllerError, OSError):
 
 class NotASessionError(SessionStorageError):
     """The directory is missing or holds no selscan session manifest."""
+
+
+class InconsistentSessionError(SessionStorageError):
+    """The session's files contradict each other or its plan: resuming cannot repair that.
+
+    Chunks of a raster that overlap or leave a gap, a stored window other than the planned
+    one: files edited, copied together from two sessions, or a damaged disk, where a damaged
+    file (:class:`~controller.store_io.DamagedFileError`) can be set aside and made again.
+    """
 
 
 class SessionAborted(ControllerError):

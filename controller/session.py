@@ -13,29 +13,25 @@ from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
 from controller.config import SessionConfig, validate_config
-from controller.errors import ConfigError, NotASessionError, SessionAborted, SessionStorageError
+from controller.errors import (
+    ConfigError,
+    InconsistentSessionError,
+    NotASessionError,
+    SessionAborted,
+    SessionStorageError,
+)
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
 from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
 from controller.session_keys import MERGED
-from controller.store import SessionStore
+from controller.session_result import result_from_store
+from controller.store import DamagedFileError, SessionStore
+from controller.stored_counts import StoredCounts, stored_counts
 from drivers.errors import ScannerError
 from drivers.interface import ScannerDriver
 from drivers.registry import create_driver
 
-RESULT_KEYS = (
-    "session_dir",
-    "state",
-    "points_coarse",
-    "points_fine",
-    "points_total",
-    "rois",
-    "levels",
-    "device_seconds",
-    "wall_seconds",
-    "merged",
-)
 DriverFactory = Callable[[SessionConfig], ScannerDriver]
 
 
@@ -83,55 +79,25 @@ class SessionOutcome:
 
 
 def exit_code_for(error: BaseException | None) -> ExitCode:
-    """Map an error to its documented exit code (0 for none)."""
+    """Map an error to its documented exit code (0 for none).
+
+    A session file that cannot be read back (damaged, or contradicting the others) is
+    unreadable input (3), as ``status`` and ``report`` say of it; 6 is kept for a store that
+    cannot be written (a full disk, no permission, another controller holding it).
+    """
     if error is None:
         return ExitCode.OK
     if isinstance(error, SessionAborted | KeyboardInterrupt):
         return ExitCode.ABORTED
     if isinstance(error, ConfigError):
         return ExitCode.USAGE
-    if isinstance(error, NotASessionError):
+    if isinstance(error, NotASessionError | DamagedFileError | InconsistentSessionError):
         return ExitCode.INPUT
     if isinstance(error, ScannerError):
         return ExitCode.DEVICE
     if isinstance(error, SessionStorageError | OSError):
         return ExitCode.STORAGE
     return ExitCode.INTERNAL
-
-
-def empty_result(state: str = "not_started") -> dict[str, Any]:
-    """The ``--json`` object of a session that never started."""
-    return {
-        "session_dir": None,
-        "state": state,
-        "points_coarse": 0,
-        "points_fine": 0,
-        "points_total": 0,
-        "rois": 0,
-        "levels": 0,
-        "device_seconds": 0.0,
-        "wall_seconds": 0.0,
-        "merged": None,
-    }
-
-
-def result_from_manifest(store: SessionStore) -> dict[str, Any]:
-    """The ``--json`` object, from what the manifest holds."""
-    m = store.read_manifest()
-    coarse, fine = int(m.get("points_coarse", 0)), int(m.get("points_fine", 0))
-    merged = m.get("merged")
-    return {
-        "session_dir": str(store.root),
-        "state": m.get("state", "idle"),
-        "points_coarse": coarse,
-        "points_fine": fine,
-        "points_total": coarse + fine,
-        "rois": int(m.get("rois", 0)),
-        "levels": int(m.get("config", {}).get("levels", 1)),
-        "device_seconds": float(m.get("device_seconds", 0.0)),
-        "wall_seconds": float(m.get("wall_seconds", 0.0)),
-        "merged": str(store.root / merged) if merged else None,
-    }
 
 
 class SessionHooks(TypedDict, total=False):
@@ -185,8 +151,32 @@ def _execute_locked(
         job.run()
     except (Exception, KeyboardInterrupt) as err:
         error = err
+    counts = _counts(store)
+    totals = _totals(job, counts)
+    try:
+        recorder.finish(job.state, totals, error)
+    except SessionStorageError as err:  # the disk failed as well: report the first error
+        error = error or err
+    result = result_from_store(store, recorder.manifest, counts)
+    return SessionOutcome(job.state, result, error, store)
+
+
+def _counts(store: SessionStore) -> StoredCounts | None:
+    """What the session holds on disk now, or None when its rasters cannot be counted."""
+    try:
+        return stored_counts(store)
+    except SessionStorageError:
+        return None
+
+
+def _totals(job: ScanJob, counts: StoredCounts | None) -> dict[str, Any]:
+    """The manifest's totals: counted on disk, so a run that stopped early counts its rows.
+
+    The job's own totals miss what a stage stored before it stopped (the rows of a lost link,
+    an abort, a full disk); for a finished session both agree.
+    """
     t = job.totals
-    totals = {
+    totals: dict[str, Any] = {
         "points_coarse": t.points_coarse,
         "points_fine": t.points_fine,
         "points_merged": t.merged_points,
@@ -195,13 +185,17 @@ def _execute_locked(
         "device_seconds": round(t.device_seconds, 6),
         "per_level": {str(k): v for k, v in t.per_level.items()},
     }
+    if counts is not None:
+        totals.update(
+            points_coarse=counts.points_coarse,
+            points_fine=counts.points_fine,
+            rays=counts.rays_coarse + counts.rays_fine,
+            rois=counts.rois,
+            device_seconds=round(counts.device_seconds, 6),
+        )
     if job.state == "done":
         totals["merged"] = MERGED  # relative to the session root
-    try:
-        recorder.finish(job.state, totals, error)
-    except SessionStorageError as err:  # the disk failed as well: report the first error
-        error = error or err
-    return SessionOutcome(job.state, result_from_manifest(store), error, store)
+    return totals
 
 
 def start_session(
@@ -254,7 +248,7 @@ def resume_session(
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, where)
     if manifest.get("state") == "done":  # nothing to run or write: no lock (a read-only copy)
-        return SessionOutcome("done", result_from_manifest(store), None, store)
+        return SessionOutcome("done", result_from_store(store), None, store)
     driver = _driver(config, hooks)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")

@@ -33,7 +33,7 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from controller.errors import NotASessionError, SessionStorageError
+from controller.errors import InconsistentSessionError, NotASessionError, SessionStorageError
 from controller.records import (
     LevelPlan,
     plan_from_json,
@@ -204,8 +204,10 @@ class SessionStore:
 
         Raises
         ------
-        SessionStorageError
-            When it is missing or not valid JSON.
+        NotASessionError
+            When it is missing.
+        DamagedFileError
+            When it is not a JSON object (unreadable input, as for every stored file).
         """
         path = self.root / MANIFEST
         try:
@@ -213,9 +215,9 @@ class SessionStore:
         except FileNotFoundError as err:
             raise NotASessionError(f"{self.root}: not a selscan session (no {MANIFEST})") from err
         except (OSError, ValueError) as err:
-            raise SessionStorageError(f"{path}: unreadable manifest: {err}") from err
+            raise DamagedFileError(path, "manifest", err) from err
         if not isinstance(data, dict):
-            raise SessionStorageError(f"{path}: the manifest is not a JSON object")
+            raise DamagedFileError(path, "manifest", "not a JSON object")
         return data
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
@@ -249,8 +251,17 @@ class SessionStore:
 
     # ----------------------------------------------------------------- listings
     def rasters(self) -> list[RasterKey]:
-        """Every raster begun or stored, in the order of their directory names."""
-        return self._listed(RASTERS, RasterKey.parse, directories=True)
+        """Every raster begun or stored, in the order of their directory names.
+
+        A raster directory holding neither ``window.json`` nor a chunk is left out: a
+        controller killed between making it and writing the window had not begun the raster.
+        """
+        listed = self._listed(RASTERS, RasterKey.parse, directories=True)
+        return [key for key in listed if self.raster_begun(key)]
+
+    def raster_begun(self, key: RasterKey) -> bool:
+        """Whether the raster's window or any of its chunks is on disk."""
+        return self.has_raster(key) or bool(self._chunks(key))
 
     def models(self) -> list[ModelKey]:
         """Every stored model, in the order of their file names."""
@@ -287,7 +298,7 @@ class SessionStore:
         if path.exists():
             stored = self._read_window(key)
             if stored != window:
-                raise SessionStorageError(
+                raise InconsistentSessionError(
                     f"{path}: the stored window {stored} differs from the planned {window}; "
                     "the session directory does not match its plan"
                 )
@@ -347,7 +358,7 @@ class SessionStore:
         next_row, stored_to = 0, None
         for first, last, path in chunks:
             if first != next_row:
-                raise SessionStorageError(
+                raise InconsistentSessionError(
                     f"{path}: rows {first}-{last} do not continue row {next_row - 1}; "
                     "the raster's chunks overlap or have a gap"
                 )
@@ -378,6 +389,8 @@ class SessionStore:
 
     def _chunks(self, key: RasterKey) -> list[tuple[int, int, Path]]:
         """The raster's chunk files as (first row, last row, path), in row order."""
+        if not self.raster_dir(key).is_dir():
+            return []
         return sorted(
             (int(m.group(1)), int(m.group(2)), p)
             for p in self.raster_dir(key).iterdir()

@@ -1,9 +1,11 @@
 """What a session directory holds so far, counted from its stored rasters and ROI plans.
 
 The manifest's totals (``points_coarse``, ``points_fine``, ``rois``) are written when a run ends,
-so an interrupted session (killed, aborted, failed, or still running) has them missing or stale.
-Raster chunks and plans are written as the session goes, so counting them says what is really
-on disk: a point is a stored ray with a return (a finite range), as the job counts them.
+so an interrupted session (killed, aborted, failed, or still running) has them missing or stale,
+and a run on a full disk may not write them at all. Raster chunks and plans are written as the
+session goes, so counting them says what is really on disk: a point is a stored ray with a
+return (a finite range), as the job counts them. The closing summary of ``run`` and ``resume``
+and ``selscan status`` both count here, so they agree.
 """
 
 from __future__ import annotations
@@ -16,8 +18,27 @@ from controller.store import DamagedFileError, SessionStore
 
 
 @dataclass(frozen=True)
+class RasterProgress:
+    """How far one stored raster got: rows on disk (up to a damaged chunk) of its window's."""
+
+    name: str
+    rows_done: int
+    rows: int
+
+    @property
+    def complete(self) -> bool:
+        """Every row of the window is on disk."""
+        return self.rows_done >= self.rows
+
+
+@dataclass(frozen=True)
 class StoredCounts:
-    """Rays, points and ROIs on disk; ``fine_*`` sum every fine window's raster."""
+    """Rays, points, ROIs and device time on disk; ``fine_*`` sum every fine window's raster.
+
+    ``rasters`` are the rasters begun, ``rasters_planned`` the coarse scan plus every window
+    of the ROI plans stored so far (a later level is planned only once the one before is
+    scanned).
+    """
 
     rays_coarse: int
     points_coarse: int
@@ -25,6 +46,9 @@ class StoredCounts:
     points_fine: int
     rois: int
     levels_planned: int
+    device_seconds: float = 0.0
+    rasters: tuple[RasterProgress, ...] = ()
+    rasters_planned: int = 1
     damaged: tuple[DamagedFileError, ...] = field(default=())
 
     @property
@@ -32,11 +56,18 @@ class StoredCounts:
         """Coarse and fine points, as the ``--json`` result's ``points_total``."""
         return self.points_coarse + self.points_fine
 
+    @property
+    def rasters_complete(self) -> int:
+        """How many rasters have every row on disk."""
+        return sum(r.complete for r in self.rasters)
+
 
 def stored_counts(store: SessionStore) -> StoredCounts:
     """Count the session's stored rasters and ROI plans (nothing is changed).
 
-    A damaged file is left out of the counts and listed in ``damaged``.
+    A damaged file is left out of the counts and listed in ``damaged``. A raster directory
+    that holds neither a window nor a chunk (a controller killed as it began the raster) is a
+    raster not begun yet, not damage (:meth:`SessionStore.rasters` leaves it out).
 
     Raises
     ------
@@ -46,6 +77,8 @@ def stored_counts(store: SessionStore) -> StoredCounts:
     damaged: list[DamagedFileError] = []
     rays = {True: 0, False: 0}
     points = {True: 0, False: 0}
+    seconds = 0.0
+    progress: list[RasterProgress] = []
     for key in store.rasters():
         try:
             data = store.read_raster(key, on_damaged=damaged.append)
@@ -54,15 +87,29 @@ def stored_counts(store: SessionStore) -> StoredCounts:
             continue
         rays[key.is_coarse] += len(data)
         points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
-    rois, levels = 0, 0
+        seconds += data.device_seconds
+        progress.append(RasterProgress(key.name, data.next_row, data.window.n_rows))
+    rois, levels, windows = 0, 0, 0
     for plan_key in store.plans():
         try:
             plan = store.read_plan(plan_key)
         except DamagedFileError as err:
             damaged.append(err)
             continue
-        rois += len(plan.rois) if plan else 0
+        if plan is None:
+            continue
+        rois += len(plan.rois)
+        windows += sum(len(roi.windows) for roi in plan.rois)
         levels += 1
     return StoredCounts(
-        rays[True], points[True], rays[False], points[False], rois, levels, tuple(damaged)
+        rays_coarse=rays[True],
+        points_coarse=points[True],
+        rays_fine=rays[False],
+        points_fine=points[False],
+        rois=rois,
+        levels_planned=levels,
+        device_seconds=seconds,
+        rasters=tuple(progress),
+        rasters_planned=1 + windows,
+        damaged=tuple(damaged),
     )

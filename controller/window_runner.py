@@ -71,6 +71,8 @@ class WindowRunner:
         self.stop_requested = stop_requested
         self.sleep = sleep
         self.next_row = 0
+        self.link_down: DeviceConnectionError | None = None
+        """The fault that took the link down while reopening it keeps failing (else None)."""
 
     def retry(
         self,
@@ -85,18 +87,25 @@ class WindowRunner:
         With ``progress``, a fault after progress counts as the first attempt again, and the
         retry event names the row reached.
 
+        While the link is down (a reconnect failed), each attempt first reopens it.
+
         Raises
         ------
         LimitError
             At once (a pose outside the travel limits does not get better by retrying).
         Exception
-            The last recoverable fault, once ``max_attempts`` attempts made no progress.
+            The last recoverable fault, once ``max_attempts`` attempts made no progress; when
+            the link never came back, the fault that took it down (it names the link, the
+            reconnect time and the system's reason) rather than the failed reopening.
         """
         attempts = 0
         while True:
             self.safe_point()
             start = progress() if progress is not None else 0
             try:
+                if self.link_down is not None:
+                    self.driver.open()
+                    self.link_down = None
                 result = action()
             except LimitError:
                 raise
@@ -105,6 +114,8 @@ class WindowRunner:
                 attempts = 1 if moved else attempts + 1
                 if attempts >= self.retry_config.max_attempts:
                     self.emit("retry_exhausted", what=what, error=str(err), attempts=attempts)
+                    if self.link_down is not None and self.link_down is not err:
+                        raise self._lost_link(self.link_down, err) from err
                     raise
                 row = {} if progress is None else {"row": progress()}
                 self.emit("retry", what=what, error=str(err), attempt=attempts, **row)
@@ -114,12 +125,25 @@ class WindowRunner:
             if done(result):
                 return result
 
+    @staticmethod
+    def _lost_link(lost: DeviceConnectionError, reopening: Exception) -> DeviceConnectionError:
+        """The fault to report when the link went down and never came back.
+
+        The driver's own message names the link and, when it tried to reconnect itself, for
+        how long and why that failed; otherwise the runner's failed reopening is added.
+        """
+        if "reconnect" in str(lost):
+            return lost
+        return DeviceConnectionError(f"{lost}, and reopening the link failed: {reopening}")
+
     def _recover(self, err: Exception) -> None:
         try:
             self.driver.abort()
-            if isinstance(err, DeviceConnectionError):
+            if isinstance(err, DeviceConnectionError) and self.link_down is None:
                 self.driver.close()
+                self.link_down = err  # until it reopens; else the next attempt reopens it
                 self.driver.open()
+                self.link_down = None
         except RECOVERABLE as again:
             self.emit("recover_failed", error=str(again))
 

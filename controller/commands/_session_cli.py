@@ -10,11 +10,18 @@ from collections.abc import Callable, Iterator
 from types import FrameType
 from typing import Any
 
-from controller.errors import ConfigError, SessionStorageError
-from controller.exit_codes import ExitCode
+from controller.errors import (
+    ConfigError,
+    InconsistentSessionError,
+    SessionAborted,
+    SessionStorageError,
+)
 from controller.job import JobListener, ScanJob
 from controller.progress import ProgressReporter
-from controller.session import SessionOutcome, empty_result, exit_code_for
+from controller.session import SessionOutcome, exit_code_for
+from controller.session_result import empty_result
+from controller.store_io import DamagedFileError
+from drivers.errors import LimitError, ScannerError
 
 Starter = Callable[..., SessionOutcome]
 SIGTERM_CAUSE = "SIGTERM (the process was asked to stop: kill, a service manager)"
@@ -128,12 +135,57 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
     else:
         _human_report(outcome.result)
     if outcome.error is not None:
-        where = outcome.result["session_dir"]
         print(f"selscan {command}: {outcome.state}: {outcome.error}", file=sys.stderr)
-        if outcome.exit_code != ExitCode.USAGE:
-            print(
-                f"selscan {command}: everything acquired is kept in {where}; continue with "
-                f"`selscan resume {where}`",
-                file=sys.stderr,
-            )
+        advice = next_step(outcome.error, outcome.result["session_dir"], _device_url(outcome))
+        if advice is not None:
+            print(f"selscan {command}: {advice}", file=sys.stderr)
     return int(outcome.exit_code)
+
+
+def _device_url(outcome: SessionOutcome) -> str:
+    """The URL the session's driver used, as its manifest records it ("URL" if unknown)."""
+    try:
+        url = outcome.store.read_manifest().get("config", {}).get("driver", {}).get("url")
+    except SessionStorageError:
+        url = None
+    return url if isinstance(url, str) and url else "URL"
+
+
+def next_step(error: BaseException, where: str, device_url: str) -> str | None:
+    """What to do after a session stopped on ``error``, or None when its message says it.
+
+    Resuming is advised only where it can help: after an abort, a device fault (with the
+    head's URL, which may have changed), a disk that could not be written. A configuration
+    error (a changed config, another head, a window that misses the object) names its own
+    fix, and a session whose files contradict each other cannot be resumed into shape.
+    """
+    kept = f"everything acquired is kept in {where}"
+    if isinstance(error, ConfigError):
+        return None
+    if isinstance(error, SessionAborted | KeyboardInterrupt):
+        return f"{kept}; continue with `selscan resume {where}`"
+    if isinstance(error, LimitError):
+        return (
+            f"{kept}; the session asked for a pose beyond the head's limits, which resuming "
+            f"would ask again: please report it, with {where}/events.jsonl"
+        )
+    if isinstance(error, ScannerError):
+        return (
+            f"{kept}; once the head answers again, continue with "
+            f"`selscan resume {where} --device {device_url}` (give the URL it answers at now, "
+            "if that changed)"
+        )
+    if isinstance(error, DamagedFileError | InconsistentSessionError):
+        return (
+            f"{kept}, but resuming cannot repair this: restore the named file from a backup "
+            f"(or move it out of {where}), or start a new session with `selscan run`"
+        )
+    if isinstance(error, SessionStorageError | OSError):
+        return (
+            f"{kept}; make room on its disk (or make it writable), then continue with "
+            f"`selscan resume {where}`"
+        )
+    return (
+        f"{kept}; this is a bug in selscan: please report it with {where}/events.jsonl, and "
+        f"try `selscan resume {where}`"
+    )

@@ -28,36 +28,28 @@ def collect(session_dir: Path) -> dict[str, object]:
 
     Points and ROIs are counted from the stored rasters and plans, not taken from the
     manifest's totals, which a run writes only when it ends (an interrupted one has none).
-    Damaged files are left out of the counts and named under ``damaged``.
+    Rasters are counted against the plan: the coarse scan and every window of the ROI plans
+    stored so far. Damaged files are left out of the counts and named under ``damaged``.
     """
-    from controller.session import result_from_manifest
-    from controller.store import DamagedFileError, SessionStore
+    from controller.session_result import result_from_store
+    from controller.store import SessionStore
     from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
     if not store.manifest_path.exists():
         store = SessionStore.open(session_dir)  # raises the "not a session" error
     manifest = store.read_manifest()
-    rasters = {}
-    for key in store.rasters():
-        try:  # a damaged file is listed under "damaged" (by stored_counts) and skipped
-            data = store.read_raster(key, on_damaged=lambda _: None)
-        except DamagedFileError:
-            continue
-        rasters[key.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
-    last_run = manifest.get("runs", [{}])[-1]
     counts = stored_counts(store)
+    rasters = {r.name: {"rows_done": r.rows_done, "rows": r.rows} for r in counts.rasters}
+    last_run = manifest.get("runs", [{}])[-1]
     return {
-        **result_from_manifest(store),
-        "points_coarse": counts.points_coarse,
-        "points_fine": counts.points_fine,
-        "points_total": counts.points_total,
-        "rois": counts.rois,
+        **result_from_store(store, manifest, counts),
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
         "device": manifest.get("device", {}).get("model"),
-        "rasters_complete": sum(r["rows_done"] >= r["rows"] for r in rasters.values()),
+        "rasters_complete": counts.rasters_complete,
+        "rasters_planned": max(counts.rasters_planned, len(rasters)),
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
         "grid": manifest.get("grid"),
@@ -114,7 +106,10 @@ def handle(args: argparse.Namespace) -> int:
         f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "
         f"{status['rois']} ROIs ({status['rays']} rays stored)"
     )
-    print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
+    print(
+        f"rasters     {status['rasters_complete']} complete of {status['rasters_planned']} "
+        f"planned ({len(rasters)} begun)"
+    )
     for key in partial:
         print(f"  partial   {key}: {rasters[key]['rows_done']} of {rasters[key]['rows']} rows")
     for damage in status["damaged"]:  # type: ignore[attr-defined]

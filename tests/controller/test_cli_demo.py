@@ -10,7 +10,7 @@ import pytest
 
 from controller.cli import main
 from controller.exit_codes import ExitCode
-from controller.session import RESULT_KEYS
+from controller.session_result import RESULT_KEYS
 from selscan.cloud_io import read_cloud
 
 pytestmark = pytest.mark.pty

@@ -111,3 +111,65 @@ def test_done_repeats_the_action_until_it_says_finished(tmp_path):
     calls = iter(range(1, 10))
     assert r.retry("x", lambda: next(calls), done=lambda n: n >= 3) == 3
     assert [e["kind"] for e in events] == ["safe_point"] * 3
+
+
+class DeadHead(RecordingHead):
+    """A head whose link is gone: every reopening is refused."""
+
+    def open(self) -> None:
+        self.calls.append("open")
+        raise DeviceConnectionError("cannot open 'socket://h:1': Connection refused")
+
+
+def test_a_link_that_stays_down_is_reopened_first_and_named_at_the_end(tmp_path):
+    """Issue 13, item 5: after a failed reconnect the next attempt reopens the link before
+    calling the driver (not a stream on a closed driver: "the driver is not open"), and the
+    error raised at the end is the one that took the link down."""
+    head, events, sleeps = DeadHead(), [], []
+    r = runner(tmp_path, head, events, sleeps)
+    lost = DeviceConnectionError(
+        "lost the link to socket://h:1 during a raster and could not reconnect within 10 s "
+        "(cannot open 'socket://h:1': Connection refused)"
+    )
+    actions: list[str] = []
+
+    def stream() -> str:
+        actions.append("stream")
+        raise lost
+
+    with pytest.raises(DeviceConnectionError) as raised:
+        r.retry("L1-R0000-W000", stream)
+    assert raised.value is lost
+    assert actions == ["stream"]  # never again on a closed link
+    assert head.calls.count("open") == 3  # the recovery's, then one per attempt
+    assert events[-1]["kind"] == "retry_exhausted"
+
+
+def test_a_link_lost_outside_a_raster_names_the_loss_and_the_refused_reopening(tmp_path):
+    head, events, sleeps = DeadHead(), [], []
+    r = runner(tmp_path, head, events, sleeps)
+    errors: list[Exception] = [DeviceConnectionError("the link was lost while reading")]
+    with pytest.raises(DeviceConnectionError) as raised:
+        r.retry("L1-R0000-W000", failing(errors))
+    assert str(raised.value) == (
+        "the link was lost while reading, and reopening the link failed: "
+        "cannot open 'socket://h:1': Connection refused"
+    )
+
+
+def test_a_link_that_comes_back_is_used_again(tmp_path):
+    head, events, sleeps = RecordingHead(), [], []
+    r = runner(tmp_path, head, events, sleeps)
+    opens = {"n": 0}
+
+    def open_second_time() -> None:
+        opens["n"] += 1
+        head.calls.append("open")
+        if opens["n"] == 1:
+            raise DeviceConnectionError("refused")
+
+    head.open = open_second_time  # type: ignore[method-assign]
+    errors: list[Exception] = [DeviceConnectionError("lost")]
+    assert r.retry("L1-R0000-W000", failing(errors)) == "ok"
+    assert head.calls == ["abort", "close", "open", "open"]
+    assert r.link_down is None

@@ -152,7 +152,7 @@ def test_port_in_use(tmp_path: Path) -> None:
     [
         (None, "{d}: no such session directory", ExitCode.INPUT),
         ("x.txt", "{d}: not a selscan session (no manifest.json)", ExitCode.INPUT),
-        ("manifest.json", "{d}/manifest.json: unreadable manifest:", ExitCode.STORAGE),
+        ("manifest.json", "{d}/manifest.json: damaged manifest:", ExitCode.INPUT),
     ],
     ids=["missing", "not-a-session", "torn-manifest"],
 )
@@ -166,6 +166,20 @@ def test_resume_of_a_directory_that_is_not_a_session(
     code, err = selscan("resume", str(folder))
     assert code == exit_code
     assert message.format(d=folder) in err
+
+
+@pytest.mark.parametrize("content", ["{torn", "[1, 2]", ""])
+def test_a_damaged_manifest_is_unreadable_input_to_every_command(
+    tmp_path: Path, content: str
+) -> None:
+    """resume exited 6 (a store that cannot be written) where status and report exited 3."""
+    folder = tmp_path / "d"
+    folder.mkdir()
+    (folder / "manifest.json").write_text(content)
+    for command in (["resume"], ["status"], ["report", "--out", str(tmp_path / "r")]):
+        code, err = selscan(*command, str(folder))
+        assert code == ExitCode.INPUT, (command, err)
+        assert f"{folder}/manifest.json: damaged manifest:" in err, (command, err)
 
 
 def test_run_into_an_existing_session(tmp_path: Path) -> None:

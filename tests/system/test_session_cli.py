@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from emulator_fixtures import sim_device_process
 
-from controller.session import RESULT_KEYS
+from controller.session_result import RESULT_KEYS
 from selscan.cloud_io import read_cloud
 
 pytestmark = pytest.mark.pty
