@@ -8,6 +8,7 @@
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
     │   ├── NotASessionError             the directory holds no (readable) session
     │   └── InconsistentSessionError     its files contradict each other or the plan
+    ├── RebuildNeedsTheHead              ``resume --rebuild`` found rows missing on disk
     ├── SessionAborted                   the operator aborted; the session can be resumed
     └── CliError                         a bad command line or input, with its exit code
 
@@ -50,6 +51,13 @@ class InconsistentSessionError(SessionStorageError):
     Chunks of a raster that overlap or leave a gap, a stored window other than the planned
     one: files edited, copied together from two sessions, or a damaged disk, where a damaged
     file (:class:`~controller.store_io.DamagedFileError`) can be set aside and made again.
+    """
+
+
+class RebuildNeedsTheHead(ControllerError):
+    """``selscan resume --rebuild`` found rows that are not on disk (damaged or never scanned).
+
+    A rebuild runs without the head, so it can remake models, plans and clouds, but not rows.
     """
 
 

@@ -91,16 +91,27 @@ def empty_coarse_message(
     """What to tell the operator when the coarse window returned (almost) nothing.
 
     ``pan_deg`` and ``tilt_deg`` are the window as configured, ``scanned`` as the head scanned it
-    (snapped to its positions).
+    (snapped to its positions). With no return the window misses the object; with a few, it
+    sees the object but holds too few rays on it (a small window or a coarse step).
     """
+    if points == 0:
+        cause = (
+            "The window misses it: aim the head at the object, or check the window "
+            "(coarse.pan_deg/tilt_deg, --pan/--tilt) and that the object is within range"
+        )
+    else:
+        cause = (
+            f"The window sees the object but holds only {points} ray(s) on it: widen the "
+            "window (coarse.pan_deg/tilt_deg, --pan/--tilt) or make the step smaller "
+            "(coarse.step_deg, --coarse-step)"
+        )
     return (
         f"the coarse scan got {points} return(s) from {rays} rays in the window pan "
         f"{pan_deg[0]:g}:{pan_deg[1]:g}, tilt {tilt_deg[0]:g}:{tilt_deg[1]:g} deg (scanned as "
         f"pan {scanned.pan_min_deg:.4g}..{scanned.pan_max_deg:.4g}, tilt "
         f"{scanned.tilt_min_deg:.4g}..{scanned.tilt_max_deg:.4g}); at least {MIN_COARSE_POINTS} "
-        "are needed to model the object. The window misses it: aim the head at the object, or "
-        "check the window (coarse.pan_deg/tilt_deg, --pan/--tilt) and that the object is within "
-        "range, then start a new session (resuming would scan the same window again)"
+        f"are needed to model the object. {cause}, then start a new session (resuming would "
+        "scan the same window again)"
     )
 
 

@@ -3,7 +3,8 @@
 It listens to the state machine (every transition goes into the manifest's state history with
 its time, and the manifest is rewritten atomically) and to the job (progress, retries, pauses
 and stage summaries go to ``events.jsonl``; summaries also into the manifest's ``stages``). A
-resumed session appends a new entry to ``runs`` and continues the same history.
+resumed session appends a new entry to ``runs`` and continues the same history, after cutting a
+torn last line of ``events.jsonl`` back (kept in a side file, :meth:`SessionStore.cut_torn_events`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class SessionRecorder:
 
     def __init__(self, store: SessionStore, *, device_url: str | None = None) -> None:
         self.store = store
+        torn = store.cut_torn_events()  # a run killed mid-append left a line without its end
         self.manifest = store.read_manifest()
         runs = self.manifest.setdefault("runs", [])
         self.run = len(runs) + 1
@@ -63,6 +65,8 @@ class SessionRecorder:
         self.manifest["versions"] = software_versions()
         self.store.write_manifest(self.manifest)
         self._event({"kind": "run_started", "run": self.run, "device_url": device_url})
+        if torn is not None:
+            self._event({"kind": "events_torn", "moved_to": str(torn)})
 
     # ----------------------------------------------------------------- machine listener
     def after_transition(self, event: str, source: Any, target: Any) -> None:

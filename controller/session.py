@@ -17,6 +17,7 @@ from controller.errors import (
     ConfigError,
     InconsistentSessionError,
     NotASessionError,
+    RebuildNeedsTheHead,
     SessionAborted,
     SessionStorageError,
 )
@@ -71,6 +72,8 @@ class SessionOutcome:
     result: dict[str, Any]
     error: BaseException | None
     store: SessionStore
+    nothing_to_do: bool = False
+    """A resume found the session done, with its merged model whole: nothing ran."""
 
     @property
     def exit_code(self) -> ExitCode:
@@ -91,7 +94,10 @@ def exit_code_for(error: BaseException | None) -> ExitCode:
         return ExitCode.ABORTED
     if isinstance(error, ConfigError):
         return ExitCode.USAGE
-    if isinstance(error, NotASessionError | DamagedFileError | InconsistentSessionError):
+    if isinstance(
+        error,
+        NotASessionError | DamagedFileError | InconsistentSessionError | RebuildNeedsTheHead,
+    ):
         return ExitCode.INPUT
     if isinstance(error, ScannerError):
         return ExitCode.DEVICE
@@ -226,16 +232,22 @@ def resume_session(
     session_dir: Path,
     *,
     device_url: str | None = None,
+    rebuild: bool = False,
     **hooks: Unpack[SessionHooks],
 ) -> SessionOutcome:
     """Continue a session from what its directory holds (optionally at a new device URL).
 
+    A done session is left as it is (``nothing_to_do``), or, when its merged model is damaged
+    or missing, reported with that error. With ``rebuild``, a done session's merged model (and
+    any damaged model or plan) is made again from its stored rasters, without the head.
     ``hooks`` are those of :func:`start_session` (:class:`SessionHooks`).
 
     Raises
     ------
     SessionStorageError
-        When the directory is not a session; ConfigError when its config no longer validates.
+        When the directory is not a session; ConfigError when its config no longer validates
+        or ``rebuild`` is asked of a session that is not done; RebuildNeedsTheHead when a
+        rebuild finds rows missing.
     """
     store = SessionStore.open(session_dir)
     manifest = store.read_manifest()
@@ -247,10 +259,51 @@ def resume_session(
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, where)
-    if manifest.get("state") == "done":  # nothing to run or write: no lock (a read-only copy)
-        return SessionOutcome("done", result_from_store(store), None, store)
+    state = manifest.get("state")
+    if state == "done" and rebuild:
+        return _rebuild(config, store, manifest, hooks)
+    if state == "done":  # nothing to run or write: no lock (a read-only copy)
+        return SessionOutcome("done", result_from_store(store), _merged_damage(store), store, True)
+    if rebuild:
+        raise ConfigError(
+            f"{store.root} is {state}, not done: --rebuild remakes a finished session's merged "
+            f"model; finish this one on the head with `selscan resume {store.root}`"
+        )
     driver = _driver(config, hooks)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")
         store.write_manifest(manifest)
     return _execute(config, store, driver, hooks)
+
+
+def _merged_damage(store: SessionStore) -> DamagedFileError | None:
+    """Why a done session's merged model cannot be read (damaged or missing), or None."""
+    try:
+        if store.read_merged() is None:
+            return DamagedFileError(store.merged_path, "merged model", "the file is missing")
+    except DamagedFileError as err:
+        return err
+    return None
+
+
+def _rebuild(
+    config: SessionConfig, store: SessionStore, manifest: dict[str, Any], hooks: SessionHooks
+) -> SessionOutcome:
+    """Run a done session's stages again on its stored rasters, with the recorded head."""
+    from controller.rebuild import StoredHead, check_rebuildable, device_from_dict
+
+    try:
+        info = device_from_dict(manifest["device"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise DamagedFileError(store.manifest_path, "manifest", f"device record: {err}") from err
+    with store.lock():
+        check_rebuildable(store)
+        damage = _merged_damage(store)
+        if damage is not None and damage.path.exists():  # kept aside, never overwritten
+            moved = store.quarantine(damage.path)
+            store.append_event(
+                {"time": now_iso(), "kind": "quarantined", "path": str(damage.path),
+                 "moved_to": str(moved), "reason": str(damage)}
+            )  # fmt: skip
+        head = StoredHead(info, str(store.root))
+        return _execute_locked(config, store, head, hooks)

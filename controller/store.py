@@ -238,6 +238,40 @@ class SessionStore:
         except OSError as err:
             raise SessionStorageError(f"{self.root / EVENTS}: cannot append: {err}") from err
 
+    def cut_torn_events(self) -> Path | None:
+        """Cut a torn last line of ``events.jsonl`` back to the last whole line.
+
+        A controller killed in the middle of an append (or a full disk) can leave a line
+        without its newline, and the next run would append to it. The torn bytes are first
+        kept in ``events.jsonl.torn-<n>`` (never overwritten), then the log is truncated.
+        Returns the side file, or None when the log was whole.
+
+        Raises
+        ------
+        SessionStorageError
+            When the side file cannot be written or the log cannot be truncated.
+        """
+        path = self.root / EVENTS
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        except OSError as err:
+            raise SessionStorageError(f"{path}: cannot read: {err.strerror or err}") from err
+        if not data or data.endswith(b"\n"):
+            return None
+        whole = data.rfind(b"\n") + 1
+        n = 1
+        while (side := self.root / f"{EVENTS}.torn-{n}").exists():
+            n += 1
+        with atomic_file(side) as f:
+            f.write(data[whole:])
+        try:
+            os.truncate(path, whole)
+        except OSError as err:
+            raise SessionStorageError(f"{path}: cannot truncate: {err.strerror or err}") from err
+        return side
+
     def read_events(self) -> list[dict[str, Any]]:
         """Every complete event line (a torn last line after a kill is skipped)."""
         path = self.root / EVENTS

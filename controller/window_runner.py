@@ -132,7 +132,7 @@ class WindowRunner:
         The driver's own message names the link and, when it tried to reconnect itself, for
         how long and why that failed; otherwise the runner's failed reopening is added.
         """
-        if "reconnect" in str(lost):
+        if "reconnect" in str(lost) or str(lost) == str(reopening):
             return lost
         return DeviceConnectionError(f"{lost}, and reopening the link failed: {reopening}")
 

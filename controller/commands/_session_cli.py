@@ -13,12 +13,14 @@ from typing import Any
 from controller.errors import (
     ConfigError,
     InconsistentSessionError,
+    RebuildNeedsTheHead,
     SessionAborted,
     SessionStorageError,
 )
 from controller.job import JobListener, ScanJob
 from controller.progress import ProgressReporter
 from controller.session import SessionOutcome, exit_code_for
+from controller.session_keys import MERGED
 from controller.session_result import empty_result
 from controller.store_io import DamagedFileError
 from drivers.errors import LimitError, ScannerError
@@ -125,7 +127,7 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
                 on_job=on_job,
                 **kwargs,
             )
-    except (ConfigError, SessionStorageError) as err:
+    except (ConfigError, SessionStorageError, RebuildNeedsTheHead) as err:
         if json_output:
             print(json.dumps(empty_result()))
         print(f"selscan {command}: error: {err}", file=sys.stderr)
@@ -134,9 +136,17 @@ def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) ->
         print(json.dumps(outcome.result))
     else:
         _human_report(outcome.result)
+    where = outcome.result["session_dir"]
+    if outcome.nothing_to_do and outcome.error is None:
+        print(
+            f"selscan {command}: {where} is done: nothing to resume (its merged model is "
+            f"{outcome.result['merged']}; `selscan resume {where} --rebuild` remakes it from "
+            "the stored rasters)",
+            file=sys.stderr,
+        )
     if outcome.error is not None:
         print(f"selscan {command}: {outcome.state}: {outcome.error}", file=sys.stderr)
-        advice = next_step(outcome.error, outcome.result["session_dir"], _device_url(outcome))
+        advice = next_step(outcome.error, where, _device_url(outcome))
         if advice is not None:
             print(f"selscan {command}: {advice}", file=sys.stderr)
     return int(outcome.exit_code)
@@ -174,6 +184,13 @@ def next_step(error: BaseException, where: str, device_url: str) -> str | None:
             f"{kept}; once the head answers again, continue with "
             f"`selscan resume {where} --device {device_url}` (give the URL it answers at now, "
             "if that changed)"
+        )
+    if isinstance(error, RebuildNeedsTheHead):
+        return None
+    if isinstance(error, DamagedFileError) and error.path.name == MERGED:
+        return (
+            f"{kept}; rebuild the merged model from the stored rasters with "
+            f"`selscan resume {where} --rebuild` (no head needed)"
         )
     if isinstance(error, DamagedFileError | InconsistentSessionError):
         return (

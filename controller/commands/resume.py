@@ -24,6 +24,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     p.add_argument("session_dir", type=Path, metavar="DIR", help="the session directory")
     p.add_argument("--device", metavar="URL", help="the device's URL now, if it changed")
+    p.add_argument(
+        "--rebuild",
+        action="store_true",
+        help="remake a done session's merged model (and any damaged model or plan) from its "
+        "stored rasters, without the head",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.set_defaults(handler=handle)
 
@@ -35,6 +41,8 @@ def handle(args: argparse.Namespace) -> int:
     from controller.session import SessionOutcome, resume_session
 
     def starter(**kwargs: Any) -> SessionOutcome:
-        return resume_session(args.session_dir, device_url=args.device, **kwargs)
+        return resume_session(
+            args.session_dir, device_url=args.device, rebuild=args.rebuild, **kwargs
+        )
 
     return execute("resume", starter, args.json)

@@ -117,5 +117,8 @@ def handle(args: argparse.Namespace) -> int:
     if status["merged"]:
         print(f"merged      {status['merged']}")
     elif status["resumable"]:
-        print(f"next        selscan resume {status['session_dir']}")
+        print(
+            f"next        selscan resume {status['session_dir']} (add --device URL if the "
+            "head's address changed)"
+        )
     return int(ExitCode.OK)

@@ -215,3 +215,154 @@ def test_quarantine_never_overwrites_what_it_kept(tmp_path):
     assert [p.read_text() for p in kept] == ["one", "two"]
     assert [p.name for p in kept] == ["level-1.json", "level-1.json.1"]
     assert not first.exists()
+
+
+def test_a_raster_directory_without_its_window_is_a_raster_not_begun(session, original, capsys):
+    """Killed between making a raster's directory and writing its window.json (seen once in
+    test_sigkill_resume): status must not call that damage, and resume carries on."""
+    last = SessionStore(session).rasters()[-2]  # the last fine window (coarse sorts last)
+    assert not last.is_coarse
+    folder = SessionStore(session).raster_dir(last)
+    shutil.rmtree(folder)
+    folder.mkdir()
+    (folder / ".window.json.k1ll3d.tmp").write_text('{"pan_min')  # the write in flight
+    _interrupted(session)
+    status, text = _status(session, capsys)
+    assert status["damaged"] == []
+    assert last.name not in status["rasters"]
+    assert f"rasters     {status['rasters_complete']} complete of " in text
+    assert status["rasters_complete"] == status["rasters_planned"] - 1
+    outcome = resume_session(session)
+    assert outcome.state == "done", outcome.error
+    assert not (folder / ".window.json.k1ll3d.tmp").exists()  # the lock's clean-up took it
+    assert _quarantined(session) == []
+    assert_same_model(session, original)
+
+
+def test_resume_cuts_a_torn_last_event_line_back_and_keeps_its_bytes(session, original):
+    log = session / "events.jsonl"
+    whole = log.read_bytes()
+    torn = b'{"time": "2026-12-13T10:00:00.000+00:00", "run": 1, "kind": "blo'
+    log.write_bytes(whole + torn)
+    _interrupted(session)
+    assert resume_session(session).state == "done"
+    text = log.read_text()
+    assert text.startswith(whole.decode())  # nothing whole was cut
+    lines = text.splitlines()
+    assert all(isinstance(json.loads(line), dict) for line in lines)
+    assert (session / "events.jsonl.torn-1").read_bytes() == torn
+    cut = [e for e in SessionStore(session).read_events() if e["kind"] == "events_torn"]
+    assert [e["moved_to"] for e in cut] == [str(session / "events.jsonl.torn-1")]
+    # a second torn line goes to a second side file, the first is kept
+    log.write_bytes(log.read_bytes() + b'{"x": ')
+    _interrupted(session)
+    assert resume_session(session).state == "done"
+    assert (session / "events.jsonl.torn-1").read_bytes() == torn
+    assert (session / "events.jsonl.torn-2").read_bytes() == b'{"x": '
+    assert log.read_bytes().endswith(b"\n")
+
+
+# ----------------------------------------------------------------- done sessions: --rebuild
+
+
+def test_resume_of_a_done_session_says_there_is_nothing_to_do(session, capsys):
+    assert main(["resume", str(session)]) == ExitCode.OK
+    printed = capsys.readouterr()
+    assert f"selscan resume: {session} is done: nothing to resume" in printed.err
+    assert f"`selscan resume {session} --rebuild`" in printed.err
+    assert "state       done" in printed.out
+
+
+@pytest.mark.parametrize("damage", ["truncated", "missing"])
+def test_resume_of_a_done_session_with_a_bad_merged_model_points_to_rebuild(
+    session, capsys, damage
+):
+    merged = session / "merged.ply"
+    if damage == "missing":
+        merged.unlink()
+    else:
+        merged.write_bytes(merged.read_bytes()[:300])
+    assert main(["resume", str(session)]) == ExitCode.INPUT
+    err = capsys.readouterr().err
+    assert f"{merged}: damaged merged model:" in err
+    assert f"`selscan resume {session} --rebuild` (no head needed)" in err
+    assert "nothing to resume" not in err
+
+
+class NoHead:
+    """A driver factory that must never be called: a rebuild has no head."""
+
+    def __call__(self, config):  # type: ignore[no-untyped-def]
+        raise AssertionError("the rebuild asked for the head's driver")
+
+
+@pytest.mark.parametrize("damage", ["truncated", "missing", "random", "model-and-plan"])
+def test_rebuild_remakes_the_merged_model_byte_for_byte_without_the_head(
+    session, original, capsys, damage
+):
+    merged = session / "merged.ply"
+    if damage == "missing":
+        merged.unlink()
+    elif damage == "truncated":
+        merged.write_bytes(merged.read_bytes()[:300])
+    elif damage == "random":
+        merged.write_bytes(os.urandom(2000))
+    else:
+        merged.unlink()
+        (session / ModelKey.COARSE.relpath).write_bytes(os.urandom(4096))
+        plan = session / "plans" / "level-1.json"
+        plan.write_text(plan.read_text()[:50])
+    outcome = resume_session(session, rebuild=True, driver_factory=NoHead())
+    assert outcome.state == "done", outcome.error
+    assert merged.read_bytes() == (original / "merged.ply").read_bytes()
+    for cloud in (original / "clouds").iterdir():
+        assert (session / "clouds" / cloud.name).read_bytes() == cloud.read_bytes()
+    kept = _quarantined(session)
+    if damage in ("truncated", "random"):
+        assert kept == ["merged.ply"]  # the damaged file is kept aside, not overwritten
+    if damage == "model-and-plan":
+        assert kept == ["models/coarse.npz", "plans/level-1.json"]
+    manifest = json.loads((session / "manifest.json").read_text())
+    want = json.loads((original / "manifest.json").read_text())
+    for key in ("state", "points_coarse", "points_fine", "points_merged", "rays", "rois"):
+        assert manifest[key] == want[key], key
+    assert main(["status", str(session), "--json"]) == ExitCode.OK
+    assert json.loads(capsys.readouterr().out)["damaged"] == []
+
+
+def test_rebuild_from_the_cli_needs_no_device(session, original, capsys):
+    (session / "merged.ply").unlink()
+    manifest = json.loads((session / "manifest.json").read_text())
+    manifest["config"]["driver"]["url"] = "/dev/ttyNOPE0"  # the head is not here
+    (session / "manifest.json").write_text(json.dumps(manifest))
+    assert main(["resume", str(session), "--rebuild"]) == ExitCode.OK, capsys.readouterr().err
+    assert (session / "merged.ply").read_bytes() == (original / "merged.ply").read_bytes()
+
+
+def test_rebuild_refuses_missing_rows_before_writing_anything(session, capsys):
+    chunk = _chunks(session, RasterKey.COARSE)[1]
+    chunk.write_bytes(b"")
+    (session / "merged.ply").unlink()
+    before = sorted(p.relative_to(session) for p in session.rglob("*"))
+    assert main(["resume", str(session), "--rebuild"]) == ExitCode.INPUT
+    err = capsys.readouterr().err
+    assert f"{session}: rebuilding needs every raster whole, but {chunk}: damaged" in err
+    assert "can only be acquired again on the head" in err
+    assert "everything acquired is kept" not in err  # no advice that cannot help
+    after = sorted(p.relative_to(session) for p in session.rglob("*") if p.name != ".lock")
+    assert after == [p for p in before if p.name != ".lock"]
+
+
+def test_rebuild_of_an_unfinished_session_is_refused(session, capsys):
+    _interrupted(session)
+    assert main(["resume", str(session), "--rebuild"]) == ExitCode.USAGE
+    err = capsys.readouterr().err
+    assert f"{session} is aborted, not done: --rebuild remakes a finished session's" in err
+
+
+def test_rebuild_names_a_raster_that_lost_its_last_rows(session, capsys):
+    chunk = _chunks(session, RasterKey.COARSE)[-1]
+    chunk.unlink()
+    assert main(["resume", str(session), "--rebuild"]) == ExitCode.INPUT
+    rows = int(chunk.name.split("-")[1])
+    assert f"coarse has {rows} of {rows + 1} rows" in capsys.readouterr().err

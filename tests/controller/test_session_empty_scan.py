@@ -83,3 +83,16 @@ def test_the_cli_exits_2_with_the_message_and_no_resume_hint(
     _message_is_helpful(err)
     assert "selscan resume" not in err
     assert "Traceback" not in err
+
+
+def test_a_one_ray_window_with_a_return_is_not_said_to_miss_the_object(tmp_path: Path) -> None:
+    """A window of one ray on the door gets a return: too few rays, but it does not miss."""
+    out = tmp_path / "s"
+    one_ray = {"pan_deg": [0.0, 0.5], "tilt_deg": [0.0, 0.5], "step_deg": 2.0}
+    outcome = start_session(small_config(out, coarse=one_ray))
+    assert isinstance(outcome.error, EmptyScanError)
+    message = str(outcome.error)
+    assert "the coarse scan got 1 return(s) from 1 rays" in message
+    assert "misses" not in message
+    assert "holds only 1 ray(s) on it: widen the window" in message
+    assert "make the step smaller (coarse.step_deg, --coarse-step)" in message

@@ -86,4 +86,10 @@ def test_status_of_an_aborted_session_counts_the_stored_rasters(
     assert main(["status", str(out)]) == 0
     text = capsys.readouterr().out
     assert f"{coarse_points} coarse + {fine_points} fine, {planned} ROIs" in text
+    # rasters are counted against the plan, not against the ones begun (issue 13)
+    plan = json.loads((out / "plans" / "level-1.json").read_text())
+    windows = 1 + sum(len(roi["windows"]) for roi in plan["rois"])
+    complete = sum(store.read_raster(RasterKey.parse(k)).complete for k in keys)  # type: ignore[arg-type]
+    assert len(keys) < windows
+    assert f"rasters     {complete} complete of {windows} planned ({len(keys)} begun)" in text
     assert "selscan resume" in text

@@ -173,3 +173,11 @@ def test_a_link_that_comes_back_is_used_again(tmp_path):
     assert r.retry("L1-R0000-W000", failing(errors)) == "ok"
     assert head.calls == ["abort", "close", "open", "open"]
     assert r.link_down is None
+
+
+def test_a_head_that_never_answers_at_connect_is_named_once(tmp_path):
+    head, events, sleeps = DeadHead(), [], []
+    r = runner(tmp_path, head, events, sleeps)
+    with pytest.raises(DeviceConnectionError) as raised:
+        r.retry("connect", head.open)
+    assert str(raised.value) == "cannot open 'socket://h:1': Connection refused"

@@ -28,6 +28,8 @@ def check_session_files(root: Path) -> dict[str, int]:
             continue
         if is_temp(path):
             kind = "tmp"
+        elif path.name.startswith("events.jsonl.torn-"):
+            kind = "torn"  # the bytes of a torn last event line, kept aside by a resume
         elif path.suffix == ".json":
             kind = "json"
             obj = json.loads(path.read_text())
