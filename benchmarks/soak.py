@@ -92,10 +92,15 @@ def recoveries() -> int:
 
 
 def same_model(a: Path, b: Path) -> bool:
-    ca, cb = read_cloud(a / "merged.ply"), read_cloud(b / "merged.ply")
+    ca, cb = read_cloud(SessionStore(a).merged_path), read_cloud(SessionStore(b).merged_path)
     return np.array_equal(ca.points, cb.points) and all(
         np.array_equal(ca.attributes[k], cb.attributes[k]) for k in ca.attributes
     )
+
+
+def fine_windows(session_dir: Path) -> int:
+    """How many fine windows the session scanned (its fine rasters, as the store lists them)."""
+    return sum(not key.is_coarse for key in SessionStore(session_dir).rasters())
 
 
 def session(work: Path, i: int, faults: str) -> tuple[Path, int, int, int, float]:
@@ -115,7 +120,7 @@ def session(work: Path, i: int, faults: str) -> tuple[Path, int, int, int, float
         raise SystemExit(f"session {i} ended {outcome.state}: {outcome.error}")
     retries = sum(1 for e in SessionStore(out).read_events() if e["kind"] == "retry")
     retries += recoveries()
-    windows = sum(1 for d in (out / "rasters").iterdir() if d.name.startswith("L"))
+    windows = fine_windows(out)
     return out, int(outcome.result["rois"]), windows, retries, time.perf_counter() - start
 
 
@@ -140,7 +145,7 @@ def one_long_session(levels: int) -> int:
         if outcome.state != "done":
             print(f"the session ended {outcome.state}: {outcome.error}", file=sys.stderr)
             return 1
-        windows = sum(1 for d in (work / name / "rasters").iterdir() if d.name.startswith("L"))
+        windows = fine_windows(work / name)
         print(f"one session, {levels} levels: {outcome.result['rois']} ROIs in {windows} fine "
               f"windows, {outcome.result['points_total']} points, {recoveries()} recoveries, "
               f"wall {time.perf_counter() - began:.1f} s")  # fmt: skip

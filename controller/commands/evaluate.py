@@ -11,8 +11,8 @@ completeness, feature density ratio; see ``docs/architecture.md``, section "Eval
 from :mod:`selscan.evaluation`; this module reads the inputs, checks them and prints a table or,
 with ``--json``, one JSON object on stdout.
 
-A session directory (``controller/store.py``) is read by :func:`read_session`: its
-``manifest.json`` gives the cost figures and the merged model's file name. Module imports stay
+A session directory is read by :func:`read_session` through the session store, read-only: its
+manifest gives the cost figures, the store the merged model's path. Module imports stay
 light (numpy, open3d and the evaluation load inside the handler) because ``controller.cli``
 imports every command module.
 """
@@ -42,7 +42,6 @@ if TYPE_CHECKING:
     from selscan.evaluation import AcquisitionCost, Evaluation
 
 MESH_EXTENSIONS = (".ply", ".stl", ".obj", ".off", ".gltf", ".glb")
-MERGED_DEFAULT = "merged.ply"  # where the session store writes the merged model
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -116,37 +115,28 @@ def _count(manifest: dict[str, Any], name: str) -> float | None:
 def read_session(directory: Path) -> SessionCloud:
     """Read the merged cloud's path and the cost of a session directory, without changing it.
 
-    The manifest is the one :mod:`controller.store` writes: ``format``, ``state``, ``merged``
-    (the merged model's path in the directory), ``points_coarse`` + ``points_fine`` (the points
-    acquired), ``rays`` and ``device_seconds``. The store itself is not opened, because opening
-    cleans leftover temporary files, which would race a session still running.
+    The directory is opened through :class:`controller.store.SessionStore` (which owns the
+    layout) for reading only: no lock is taken and no temporary file is cleaned, so a session
+    still running is left alone. The manifest gives the cost: ``points_coarse`` +
+    ``points_fine`` (the points acquired), ``rays`` and ``device_seconds``.
 
     Raises
     ------
     controller.errors.CliError
-        Not a directory, no or unreadable ``manifest.json``, or no merged model (yet).
+        Not a directory, no or unreadable manifest, or no merged model (yet).
     """
-    from controller.store import FORMAT, MANIFEST  # lazy: the store loads numpy
+    from controller.errors import SessionStorageError  # lazy: the store loads numpy
+    from controller.store import SessionStore
 
-    if not directory.is_dir():
-        raise CliError(f"{directory}: no such session directory", ExitCode.INPUT)
-    path = directory / MANIFEST
-    if not path.is_file():
-        raise CliError(
-            f"{directory}: not a session directory (no {MANIFEST}); "
-            "give a directory written by `selscan run`, or a cloud file with --cloud",
-            ExitCode.INPUT,
-        )
     try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise CliError(f"{path}: unreadable session manifest: {err}", ExitCode.INPUT) from err
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        store = SessionStore.open(directory)
+        manifest = store.read_manifest()
+    except SessionStorageError as err:
         raise CliError(
-            f"{path}: not a selscan session manifest (expected format {FORMAT!r})", ExitCode.INPUT
-        )
-    named = manifest.get("merged")
-    merged = directory / (named if isinstance(named, str) else MERGED_DEFAULT)
+            f"{err}; give a directory written by `selscan run`, or a cloud file with --cloud",
+            ExitCode.INPUT,
+        ) from err
+    merged = store.merged_path
     if not merged.is_file():
         raise CliError(
             f"{directory}: the session (state {manifest.get('state', 'unknown')!r}) has no "

@@ -114,6 +114,20 @@ def test_a_real_session_store_directory_is_read(
                                        "device_seconds": None}  # fmt: skip
 
 
+def test_a_running_session_is_read_without_its_lock_or_its_temp_files(
+    files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """evaluate only reads: a controller holding the session keeps its lock and its temp files."""
+    store = SessionStore.create(tmp_path / "s", {"state": "done", "points_coarse": 9})
+    write_cloud(store.merged_path, read_points(files["cloud"]))
+    with store.lock():  # the controller of a session still running
+        in_flight = store.root / ".manifest.json.abc123.tmp"
+        in_flight.write_text("{")
+        code, _, err = run([str(store.root), "--mesh", str(files["mesh"]), "--json", *FAST], capsys)
+        assert code == ExitCode.OK, err
+        assert in_flight.exists()
+
+
 def _empty_ply(path: Path) -> Path:
     path.write_text(
         "ply\nformat ascii 1.0\nelement vertex 0\n"
@@ -133,9 +147,9 @@ def _empty_ply(path: Path) -> Path:
         ("missing cloud", "no such file"),
         ("empty cloud", "front_empty.ply"),
         ("nan cloud", "NaN"),
-        ("not a session", "not a session directory"),
+        ("not a session", "not a selscan session (no manifest.json)"),
         ("no merged model", "no merged model"),
-        ("corrupt manifest", "unreadable session manifest"),
+        ("corrupt manifest", "manifest.json: damaged manifest:"),
         ("foreign manifest", "not a selscan session manifest"),
     ],
 )
