@@ -83,6 +83,12 @@ def test_status_of_an_aborted_session_counts_the_stored_rasters(
     assert coarse_points > 0
     assert fine_points > 0
     assert status["points_total"] == coarse_points + fine_points
+    # the closing summary of the aborted run counts the same (it showed the stages it finished)
+    assert (outcome.result["points_coarse"], outcome.result["points_fine"]) == (
+        coarse_points,
+        fine_points,
+    )
+    assert (manifest["points_coarse"], manifest["points_fine"]) == (coarse_points, fine_points)
     assert main(["status", str(out)]) == 0
     text = capsys.readouterr().out
     assert f"{coarse_points} coarse + {fine_points} fine, {planned} ROIs" in text
