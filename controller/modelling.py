@@ -20,7 +20,8 @@ from selscan.device_grid import AxisSteps
 from selscan.geometry import points_from_polar
 from selscan.gng import train_gng
 from selscan.normalize import fit_normalization
-from selscan.selection import MapModel, ScanCloud
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel
 
 MIN_MODEL_POINTS = 20
 """Fewest returns a source needs for a map (fewer: the source selects no ROIs)."""

@@ -8,13 +8,14 @@ import struct
 import numpy as np
 import pytest
 from driver_scripts import FAST
-from scripted_port import ScriptedPort, expected_protocol
+from scripted_port import ScriptedPort, TimedPort, expected_protocol
 
 from drivers import lwnx
-from drivers.composite import CompositeScannerDriver
+from drivers.composite import CompositeScannerDriver, LwnxRangefinder
 from drivers.errors import DeviceTimeoutError, LimitError
-from drivers.interface import ScannerDriver
+from drivers.interface import ScannerDriver, strength_from_device
 from drivers.registry import create_driver
+from drivers.serial_link import SerialLink
 from selscan.windows import ScanWindow
 
 PTU_CONNECT = [
@@ -118,7 +119,7 @@ def test_move_and_measure_in_both_dialects() -> None:
             driver.move_to(10.0, 0.0)
             shot = driver.measure()
             assert shot.range_m == pytest.approx(1.52)
-            assert shot.strength == 87
+            assert shot.strength == round(87 * 65535 / 100)  # 87 % of full scale, in u16
             assert math.isnan(driver.measure().range_m)
 
 
@@ -151,3 +152,32 @@ def test_silent_rangefinder_times_out_with_a_clear_message() -> None:
     driver = _driver(ptu, rf)
     with pytest.raises(DeviceTimeoutError, match="no LWNX rangefinder answered"):
         driver.open()
+
+
+def test_strength_is_the_interfaces_u16_from_every_device_scale() -> None:
+    # Before: the serial driver gave the wire's u8, the composite LWNX percent, for one field.
+    assert strength_from_device([0, 1, 255], 255).tolist() == [0, 257, 65535]
+    assert strength_from_device([-3, 0, 50, 100, 120], 100).tolist() == [0, 0, 32768, 65535, 65535]
+    assert strength_from_device(255, 255).dtype == np.uint16
+    with pytest.raises(ValueError, match="full-scale"):
+        strength_from_device([1], 0)
+
+
+def test_a_late_distance_is_never_taken_for_the_next_points() -> None:
+    # The second reading comes 0.3 s late (timeout 0.2 s): before, the third request read it.
+    name = _response(lwnx.Command.PRODUCT_NAME, lwnx.format_text("LW20"))
+    port = TimedPort(
+        [
+            (lwnx.read_request(lwnx.Command.PRODUCT_NAME), name, 0.0),
+            (READ_44, _distance(100, 50), 0.0),
+            (READ_44, _distance(200, 50), 0.3),
+            (READ_44, _distance(300, 50), 0.0),
+        ]
+    )
+    rangefinder = LwnxRangefinder(SerialLink(port, FAST, retries=0))
+    rangefinder.request(lwnx.Command.PRODUCT_NAME)
+    assert rangefinder.measure().range_m == pytest.approx(1.0)
+    with pytest.raises(DeviceTimeoutError):
+        rangefinder.measure()
+    assert rangefinder.measure().range_m == pytest.approx(3.0)
+    port.assert_done()
