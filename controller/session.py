@@ -26,7 +26,7 @@ from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
 from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
 from controller.session_keys import MERGED
-from controller.session_result import result_from_store
+from controller.session_result import merged_damage, result_from_store
 from controller.store import DamagedFileError, SessionStore
 from controller.stored_counts import StoredCounts, stored_counts
 from drivers.errors import ScannerError
@@ -263,7 +263,7 @@ def resume_session(
     if state == "done" and rebuild:
         return _rebuild(config, store, manifest, hooks)
     if state == "done":  # nothing to run or write: no lock (a read-only copy)
-        return SessionOutcome("done", result_from_store(store), _merged_damage(store), store, True)
+        return SessionOutcome("done", result_from_store(store), merged_damage(store), store, True)
     if rebuild:
         raise ConfigError(
             f"{store.root} is {state}, not done: --rebuild remakes a finished session's merged "
@@ -274,16 +274,6 @@ def resume_session(
         manifest["config"] = config.model_dump(mode="json")
         store.write_manifest(manifest)
     return _execute(config, store, driver, hooks)
-
-
-def _merged_damage(store: SessionStore) -> DamagedFileError | None:
-    """Why a done session's merged model cannot be read (damaged or missing), or None."""
-    try:
-        if store.read_merged() is None:
-            return DamagedFileError(store.merged_path, "merged model", "the file is missing")
-    except DamagedFileError as err:
-        return err
-    return None
 
 
 def _rebuild(
@@ -298,7 +288,7 @@ def _rebuild(
         raise DamagedFileError(store.manifest_path, "manifest", f"device record: {err}") from err
     with store.lock():
         check_rebuildable(store)
-        damage = _merged_damage(store)
+        damage = merged_damage(store)
         if damage is not None and damage.path.exists():  # kept aside, never overwritten
             moved = store.quarantine(damage.path)
             store.append_event(

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from controller.errors import SessionStorageError
-from controller.store import SessionStore
+from controller.store import DamagedFileError, SessionStore
 from controller.stored_counts import StoredCounts, stored_counts
 
 RESULT_KEYS = (
@@ -81,3 +81,13 @@ def result_from_store(
         "wall_seconds": float(m.get("wall_seconds", 0.0)),
         "merged": str(store.root / merged) if merged else None,
     }
+
+
+def merged_damage(store: SessionStore) -> DamagedFileError | None:
+    """Why a done session's merged model cannot be read (damaged or missing), or None."""
+    try:
+        if store.read_merged() is None:
+            return DamagedFileError(store.merged_path, "merged model", "the file is missing")
+    except DamagedFileError as err:
+        return err
+    return None

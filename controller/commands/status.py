@@ -29,9 +29,10 @@ def collect(session_dir: Path) -> dict[str, object]:
     Points and ROIs are counted from the stored rasters and plans, not taken from the
     manifest's totals, which a run writes only when it ends (an interrupted one has none).
     Rasters are counted against the plan: the coarse scan and every window of the ROI plans
-    stored so far. Damaged files are left out of the counts and named under ``damaged``.
+    stored so far. Damaged files are left out of the counts and named under ``damaged``; so is
+    a done session's damaged or missing merged model (``rebuild`` is then true).
     """
-    from controller.session_result import result_from_store
+    from controller.session_result import merged_damage, result_from_store
     from controller.store import SessionStore
     from controller.stored_counts import stored_counts
 
@@ -42,8 +43,14 @@ def collect(session_dir: Path) -> dict[str, object]:
     counts = stored_counts(store)
     rasters = {r.name: {"rows_done": r.rows_done, "rows": r.rows} for r in counts.rasters}
     last_run = manifest.get("runs", [{}])[-1]
+    result = result_from_store(store, manifest, counts)
+    damaged = [str(err) for err in counts.damaged]
+    bad_merged = merged_damage(store) if manifest.get("state") == "done" else None
+    if bad_merged is not None:
+        damaged.append(str(bad_merged))
+        result["merged"] = None
     return {
-        **result_from_store(store, manifest, counts),
+        **result,
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
@@ -53,7 +60,8 @@ def collect(session_dir: Path) -> dict[str, object]:
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
         "grid": manifest.get("grid"),
-        "damaged": [str(err) for err in counts.damaged],
+        "damaged": damaged,
+        "rebuild": bad_merged is not None,
     }
 
 
@@ -116,6 +124,11 @@ def handle(args: argparse.Namespace) -> int:
         print(f"damaged     {damage}")
     if status["merged"]:
         print(f"merged      {status['merged']}")
+    elif status["rebuild"]:
+        print(
+            f"next        selscan resume {status['session_dir']} --rebuild (remakes the merged "
+            "model from the stored rasters, no head needed)"
+        )
     elif status["resumable"]:
         print(
             f"next        selscan resume {status['session_dir']} (add --device URL if the "

@@ -366,3 +366,11 @@ def test_rebuild_names_a_raster_that_lost_its_last_rows(session, capsys):
     assert main(["resume", str(session), "--rebuild"]) == ExitCode.INPUT
     rows = int(chunk.name.split("-")[1])
     assert f"coarse has {rows} of {rows + 1} rows" in capsys.readouterr().err
+
+
+def test_status_of_a_done_session_with_a_lost_merged_model_points_to_rebuild(session, capsys):
+    (session / "merged.ply").unlink()
+    status, text = _status(session, capsys)
+    assert status["damaged"] == [f"{session}/merged.ply: damaged merged model: the file is missing"]
+    assert status["merged"] is None
+    assert f"next        selscan resume {session} --rebuild" in text
