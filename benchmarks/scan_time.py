@@ -22,7 +22,6 @@ ground truth (no file written unless ``--write``).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -36,6 +35,8 @@ from _results_doc import replace_section
 from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
+from controller.session_keys import PlanKey
+from controller.store import SessionStore
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
@@ -161,12 +162,14 @@ def issue_session(mode: str) -> tuple[float, float, float, float]:
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the issue's door session ended {outcome.state}: {outcome.error}")
-        root = Path(tmp) / "s"
-        grid = json.loads((root / "manifest.json").read_text())["grid"]["coarse"]
-        plan = json.loads((root / "plans" / "level-1.json").read_text())
+        store = SessionStore.open(Path(tmp) / "s")
+        grid = store.read_manifest()["grid"]["coarse"]
+        plan = store.read_plan(PlanKey(1))
+    if plan is None:
+        raise RuntimeError("the issue's door session stored no level-1 plan")
     (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
     coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
-    fine = [ScanWindow(**w) for i in plan["order"] for w in plan["rois"][i]["windows"]]
+    fine = [w for roi in plan.rois for w in roi.windows]
     scanner = TimedScanner(url, MODES[mode])
     try:
         dense = ScanWindow.square(ISSUE_PAN, ISSUE_TILT, ISSUE_FINE)
