@@ -164,7 +164,7 @@ class _Console:
     # ------------------------------------------------------------- API
     def _api_status(self, query: dict[str, str]) -> dict[str, Any]:
         if self.root is None:
-            from controller.session import empty_result
+            from controller.session_result import empty_result
 
             return empty_result()
         return session_status(self.root)
