@@ -262,7 +262,8 @@ def resume_session(
     state = manifest.get("state")
     if state == "done" and rebuild:
         return _rebuild(config, store, manifest, hooks)
-    if state == "done":  # nothing to run or write: no lock (a read-only copy)
+    if state == "done":  # nothing to run or write: no lock held (a read-only copy)
+        store.tidy()
         return SessionOutcome("done", result_from_store(store), merged_damage(store), store, True)
     if rebuild:
         raise ConfigError(

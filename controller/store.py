@@ -198,6 +198,16 @@ class SessionStore:
         finally:
             os.close(fd)
 
+    def tidy(self) -> None:
+        """Remove the temp files a killed run left, if the session is free and writable.
+
+        A run killed after it recorded ``done`` leaves a session that resume does not lock (it
+        has nothing to write), so the clean-up :meth:`lock` does would never come. A read-only
+        copy, or a session another process holds, is left exactly as it is.
+        """
+        with contextlib.suppress(SessionStorageError, OSError), self.lock():
+            pass
+
     # ----------------------------------------------------------------- manifest / events
     def read_manifest(self) -> dict[str, Any]:
         """The manifest as a dict.

@@ -273,6 +273,16 @@ def test_resume_of_a_done_session_says_there_is_nothing_to_do(session, capsys):
     assert "state       done" in printed.out
 
 
+def test_resume_of_a_done_session_removes_a_killed_runs_temp_files(session):
+    """A run SIGKILLed after recording ``done`` leaves a temp file; resume cleans it up."""
+    leftover = session / ".manifest.json.abc123.tmp"
+    leftover.write_bytes(b'{"half": ')
+    before = (session / "manifest.json").read_bytes()
+    assert resume_session(session).state == "done"
+    assert not leftover.exists()
+    assert (session / "manifest.json").read_bytes() == before
+
+
 @pytest.mark.parametrize("damage", ["truncated", "missing"])
 def test_resume_of_a_done_session_with_a_bad_merged_model_points_to_rebuild(
     session, capsys, damage
