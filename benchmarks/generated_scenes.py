@@ -65,12 +65,16 @@ def row_text(name: str, label: str, row: Row, dense: Row, bumps: str) -> str:
     )
 
 
-def run(name: str, rules: Sequence[str], noise: str, setup: Setup) -> list[str]:
+#: Raster modes of the emulated head (``$RS``): the driver option ``mode``.
+MODES = {"stop-and-shoot": 0, "continuous": 3}
+
+
+def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0) -> list[str]:
     """The table rows of one generated object: dense, then every rule."""
     mesh = build_scene(name)
     truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=setup.max_samples)
     window = coarse_window(mesh, setup.coarse_step)
-    scanner = Scanner(f"scansim://?scene={name}&seed={setup.seed}&noise={noise}")
+    scanner = Scanner(f"scansim://?scene={name}&seed={setup.seed}&noise={noise}", mode)
     try:
         coarse, coarse_s = scanner.raster(window)
         model = train_maps(coarse, setup.seed)["GNG"]
@@ -101,6 +105,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--rules", default="refine_edges;refine_curvature", help="rule specs, ;-separated"
     )
     parser.add_argument("--noise", default=NOISE, help=f"range noise MM,PPM (default {NOISE})")
+    parser.add_argument(
+        "--mode", choices=sorted(MODES), default="stop-and-shoot", help="the head's raster mode"
+    )
+    parser.add_argument(
+        "--objects", default="", help="comma-separated scene names, instead of FAMILY:SEED"
+    )
     args = parser.parse_args(argv)
     families = [f for f in args.families.split(",") if f]
     unknown = sorted(set(families) - set(GENERATED))
@@ -112,14 +122,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--seeds takes whole numbers, got {args.seeds!r}")
     rules = [r for r in args.rules.split(";") if r]
     register_url_handler()
-    print(f"Range noise {args.noise} (mm, ppm); coarse 0.514 deg, fine 0.103 deg, tau 0.25 % D")
+    names = [o for o in args.objects.split(",") if o] or [
+        f"{family}:{seed}" for family in families for seed in seeds
+    ]
+    print(
+        f"Range noise {args.noise} (mm, ppm); coarse 0.514 deg, fine 0.103 deg, tau 0.25 % D; "
+        f"{args.mode}"
+    )
     print("| object | rule | feature compl. | dense | points / dense | seconds / dense | bumps |")
     print("|---|---|---|---|---|---|---|")
-    for family in families:
-        for seed in seeds:
-            t0 = time.perf_counter()
-            print("\n".join(run(f"{family}:{seed}", rules, args.noise, Setup())), flush=True)
-            print(f"# {family}:{seed}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    for name in names:
+        t0 = time.perf_counter()
+        print("\n".join(run(name, rules, args.noise, Setup(), MODES[args.mode])), flush=True)
+        print(f"# {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     return 0
 
 

@@ -12,23 +12,27 @@ so the fine step is spent on a band around each feature rather than on whole coa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from selscan.scan_cloud import ScanCloud
 from selscan.strategies.base import MapModel, Selection, SelectionRequest
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
-from selscan.strategies.range_image import range_image
+from selscan.strategies.range_image import RangeImage, range_image
 from selscan.strategies.scaled_creases import scaled_crease_cells
 
 
 @dataclass(frozen=True)
 class RefineEdgesStrategy(RangeCueOptions):
     """``range_edges`` with noise-safe crease baselines (options as :class:`RangeCueOptions`,
-    plus ``max_scale``: the longest crease baseline, in cells)."""
+    plus ``max_scale``: the longest crease baseline, in cells, and ``peak_creases``: flag a
+    crease in one cell, at its bend's peak, not in both cells beside a step)."""
 
     max_scale: int = 4
+    peak_creases: bool = False
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
@@ -39,11 +43,17 @@ class RefineEdgesStrategy(RangeCueOptions):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
+        flagged, info = self.edge_cells(image)
+        return self.plan_cells(scan, image, flagged, request, info)
+
+    def edge_cells(self, image: RangeImage) -> tuple[npt.NDArray[np.bool_], dict[str, Any]]:
+        """The cells of this rule's cues, and the per-cue counts for the session log."""
         params = self.cue_params()
         cues = range_cues(image, params)
-        creases, scale = scaled_crease_cells(image, params, self.max_scale)
+        creases, scale = scaled_crease_cells(
+            image, params, self.max_scale, peak_only=self.peak_creases
+        )
         flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
-        info = {"cues": counts, "crease_baseline_cells": scale}
-        return self.plan_cells(scan, image, flagged, request, info)
+        return flagged, {"cues": counts, "crease_baseline_cells": scale}

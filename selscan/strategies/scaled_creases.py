@@ -12,6 +12,14 @@ smallest ``k`` (1 to ``max_scale``) whose baseline ``k x spacing`` brings the no
 baseline spans about what a coarse cell spans, so the same creases are seen at any level while
 the cells flagged stay those next to the crease. Triples whose legs are longer than
 ``jump_factor`` x their rays' spacing are depth steps and left to that cue.
+
+With ``peak_only``, of two cells side by side along a direction that both crease along it
+(one-cell baseline), only the one nearer the scanner is kept. A step of a few ray spacings'
+height (under the jump factor) bends the cells on both sides of it by about the same angle, so
+the plain cue flags both; the margin of one cell already covers the space between the two
+rays, so the second cell buys little (on a grid of raised keys it doubles the cells rescanned).
+The nearer side is the raised one, the same side in every direction, so the diagonals agree
+with the rows; comparing the bends instead lets the noise pick a side per direction.
 """
 
 from __future__ import annotations
@@ -70,10 +78,23 @@ def _bend_at_scale(
     return np.asarray(angle, dtype=np.float64)
 
 
+def _nearer_side(hit: BoolArray, range_m: FloatArray, d_row: int, d_col: int) -> BoolArray:
+    """``hit`` without the cells whose neighbour along ``(d_row, d_col)`` (either way) is also
+    a crease of that direction and nearer to the scanner: of two creased cells side by side
+    across a step, the one on the raised side stays."""
+    near = np.where(hit, range_m, np.inf)
+    before = neighbour(near, -d_row, -d_col, np.inf)
+    after = neighbour(near, d_row, d_col, np.inf)
+    return np.asarray(hit & (near <= before) & (near <= after), dtype=bool)
+
+
 def scaled_crease_cells(
-    image: RangeImage, params: RangeCueParams, max_scale: int = 4
+    image: RangeImage, params: RangeCueParams, max_scale: int = 4, *, peak_only: bool = False
 ) -> tuple[BoolArray, int]:
-    """Crease cells at the noise-safe baseline, and the largest baseline used (in cells)."""
+    """Crease cells at the noise-safe baseline, and the largest baseline used (in cells).
+
+    ``peak_only``: of two adjacent creased cells keep the nearer only (module docstring).
+    """
     out = np.zeros(image.shape, dtype=bool)
     if 0 in image.shape:
         return out, 0
@@ -88,6 +109,8 @@ def scaled_crease_cells(
                 noise = np.degrees(math.sqrt(6.0) * params.range_noise_m / spacing)
                 threshold = np.fmax(params.crease_deg, params.noise_factor * noise)
                 hit = at_k & (bend > threshold)
+            if peak_only and k == 1:
+                hit = _nearer_side(hit, image.range_m, dr, dc)
             out |= hit
             used = max(used, int(k))
     return out, used
