@@ -21,6 +21,8 @@ I32 = np.int32
 INITIAL_WIDTH = 16
 MIN_CELLS = 4096
 MIN_CAPACITY = 1024
+#: The lambda of adaptation without insertion: no run's signal count is a multiple of it.
+NO_INSERTION = 2**62
 
 
 class GNGState:
@@ -91,16 +93,23 @@ class GNGState:
         """Grid size cap: memory stays O(capacity)."""
         return max(MIN_CELLS, 32 * self.w.shape[0])
 
-    def run(self, pts: FloatArray, order: IntArray, pos: int, end: int) -> tuple[int, int]:
-        """Feed points[order[pos:end]] to the kernel; (status, next position)."""
+    def run(
+        self, pts: FloatArray, order: IntArray, pos: int, end: int, *, insert: bool = True
+    ) -> tuple[int, int]:
+        """Feed points[order[pos:end]] to the kernel; (status, next position).
+
+        ``insert=False`` adapts without inserting nodes (a lambda no signal count reaches), for
+        the convergence epochs after growth stops.
+        """
         p = self.params
+        lam = p.lam if insert else NO_INSERTION
         status, new_pos = k.run_gng(
             pts, order, pos, end,
             self.w, self.es, self.wins, self.pn, self.pa, self.off, self.rcap, self.deg,
             self.heap, self.hpos,
             self.glo, self.gh, self.gdim, self.head, self.w[:, 3], self.prv, self.ncell,
             self.max_cells, k.GRID_DENSITY, self.istate, self.fstate,
-            p.eps_b, p.eps_n, p.alpha, p.d, p.lam, p.a_max,
+            p.eps_b, p.eps_n, p.alpha, p.d, lam, p.a_max,
             0 if p.max_nodes is None else p.max_nodes, p.insertion == "tutorial1997",
         )  # fmt: skip
         return int(status), int(new_pos)

@@ -25,6 +25,7 @@ paper reports. With only ``max_nodes`` and/or ``target_error`` given, ``SAFETY_E
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -37,9 +38,11 @@ from selscan.quantization import quantization_error
 
 __all__ = [
     "SAFETY_EPOCHS",
+    "ConvergedMap",
     "GNGParams",
     "InsertionVariant",
     "as_training_points",
+    "train_converged_gng",
     "train_gng",
 ]
 
@@ -88,6 +91,26 @@ def train_gng(points: npt.ArrayLike, params: GNGParams, rng: np.random.Generator
         For a malformed cloud.
     """
     pts = as_training_points(points)
+    state, signals, reason, seconds = _grow(pts, params, rng)
+    return state.to_map(signals, signals / pts.shape[0], seconds, reason)
+
+
+def _make_room(state: _gng_state.GNGState, status: int) -> None:
+    """Grow the storage the kernel stopped for (nothing for ``DONE``)."""
+    if status == NEED_NODES:
+        state.grow_nodes()
+    elif status == NEED_WIDTH:
+        state.widen()
+    elif status == NEED_GRID:
+        state.refine_grid()
+    elif status != DONE:  # pragma: no cover - kernel contract
+        raise RuntimeError(f"GNG kernel returned unknown status {status}")
+
+
+def _grow(
+    pts: npt.NDArray[np.float64], params: GNGParams, rng: np.random.Generator
+) -> tuple[_gng_state.GNGState, int, str, float]:
+    """The growth run: its state, signals fed, stop reason and seconds."""
     n_points = pts.shape[0]
     budget = params.signal_budget(n_points)
     check_every = params.checks_every(n_points) if params.target_error is not None else 0
@@ -111,14 +134,8 @@ def train_gng(points: npt.ArrayLike, params: GNGParams, rng: np.random.Generator
             pos = new_pos
             if status == MAX_NODES:
                 reason = "max_nodes"
-            elif status == NEED_NODES:
-                state.grow_nodes()
-            elif status == NEED_WIDTH:
-                state.widen()
-            elif status == NEED_GRID:
-                state.refine_grid()
-            elif status != DONE:  # pragma: no cover - kernel contract
-                raise RuntimeError(f"GNG kernel returned unknown status {status}")
+            else:
+                _make_room(state, status)
             if not reason and check_every and signals >= next_check:
                 next_check += check_every
                 if quantization_error(pts, state.nodes()) <= float(params.target_error or 0.0):
@@ -129,4 +146,68 @@ def train_gng(points: npt.ArrayLike, params: GNGParams, rng: np.random.Generator
         if not reason and params.max_epochs is not None and epochs_done >= params.max_epochs:
             reason = "max_epochs"
     seconds = time.perf_counter() - t0
-    return state.to_map(signals, signals / n_points, seconds, reason)
+    return state, signals, reason, seconds
+
+
+@dataclass(frozen=True)
+class ConvergedMap:
+    """A map grown, then adapted without insertion; the quantisation errors around that.
+
+    ``error_grown`` and ``error_converged`` are the mean Euclidean quantisation errors over all
+    points (in the space trained in) when growth stopped and after the adaptation epochs.
+    """
+
+    neural_map: NeuralMap
+    error_grown: float
+    error_converged: float
+    adapt_epochs: int
+
+
+def train_converged_gng(
+    points: npt.ArrayLike,
+    params: GNGParams,
+    rng: np.random.Generator,
+    *,
+    max_adapt_epochs: int = 10,
+    plateau: float = 0.01,
+) -> ConvergedMap:
+    """Grow a GNG map as :func:`train_gng`, then let it converge.
+
+    A map stopped by a size cap before one pass ends has its nodes in the chains growth left
+    (each new node half-way along an edge); it has not yet spread over the cloud. After growth
+    stops, whole passes continue steps 2-7 and 9 without insertion (step 8), for at most
+    ``max_adapt_epochs`` epochs or until an epoch lowers the quantisation error by less than
+    ``plateau`` (relative). The node count can only fall (step 7 still drops nodes left without
+    an edge).
+
+    Raises
+    ------
+    ValueError
+        For a malformed cloud or negative epochs or plateau.
+    """
+    if max_adapt_epochs < 0 or not plateau >= 0:
+        raise ValueError(
+            f"max_adapt_epochs and plateau must be >= 0, got {max_adapt_epochs}, {plateau}"
+        )
+    pts = as_training_points(points)
+    n_points = pts.shape[0]
+    state, signals, reason, seconds = _grow(pts, params, rng)
+    t0 = time.perf_counter()
+    before = error = quantization_error(pts, state.nodes())
+    epochs = 0
+    while epochs < max_adapt_epochs:
+        order = rng.permutation(n_points)
+        pos = 0
+        while pos < n_points:
+            status, pos = state.run(pts, order, pos, n_points, insert=False)
+            _make_room(state, status)
+        epochs += 1
+        signals += n_points
+        now = quantization_error(pts, state.nodes())
+        settled = now >= error * (1.0 - plateau)
+        error = now
+        if settled:
+            break
+    seconds += time.perf_counter() - t0
+    grown = state.to_map(signals, signals / n_points, seconds, f"{reason}+adapted")
+    return ConvergedMap(grown, before, error, epochs)

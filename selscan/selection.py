@@ -24,6 +24,14 @@ be added without touching the controller (``register_strategy``). Shipped strate
 ``refine_curvature``
     :mod:`selscan.strategies.curvature`: ``refine_edges`` plus an isolated PCA curvature cue of
     the range image, for gentle features no edge cue sees.
+
+``gng_curvature``
+    :mod:`selscan.strategies.gng_curvature`: ``refine_edges`` plus the 1-ring surface variation
+    of a converged GNG map spread over its nodes' Voronoi cells, isolated from the edge cues.
+
+``refine_bands``
+    :mod:`selscan.strategies.bands`: ``refine_curvature``'s cues, with silhouettes and depth
+    steps rescanned as sub-cell bands between the two coarse samples instead of whole cells.
 """
 
 from __future__ import annotations
@@ -31,8 +39,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from selscan.strategies.bands import RefineBandsStrategy
 from selscan.strategies.base import SelectionStrategy
 from selscan.strategies.curvature import RefineCurvatureStrategy
+from selscan.strategies.gng_curvature import GngCurvatureStrategy
 from selscan.strategies.gng_edges import GngEdgesStrategy
 from selscan.strategies.paper import PaperStrategy
 from selscan.strategies.range_edges import RangeEdgesStrategy
@@ -46,6 +56,8 @@ _REGISTRY: dict[str, StrategyFactory] = {
     "gng_edges": GngEdgesStrategy,
     "refine_edges": RefineEdgesStrategy,
     "refine_curvature": RefineCurvatureStrategy,
+    "refine_bands": RefineBandsStrategy,
+    "gng_curvature": GngCurvatureStrategy,
 }
 
 

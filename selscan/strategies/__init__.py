@@ -14,7 +14,12 @@
   they plan their cells;
 - :mod:`selscan.strategies.curvature_cues`: the PCA surface variation of each cell's
   neighbourhood, kept where it is local and no edge cue lies near;
+- :mod:`selscan.strategies.band_plan`: fine windows drawn on the fine grid itself (sub-cell
+  bands and widened cells, cut into rectangles);
 - :mod:`selscan.strategies.range_edges`, :mod:`selscan.strategies.gng_edges`,
-  :mod:`selscan.strategies.refine_edges` and :mod:`selscan.strategies.curvature`
-  (``refine_curvature``): the range-cue rules.
+  :mod:`selscan.strategies.refine_edges`, :mod:`selscan.strategies.curvature`
+  (``refine_curvature``) and :mod:`selscan.strategies.bands` (``refine_bands``): the range-cue
+  rules;
+- :mod:`selscan.strategies.gng_curvature`: ``refine_edges`` plus the curvature of a converged
+  GNG map spread over its nodes' Voronoi cells (``gng_curvature``).
 """

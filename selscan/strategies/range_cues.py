@@ -96,17 +96,21 @@ def _offsets() -> list[tuple[int, int]]:
     return [*DIRECTIONS, *((-dr, -dc) for dr, dc in DIRECTIONS)]
 
 
+def miss_pairs(image: RangeImage, d_row: int, d_col: int) -> BoolArray:
+    """Cells with a return whose neighbour ``(+d_row, +d_col)`` was measured without one."""
+    miss = image.measured & ~image.hit
+    return np.asarray(image.hit & neighbour(miss, d_row, d_col, False), dtype=bool)
+
+
 def silhouette_cells(image: RangeImage) -> BoolArray:
     """Hit cells with at least one measured miss among their eight neighbours."""
-    hit, measured = image.hit, image.measured
-    miss = measured & ~hit
     out = np.zeros(image.shape, dtype=bool)
     for dr, dc in _offsets():
-        out |= hit & neighbour(miss, dr, dc, False)
+        out |= miss_pairs(image, dr, dc)
     return out
 
 
-def _jumps(image: RangeImage, jump_factor: float) -> dict[tuple[int, int], BoolArray]:
+def jump_pairs(image: RangeImage, jump_factor: float) -> dict[tuple[int, int], BoolArray]:
     """Per offset: the cell and its neighbour both hit, and farther apart than a step allows."""
     pts, rng = image.points, image.range_m
     out: dict[tuple[int, int], BoolArray] = {}
@@ -154,7 +158,7 @@ def range_cues(image: RangeImage, params: RangeCueParams | None = None) -> Range
         none = np.zeros(shape, dtype=bool)
         return RangeCues(none, none, none, p.crease_deg)
     silhouette = silhouette_cells(image) if p.silhouettes else np.zeros(shape, dtype=bool)
-    jumps = _jumps(image, p.jump_factor)
+    jumps = jump_pairs(image, p.jump_factor)
     depth_step = np.zeros(shape, dtype=bool)
     for flags in jumps.values():
         depth_step |= flags

@@ -1,0 +1,183 @@
+"""``refine_bands``: ``refine_curvature``'s cues, rescanned as sub-cell bands where they allow.
+
+A silhouette or a depth step lies between two adjacent coarse samples (a pair of 8-neighbours:
+a return next to a measured miss, or two returns farther apart than ``jump_factor`` ray
+spacings). Instead of both cells plus a margin, the fine scan covers the box between the two
+samples, widened by ``band_along`` fine steps along the edge and ``band_across`` fine steps
+across it (a diagonal pair by ``band_along`` on both axes: its box already spans a cell each
+way). Consecutive pairs along an edge overlap, so the bands of one edge join. Creases and
+curvature cells cannot be placed between two samples (a crease is seen as a bend *at* a
+sample): they keep their cell, widened by ``cell_fine_steps`` fine steps.
+
+The prototype's w2p3c2 (2 along, 3 across, cells + 2) is the default: margins of 0 or 1 fine
+step lost 3.5-26 points of feature completeness there (``notes/selection.md``). The windows
+are planned on the fine grid directly (:mod:`selscan.strategies.band_plan`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.band_plan import FineMask, mask_parts, plan_mask
+from selscan.strategies.base import MapModel, SelectedRoi, Selection, SelectionRequest
+from selscan.strategies.cell_regions import grow
+from selscan.strategies.curvature import RefineCurvatureStrategy
+from selscan.strategies.curvature_cues import curvature_cells
+from selscan.strategies.range_cues import jump_pairs, miss_pairs, range_cues
+from selscan.strategies.range_image import DIRECTIONS, RangeImage, neighbour, range_image
+from selscan.strategies.scaled_creases import scaled_crease_cells
+
+BoolArray = npt.NDArray[np.bool_]
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RefineBandsStrategy(RefineCurvatureStrategy):
+    """``refine_curvature``'s options, plus ``band_along``, ``band_across`` and
+    ``cell_fine_steps`` (fine steps; see the module docstring) and ``curvature`` (add the
+    isolated curvature cells; off: ``refine_edges``' cues only). The request's margin is not
+    used: the widening is in fine steps."""
+
+    band_along: int = 2
+    band_across: int = 3
+    cell_fine_steps: int = 2
+    curvature: bool = True
+    name: str = "refine_bands"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if min(self.band_along, self.band_across, self.cell_fine_steps) < 0:
+            raise ValueError("band_along, band_across and cell_fine_steps must be >= 0")
+
+    def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
+        """Bands of the pairs, cells of the creases and curvature (``model`` is not used)."""
+        image = range_image(scan)
+        params = self.cue_params()
+        cues = range_cues(image, params)
+        creases, _ = scaled_crease_cells(image, params, self.max_scale, peak_only=self.peak_creases)
+        edges = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
+        cells = creases.copy()
+        isolated = np.zeros_like(cells)
+        if self.curvature:
+            isolated = curvature_cells(image, self.curvature_params()) & ~grow(
+                edges, self.isolation_cells
+            )
+            cells |= isolated
+        pan, tilt = _cell_poses(image)
+        fine = FineMask(request, pan[image.measured], tilt[image.measured])
+        n_pairs = self._add_pairs(fine, image, pan, tilt, request)
+        self._add_cells(fine, image, cells & image.measured, pan, tilt, request)
+        mask = fine.clip_to(request)
+        labels, count = mask_parts(mask)
+        rois = self._rois(image, fine, labels, count, pan, tilt, request)
+        plan = plan_mask(fine, labels, [(r.roi_id, int(r.info["part"])) for r in rois], request)
+        counts = cues.counts()
+        counts["crease"] = int(creases.sum())
+        counts["curvature"] = int(isolated.sum())
+        info = {
+            "cues": counts,
+            "band_pairs": n_pairs,
+            "flagged_cells": int((edges | cells).sum()),
+            "measured_cells": int(image.measured.sum()),
+            "regions": len(rois),
+        }
+        return Selection(rois, plan, info)
+
+    def _add_pairs(
+        self,
+        fine: FineMask,
+        image: RangeImage,
+        pan: FloatArray,
+        tilt: FloatArray,
+        request: SelectionRequest,
+    ) -> int:
+        """Mark the band of every silhouette and depth-step pair; returns the pair count."""
+        jumps = jump_pairs(image, self.jump_factor)
+        f_pan = request.fine_step_deg
+        f_tilt = request.fine_tilt_step_deg or f_pan
+        total = 0
+        for dr, dc in [*DIRECTIONS, *((-dr, -dc) for dr, dc in DIRECTIONS)]:
+            pairs = jumps[(dr, dc)] & image.hit & neighbour(image.hit, dr, dc, False)
+            if self.silhouettes:
+                pairs |= miss_pairs(image, dr, dc)
+            if not pairs.any():
+                continue
+            total += int(pairs.sum())
+            a_pan, a_tilt = pan[pairs], tilt[pairs]
+            b_pan = neighbour(pan, dr, dc, np.nan)[pairs]
+            b_tilt = neighbour(tilt, dr, dc, np.nan)[pairs]
+            grow_pan = (self.band_across if dr == 0 else self.band_along) * f_pan
+            grow_tilt = (self.band_across if dc == 0 else self.band_along) * f_tilt
+            fine.add_boxes(
+                np.fmin(a_pan, b_pan) - grow_pan,
+                np.fmax(a_pan, b_pan) + grow_pan,
+                np.fmin(a_tilt, b_tilt) - grow_tilt,
+                np.fmax(a_tilt, b_tilt) + grow_tilt,
+            )
+        return total
+
+    def _add_cells(
+        self,
+        fine: FineMask,
+        image: RangeImage,
+        cells: BoolArray,
+        pan: FloatArray,
+        tilt: FloatArray,
+        request: SelectionRequest,
+    ) -> None:
+        """Mark every flagged cell, widened by ``cell_fine_steps`` fine steps."""
+        f_pan = request.fine_step_deg
+        f_tilt = request.fine_tilt_step_deg or f_pan
+        half_p = image.pan_step_deg / 2 + self.cell_fine_steps * f_pan
+        half_t = image.tilt_step_deg / 2 + self.cell_fine_steps * f_tilt
+        fine.add_boxes(
+            pan[cells] - half_p, pan[cells] + half_p, tilt[cells] - half_t, tilt[cells] + half_t
+        )
+
+    def _rois(
+        self,
+        image: RangeImage,
+        fine: FineMask,
+        labels: npt.NDArray[np.int64],
+        count: int,
+        pan: FloatArray,
+        tilt: FloatArray,
+        request: SelectionRequest,
+    ) -> tuple[SelectedRoi, ...]:
+        """One region per part of the mask, largest first, with the coarse samples inside."""
+        if count == 0:
+            return ()
+        sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
+        measured = image.measured
+        rows, cols = fine.pose_index(pan[measured], tilt[measured])
+        h, w = labels.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        owner = np.zeros(rows.shape, dtype=np.int64)
+        owner[inside] = labels[rows[inside], cols[inside]]
+        ids = image.sample_id[measured]
+        rois: list[SelectedRoi] = []
+        for part in sorted(range(1, count + 1), key=lambda p: (-sizes[p - 1], p)):
+            rois.append(
+                SelectedRoi(
+                    roi_id=request.first_roi_id + len(rois),
+                    value=float(sizes[part - 1]),
+                    sample_ids=np.asarray(ids[owner == part], dtype=np.int64),
+                    info={"part": part, "fine_positions": int(sizes[part - 1])},
+                )
+            )
+        return tuple(rois)
+
+
+def _cell_poses(image: RangeImage) -> tuple[FloatArray, FloatArray]:
+    """Pan and tilt (degrees) of every cell of the grid."""
+    h, w = image.shape
+    pan = image.pan0_deg + np.arange(w) * image.pan_step_deg
+    tilt = image.tilt0_deg + np.arange(h) * image.tilt_step_deg
+    return (
+        np.asarray(np.broadcast_to(pan[None, :], (h, w)), dtype=np.float64),
+        np.asarray(np.broadcast_to(tilt[:, None], (h, w)), dtype=np.float64),
+    )
