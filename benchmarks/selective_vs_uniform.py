@@ -47,6 +47,7 @@ from selscan.scan_cloud import ScanCloud
 from selscan.selection import available_strategies, make_strategy
 from selscan.strategies.base import MapModel, SelectionRequest
 from selscan.windows import ScanWindow
+from sim_device.generated_scenes import GENERATED
 from sim_device.placement import auto_place, export_ply
 from sim_device.scene import Mesh, read_mesh
 from sim_device.scenes import SCENES, build_scene
@@ -61,6 +62,10 @@ TAU = 0.0025
 #: fine step (1.05 mm apart) resolves tau = 0.25 % D = 1 mm.
 MESH_SIZE_M, MESH_DISTANCE_M = 0.4, 0.6
 NOISE_LEVELS = {"tau": "0.2,0", "default": "0.5,100"}
+#: Seeds of every generated kind (``sim_device.generated_scenes``) the benchmark runs.
+GENERATED_SEEDS = (0, 1, 2)
+#: ``range_noise_m=auto`` in a rule spec stands for the run's own range noise (its mm part).
+AUTO_NOISE = "range_noise_m=auto"
 DEFAULT_STRATEGY = "gng_edges"
 #: The rules compared by default: one fine level, then the two-level plan of each cell rule.
 DEFAULT_RULES = (
@@ -133,6 +138,8 @@ class ObjectResult:
 def objects(quick: bool, only: Sequence[str]) -> Iterator[tuple[str, Mesh, str]]:
     """(name, mesh in the scanner frame, scansim option naming it) of every object."""
     names = list(SCENES) if not quick or only else ["figurine"]
+    if not quick:
+        names += [f"{family}:{seed}" for family in GENERATED for seed in GENERATED_SEEDS]
     for name in names:
         if not only or name in only:
             yield name, build_scene(name), f"scene={name}"
@@ -162,8 +169,8 @@ def coarse_window(mesh: Mesh, step: float) -> ScanWindow:
 class Scanner:
     """The serial driver on an in-process emulator, counting rays and device seconds."""
 
-    def __init__(self, url: str) -> None:
-        self.driver = create_driver("serial", url)
+    def __init__(self, url: str, mode: int = 0) -> None:
+        self.driver = create_driver("serial", url, {"mode": mode} if mode else None)
         self.info = self.driver.open()
         self.limits: AngularLimits = limits_of(self.info)
 
@@ -278,13 +285,25 @@ def parse_spec(spec: str) -> tuple[str, dict[str, object]]:
             try:
                 value = int(raw)
             except ValueError:
-                value = float(raw)
+                try:
+                    value = float(raw)
+                except ValueError:
+                    value = raw  # a word (``auto``), resolved by the caller
         options[key] = value
     return name, options
 
 
-def uniform(scanner: Scanner, window: ScanWindow, pan_pos: int, tilt_pos: int) -> Acquired:
-    """A uniform raster of ``window`` with steps of whole positions."""
+def uniform(
+    scanner: Scanner,
+    window: ScanWindow,
+    pan_pos: int,
+    tilt_pos: int,
+    cache: dict[tuple[int, int], Acquired] | None = None,
+) -> Acquired:
+    """A uniform raster of ``window`` with steps of whole positions (from ``cache`` when
+    that raster was taken already: the emulator's noise is per pose, so it is the same)."""
+    if cache is not None and (pan_pos, tilt_pos) in cache:
+        return cache[(pan_pos, tilt_pos)]
     w = ScanWindow(
         window.pan_min_deg,
         window.pan_max_deg,
@@ -294,11 +313,19 @@ def uniform(scanner: Scanner, window: ScanWindow, pan_pos: int, tilt_pos: int) -
         tilt_pos * RESOLUTION_DEG,
     )
     scan, seconds = scanner.raster(w)
-    return Acquired(scan.points[scan.valid], w.n_points, seconds)
+    acquired = Acquired(scan.points[scan.valid], w.n_points, seconds)
+    if cache is not None:
+        cache[(pan_pos, tilt_pos)] = acquired
+    return acquired
 
 
 def uniform_like(
-    scanner: Scanner, window: ScanWindow, dense: Acquired, fine_pos: int, target: int
+    scanner: Scanner,
+    window: ScanWindow,
+    dense: Acquired,
+    fine_pos: int,
+    target: int,
+    cache: dict[tuple[int, int], Acquired] | None = None,
 ) -> Acquired:
     """The uniform raster whose point count is nearest ``target``.
 
@@ -314,7 +341,7 @@ def uniform_like(
         if a >= fine_pos and b >= fine_pos and (a, b) != (fine_pos, fine_pos)
     }
     ranked = sorted(pairs, key=lambda ab: abs(math.log(ab[0] * ab[1] / fine_pos**2 / ratio)))
-    tries = [uniform(scanner, window, a, b) for a, b in ranked[:3]]
+    tries = [uniform(scanner, window, a, b, cache) for a, b in ranked[:3]]
     return min(tries, key=lambda a: abs(math.log(max(a.points.shape[0], 1) / max(target, 1))))
 
 
@@ -363,21 +390,26 @@ def run_object(
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
         result.rows.append(score("dense uniform", dense, truth))
         cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
+        uniforms: dict[tuple[int, int], Acquired] = {}
+        noise_m = float(noise.split(",")[0]) / 1000
         for map_name, model in maps.items():
-            for strategy in strategies:
+            for spec in strategies:
+                strategy = spec.replace(AUTO_NOISE, f"range_noise_m={noise_m:g}")
                 if map_name == "NG" and not flags.ng:
                     continue
-                if map_name == "NG" and strategy.startswith(("range_edges", "refine_edges")):
+                if map_name == "NG" and strategy.startswith(
+                    ("range_edges", "refine_edges", "refine_curvature", "refine_bands")
+                ):
                     continue  # it reads no map: the same windows as with GNG
                 sel = selective(
                     scanner, coarse, (window.n_points, coarse_s), model, strategy, setup, cache
                 )
-                label = f"{strategy} ({map_name})"
+                label = f"{spec} ({map_name})"
                 result.rows.append(score(label, sel, truth))
                 if not flags.uniform:
                     continue
                 same = uniform_like(
-                    scanner, window, dense, setup.fine_pos, int(sel.points.shape[0])
+                    scanner, window, dense, setup.fine_pos, int(sel.points.shape[0]), uniforms
                 )
                 result.rows.append(score(f"uniform = {label}", same, truth))
     finally:
@@ -388,18 +420,36 @@ def run_object(
 # --------------------------------------------------------------------------- the report
 
 
+def share_target(name: str) -> float:
+    """Issue 12's cap on the dense points (and device seconds) for an object of this kind."""
+    family = name.partition(":")[0]
+    return {"keys": 0.7, "dome": 0.1}.get(family, 0.4)
+
+
 def verdict(result: ObjectResult, strategy: str, map_name: str = "GNG") -> tuple[str, bool, bool]:
-    """The two targets for ``strategy`` on one object, as text and flags."""
+    """Issue 12's targets for ``strategy`` on one object, as text and flags.
+
+    Target 1: at least 5 points above the equal-count uniform raster wherever the rule rescans
+    at most 60 % of the dense points (met by default above that). Target 2: within 3 points of
+    dense feature completeness with at most :func:`share_target` of the dense points and device
+    seconds (the featureless dome: its points only).
+    """
     dense = result.row("dense uniform")
     sel = result.row(f"{strategy} ({map_name})")
     same = result.row(f"uniform = {strategy} ({map_name})")
     gain = sel.feature_completeness - same.feature_completeness
     share = sel.points / dense.points
-    t1 = gain >= 5.0
-    t2 = sel.feature_completeness >= dense.feature_completeness - 3.0 and share <= 0.5
+    time_share = sel.seconds / dense.seconds
+    cap = share_target(result.name)
+    t1 = gain >= 5.0 or share > 0.6
+    dome = result.name.startswith("dome")
+    t2 = share <= cap and (dome or time_share <= cap)
+    if not dome:
+        t2 = t2 and sel.feature_completeness >= dense.feature_completeness - 3.0
     text = (
         f"| {result.name} | {sel.feature_completeness:.1f} vs {same.feature_completeness:.1f} "
-        f"({gain:+.1f}) | {'yes' if t1 else 'no'} | {100 * share:.0f} % of dense, "
+        f"({gain:+.1f}) | {'yes' if t1 else 'no'} | {100 * share:.0f} % of points, "
+        f"{100 * time_share:.0f} % of seconds (cap {100 * cap:.0f} %), "
         f"{sel.feature_completeness:.1f} vs dense {dense.feature_completeness:.1f} | "
         f"{'yes' if t2 else 'no'} |"
     )
@@ -435,8 +485,8 @@ def targets(results: Sequence[ObjectResult], strategies: Sequence[str]) -> list[
             "",
             f"Targets, `{strategy}` with the GNG map:",
             "",
-            "| object | feature compl. vs uniform at equal points | >= +5 | "
-            "points, feature compl. vs dense | <= 50 % and within 3 |",
+            "| object | feature compl. vs uniform at equal points | >= +5 (or > 60 %) | "
+            "points, seconds, feature compl. vs dense | within cap and 3 points |",
             "|---|---|---|---|---|",
         ]
         miss1: list[str] = []
@@ -564,6 +614,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             t0 = time.perf_counter()
             results.append(run_object(name, mesh, source, noise, strategies, setup, flags))
             print(f"# {name} at noise {noise}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+            print("\n".join(table(results[-1:])[2:]), file=sys.stderr, flush=True)
         lines = [
             "",
             f"### Range noise {noise.replace(',', ' mm + ')} ppm"
@@ -604,20 +655,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 TARGETS = (
-    "The targets (issue 6): (1) at an equal point count, the selective model's feature "
-    "completeness at tau = 0.25 % D beats the uniform scan's by at least 5 points on most "
-    "objects; (2) it reaches the dense scan's feature completeness, within 3 points, with at "
-    "most half of the dense scan's points. Both are checked below for every rule and object. "
-    "The default rule of `selscan run` is `refine_edges` (on a coarse scan it flags exactly "
-    "`range_edges`' cells; on a fine level's cloud it still finds creases); `paper` is the "
-    "paper's rule, faithful (`docs/architecture.md`, \"ROI strategies\"). A uniform raster's "
-    "feature "
-    "completeness swings with the phase of its step against the features, so read a rule's "
-    "gain over several objects, not one. `RULE@2` is a two-level plan: the first fine level "
-    "at twice the fine step on the rule's cells of the coarse scan, the second at the fine "
-    "step on the rule's cells of the first level's cloud, the same margin at both (a session "
-    "with `levels = 2`, `fine.step_deg` twice the fine step, `level_step_ratio = 0.5`); its "
-    "points, rays and device seconds count both levels."
+    "The targets (issue 12, on every object): (1) at least 5 points of feature completeness "
+    "at tau = 0.25 % D above a uniform raster with as many points, wherever the rule rescans "
+    "at most 60 % of the dense points; (2) within 3 points of the dense raster's feature "
+    "completeness with at most 40 % of its points and 40 % of its device seconds (same scan "
+    "mode, stop-and-shoot here); feature-dense objects (`keys:*`) 70 %; the featureless "
+    "control (`dome:*`) at most 10 % of the dense points, scored on that alone. The default "
+    "rule of `selscan run` is `refine_edges`; `paper` is the paper's rule, faithful "
+    '(`docs/architecture.md`, "ROI strategies"). `range_noise_m=auto` gives a rule the '
+    "run's own range noise (0.2 or 0.5 mm), as a session configured with its rangefinder's "
+    "specification would. A uniform raster's feature completeness swings with the phase of "
+    "its step against the features, so read a rule's gain over several objects, not one. "
+    "`RULE@2` is a two-level plan: the first fine level at twice the fine step on the rule's "
+    "cells of the coarse scan, the second at the fine step on the rule's cells of the first "
+    "level's cloud (a session with `levels = 2`); its points, rays and device seconds count "
+    "both levels."
 )
 
 
