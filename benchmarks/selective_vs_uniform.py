@@ -135,7 +135,9 @@ class ObjectResult:
 # --------------------------------------------------------------------------- the world
 
 
-def objects(quick: bool, only: Sequence[str]) -> Iterator[tuple[str, Mesh, str]]:
+def objects(
+    quick: bool, only: Sequence[str], mesh_dir: Path = MESH_DIR
+) -> Iterator[tuple[str, Mesh, str]]:
     """(name, mesh in the scanner frame, scansim option naming it) of every object."""
     names = list(SCENES) if not quick or only else ["figurine"]
     if not quick:
@@ -143,10 +145,10 @@ def objects(quick: bool, only: Sequence[str]) -> Iterator[tuple[str, Mesh, str]]
     for name in names:
         if not only or name in only:
             yield name, build_scene(name), f"scene={name}"
-    if (quick and not only) or not MESH_DIR.is_dir():
+    if (quick and not only) or not mesh_dir.is_dir():
         return
     tmp = Path(tempfile.mkdtemp(prefix="selscan-bench-"))
-    for path in sorted(MESH_DIR.glob("*")):
+    for path in sorted(mesh_dir.glob("*")):
         if path.suffix.lower() not in (".obj", ".ply", ".stl", ".off") or (
             only and path.stem not in only
         ):
@@ -566,6 +568,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="strategies to compare, ';'-separated, each NAME or NAME:key=value,...",
     )
     parser.add_argument("--max-samples", type=int, help="cap on the ground-truth sample")
+    parser.add_argument(
+        "--mesh-dir",
+        type=Path,
+        default=MESH_DIR,
+        help=f"folder of shared meshes (default {MESH_DIR}; from a git worktree, name it)",
+    )
     margin = parser.add_mutually_exclusive_group()
     margin.add_argument("--margin", type=float, help="margin around each cell, degrees")
     margin.add_argument(
@@ -610,7 +618,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for level in levels:
         noise = NOISE_LEVELS[level]
         results = []
-        for name, mesh, source in objects(args.quick, only):
+        for name, mesh, source in objects(args.quick, only, args.mesh_dir):
             t0 = time.perf_counter()
             results.append(run_object(name, mesh, source, noise, strategies, setup, flags))
             print(f"# {name} at noise {noise}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
@@ -643,6 +651,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             command += f" {flag} {value}"
     if args.margin is not None:
         command += f" --margin {args.margin:g}"
+    if args.no_ng:
+        command += " --no-ng"
+    if args.no_uniform:
+        command += " --no-uniform"
+    if args.mesh_dir != MESH_DIR:
+        command += f" --mesh-dir {args.mesh_dir}"
     if args.strategies != ";".join(DEFAULT_RULES):
         command += f" --strategies '{args.strategies}'"
     elapsed = time.perf_counter() - started
