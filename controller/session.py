@@ -13,29 +13,26 @@ from pathlib import Path
 from typing import Any, TypedDict, Unpack
 
 from controller.config import SessionConfig, validate_config
-from controller.errors import ConfigError, NotASessionError, SessionAborted, SessionStorageError
+from controller.errors import (
+    ConfigError,
+    InconsistentSessionError,
+    NotASessionError,
+    RebuildNeedsTheHead,
+    SessionAborted,
+    SessionStorageError,
+)
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
 from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
 from controller.session_keys import MERGED
-from controller.store import SessionStore
+from controller.session_result import merged_damage, result_from_store
+from controller.store import DamagedFileError, SessionStore
+from controller.stored_counts import StoredCounts, stored_counts
 from drivers.errors import ScannerError
 from drivers.interface import ScannerDriver
 from drivers.registry import create_driver
 
-RESULT_KEYS = (
-    "session_dir",
-    "state",
-    "points_coarse",
-    "points_fine",
-    "points_total",
-    "rois",
-    "levels",
-    "device_seconds",
-    "wall_seconds",
-    "merged",
-)
 DriverFactory = Callable[[SessionConfig], ScannerDriver]
 
 
@@ -75,6 +72,8 @@ class SessionOutcome:
     result: dict[str, Any]
     error: BaseException | None
     store: SessionStore
+    nothing_to_do: bool = False
+    """A resume found the session done, with its merged model whole: nothing ran."""
 
     @property
     def exit_code(self) -> ExitCode:
@@ -83,55 +82,28 @@ class SessionOutcome:
 
 
 def exit_code_for(error: BaseException | None) -> ExitCode:
-    """Map an error to its documented exit code (0 for none)."""
+    """Map an error to its documented exit code (0 for none).
+
+    A session file that cannot be read back (damaged, or contradicting the others) is
+    unreadable input (3), as ``status`` and ``report`` say of it; 6 is kept for a store that
+    cannot be written (a full disk, no permission, another controller holding it).
+    """
     if error is None:
         return ExitCode.OK
     if isinstance(error, SessionAborted | KeyboardInterrupt):
         return ExitCode.ABORTED
     if isinstance(error, ConfigError):
         return ExitCode.USAGE
-    if isinstance(error, NotASessionError):
+    if isinstance(
+        error,
+        NotASessionError | DamagedFileError | InconsistentSessionError | RebuildNeedsTheHead,
+    ):
         return ExitCode.INPUT
     if isinstance(error, ScannerError):
         return ExitCode.DEVICE
     if isinstance(error, SessionStorageError | OSError):
         return ExitCode.STORAGE
     return ExitCode.INTERNAL
-
-
-def empty_result(state: str = "not_started") -> dict[str, Any]:
-    """The ``--json`` object of a session that never started."""
-    return {
-        "session_dir": None,
-        "state": state,
-        "points_coarse": 0,
-        "points_fine": 0,
-        "points_total": 0,
-        "rois": 0,
-        "levels": 0,
-        "device_seconds": 0.0,
-        "wall_seconds": 0.0,
-        "merged": None,
-    }
-
-
-def result_from_manifest(store: SessionStore) -> dict[str, Any]:
-    """The ``--json`` object, from what the manifest holds."""
-    m = store.read_manifest()
-    coarse, fine = int(m.get("points_coarse", 0)), int(m.get("points_fine", 0))
-    merged = m.get("merged")
-    return {
-        "session_dir": str(store.root),
-        "state": m.get("state", "idle"),
-        "points_coarse": coarse,
-        "points_fine": fine,
-        "points_total": coarse + fine,
-        "rois": int(m.get("rois", 0)),
-        "levels": int(m.get("config", {}).get("levels", 1)),
-        "device_seconds": float(m.get("device_seconds", 0.0)),
-        "wall_seconds": float(m.get("wall_seconds", 0.0)),
-        "merged": str(store.root / merged) if merged else None,
-    }
 
 
 class SessionHooks(TypedDict, total=False):
@@ -185,8 +157,32 @@ def _execute_locked(
         job.run()
     except (Exception, KeyboardInterrupt) as err:
         error = err
+    counts = _counts(store)
+    totals = _totals(job, counts)
+    try:
+        recorder.finish(job.state, totals, error)
+    except SessionStorageError as err:  # the disk failed as well: report the first error
+        error = error or err
+    result = result_from_store(store, recorder.manifest, counts)
+    return SessionOutcome(job.state, result, error, store)
+
+
+def _counts(store: SessionStore) -> StoredCounts | None:
+    """What the session holds on disk now, or None when its rasters cannot be counted."""
+    try:
+        return stored_counts(store)
+    except SessionStorageError:
+        return None
+
+
+def _totals(job: ScanJob, counts: StoredCounts | None) -> dict[str, Any]:
+    """The manifest's totals: counted on disk, so a run that stopped early counts its rows.
+
+    The job's own totals miss what a stage stored before it stopped (the rows of a lost link,
+    an abort, a full disk); for a finished session both agree.
+    """
     t = job.totals
-    totals = {
+    totals: dict[str, Any] = {
         "points_coarse": t.points_coarse,
         "points_fine": t.points_fine,
         "points_merged": t.merged_points,
@@ -195,13 +191,17 @@ def _execute_locked(
         "device_seconds": round(t.device_seconds, 6),
         "per_level": {str(k): v for k, v in t.per_level.items()},
     }
+    if counts is not None:
+        totals.update(
+            points_coarse=counts.points_coarse,
+            points_fine=counts.points_fine,
+            rays=counts.rays_coarse + counts.rays_fine,
+            rois=counts.rois,
+            device_seconds=round(counts.device_seconds, 6),
+        )
     if job.state == "done":
         totals["merged"] = MERGED  # relative to the session root
-    try:
-        recorder.finish(job.state, totals, error)
-    except SessionStorageError as err:  # the disk failed as well: report the first error
-        error = error or err
-    return SessionOutcome(job.state, result_from_manifest(store), error, store)
+    return totals
 
 
 def start_session(
@@ -232,16 +232,22 @@ def resume_session(
     session_dir: Path,
     *,
     device_url: str | None = None,
+    rebuild: bool = False,
     **hooks: Unpack[SessionHooks],
 ) -> SessionOutcome:
     """Continue a session from what its directory holds (optionally at a new device URL).
 
+    A done session is left as it is (``nothing_to_do``), or, when its merged model is damaged
+    or missing, reported with that error. With ``rebuild``, a done session's merged model (and
+    any damaged model or plan) is made again from its stored rasters, without the head.
     ``hooks`` are those of :func:`start_session` (:class:`SessionHooks`).
 
     Raises
     ------
     SessionStorageError
-        When the directory is not a session; ConfigError when its config no longer validates.
+        When the directory is not a session; ConfigError when its config no longer validates
+        or ``rebuild`` is asked of a session that is not done; RebuildNeedsTheHead when a
+        rebuild finds rows missing.
     """
     store = SessionStore.open(session_dir)
     manifest = store.read_manifest()
@@ -253,10 +259,41 @@ def resume_session(
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, where)
-    if manifest.get("state") == "done":  # nothing to run or write: no lock (a read-only copy)
-        return SessionOutcome("done", result_from_manifest(store), None, store)
+    state = manifest.get("state")
+    if state == "done" and rebuild:
+        return _rebuild(config, store, manifest, hooks)
+    if state == "done":  # nothing to run or write: no lock (a read-only copy)
+        return SessionOutcome("done", result_from_store(store), merged_damage(store), store, True)
+    if rebuild:
+        raise ConfigError(
+            f"{store.root} is {state}, not done: --rebuild remakes a finished session's merged "
+            f"model; finish this one on the head with `selscan resume {store.root}`"
+        )
     driver = _driver(config, hooks)
     if device_url:
         manifest["config"] = config.model_dump(mode="json")
         store.write_manifest(manifest)
     return _execute(config, store, driver, hooks)
+
+
+def _rebuild(
+    config: SessionConfig, store: SessionStore, manifest: dict[str, Any], hooks: SessionHooks
+) -> SessionOutcome:
+    """Run a done session's stages again on its stored rasters, with the recorded head."""
+    from controller.rebuild import StoredHead, check_rebuildable, device_from_dict
+
+    try:
+        info = device_from_dict(manifest["device"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise DamagedFileError(store.manifest_path, "manifest", f"device record: {err}") from err
+    with store.lock():
+        check_rebuildable(store)
+        damage = merged_damage(store)
+        if damage is not None and damage.path.exists():  # kept aside, never overwritten
+            moved = store.quarantine(damage.path)
+            store.append_event(
+                {"time": now_iso(), "kind": "quarantined", "path": str(damage.path),
+                 "moved_to": str(moved), "reason": str(damage)}
+            )  # fmt: skip
+        head = StoredHead(info, str(store.root))
+        return _execute_locked(config, store, head, hooks)

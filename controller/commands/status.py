@@ -28,40 +28,40 @@ def collect(session_dir: Path) -> dict[str, object]:
 
     Points and ROIs are counted from the stored rasters and plans, not taken from the
     manifest's totals, which a run writes only when it ends (an interrupted one has none).
-    Damaged files are left out of the counts and named under ``damaged``.
+    Rasters are counted against the plan: the coarse scan and every window of the ROI plans
+    stored so far. Damaged files are left out of the counts and named under ``damaged``; so is
+    a done session's damaged or missing merged model (``rebuild`` is then true).
     """
-    from controller.session import result_from_manifest
-    from controller.store import DamagedFileError, SessionStore
+    from controller.session_result import merged_damage, result_from_store
+    from controller.store import SessionStore
     from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
     if not store.manifest_path.exists():
         store = SessionStore.open(session_dir)  # raises the "not a session" error
     manifest = store.read_manifest()
-    rasters = {}
-    for key in store.rasters():
-        try:  # a damaged file is listed under "damaged" (by stored_counts) and skipped
-            data = store.read_raster(key, on_damaged=lambda _: None)
-        except DamagedFileError:
-            continue
-        rasters[key.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
-    last_run = manifest.get("runs", [{}])[-1]
     counts = stored_counts(store)
+    rasters = {r.name: {"rows_done": r.rows_done, "rows": r.rows} for r in counts.rasters}
+    last_run = manifest.get("runs", [{}])[-1]
+    result = result_from_store(store, manifest, counts)
+    damaged = [str(err) for err in counts.damaged]
+    bad_merged = merged_damage(store) if manifest.get("state") == "done" else None
+    if bad_merged is not None:
+        damaged.append(str(bad_merged))
+        result["merged"] = None
     return {
-        **result_from_manifest(store),
-        "points_coarse": counts.points_coarse,
-        "points_fine": counts.points_fine,
-        "points_total": counts.points_total,
-        "rois": counts.rois,
+        **result,
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
         "device": manifest.get("device", {}).get("model"),
-        "rasters_complete": sum(r["rows_done"] >= r["rows"] for r in rasters.values()),
+        "rasters_complete": counts.rasters_complete,
+        "rasters_planned": max(counts.rasters_planned, len(rasters)),
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
         "grid": manifest.get("grid"),
-        "damaged": [str(err) for err in counts.damaged],
+        "damaged": damaged,
+        "rebuild": bad_merged is not None,
     }
 
 
@@ -114,13 +114,24 @@ def handle(args: argparse.Namespace) -> int:
         f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "
         f"{status['rois']} ROIs ({status['rays']} rays stored)"
     )
-    print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
+    print(
+        f"rasters     {status['rasters_complete']} complete of {status['rasters_planned']} "
+        f"planned ({len(rasters)} begun)"
+    )
     for key in partial:
         print(f"  partial   {key}: {rasters[key]['rows_done']} of {rasters[key]['rows']} rows")
     for damage in status["damaged"]:  # type: ignore[attr-defined]
         print(f"damaged     {damage}")
     if status["merged"]:
         print(f"merged      {status['merged']}")
+    elif status["rebuild"]:
+        print(
+            f"next        selscan resume {status['session_dir']} --rebuild (remakes the merged "
+            "model from the stored rasters, no head needed)"
+        )
     elif status["resumable"]:
-        print(f"next        selscan resume {status['session_dir']}")
+        print(
+            f"next        selscan resume {status['session_dir']} (add --device URL if the "
+            "head's address changed)"
+        )
     return int(ExitCode.OK)
