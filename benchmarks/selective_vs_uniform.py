@@ -557,6 +557,33 @@ def write_section(text: str) -> None:
     RESULTS.write_text(new)
 
 
+def command_line(args: argparse.Namespace, default: Setup) -> str:
+    """The command that reproduces this run, its non-default options spelled out."""
+    command = "python benchmarks/selective_vs_uniform.py" + (" --quick" if args.quick else "")
+    if args.objects:
+        command += f" --objects {args.objects}"
+    if args.noise != "tau,default":
+        command += f" --noise {args.noise}"
+    for flag, value, usual in (
+        ("--coarse-pos", args.coarse_pos, default.coarse_pos),
+        ("--seed", args.seed, default.seed),
+        ("--margin-pos", args.margin_pos, MARGIN_POS),
+    ):
+        if value != usual:
+            command += f" {flag} {value}"
+    if args.margin is not None:
+        command += f" --margin {args.margin:g}"
+    if args.no_ng:
+        command += " --no-ng"
+    if args.no_uniform:
+        command += " --no-uniform"
+    if args.mesh_dir != MESH_DIR:
+        command += f" --mesh-dir {args.mesh_dir}"
+    if args.strategies != ";".join(DEFAULT_RULES):
+        command += f" --strategies '{args.strategies}'"
+    return command
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one scene, smaller ground truth")
@@ -637,28 +664,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ]
         print("\n".join(lines), flush=True)
         sections.append("\n".join(lines))
-    command = "python benchmarks/selective_vs_uniform.py" + (" --quick" if args.quick else "")
-    if args.objects:
-        command += f" --objects {args.objects}"
-    if args.noise != "tau,default":
-        command += f" --noise {args.noise}"
-    for flag, value, usual in (
-        ("--coarse-pos", args.coarse_pos, default.coarse_pos),
-        ("--seed", args.seed, default.seed),
-        ("--margin-pos", args.margin_pos, MARGIN_POS),
-    ):
-        if value != usual:
-            command += f" {flag} {value}"
-    if args.margin is not None:
-        command += f" --margin {args.margin:g}"
-    if args.no_ng:
-        command += " --no-ng"
-    if args.no_uniform:
-        command += " --no-uniform"
-    if args.mesh_dir != MESH_DIR:
-        command += f" --mesh-dir {args.mesh_dir}"
-    if args.strategies != ";".join(DEFAULT_RULES):
-        command += f" --strategies '{args.strategies}'"
+    command = command_line(args, default)
     elapsed = time.perf_counter() - started
     text = "\n".join([SECTION, "", TARGETS, "", intro(setup, command, elapsed), *sections, ""])
     text += "\n"
