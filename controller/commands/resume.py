@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+from controller.commands.ui import add_run_flags, live_starter
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -31,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "stored rasters, without the head",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    add_run_flags(p)
     p.set_defaults(handler=handle)
 
 
@@ -45,4 +47,6 @@ def handle(args: argparse.Namespace) -> int:
             args.session_dir, device_url=args.device, rebuild=args.rebuild, **kwargs
         )
 
+    if args.ui is not None:
+        return execute("resume", live_starter(starter, args.ui, args.ui_remote), args.json)
     return execute("resume", starter, args.json)
