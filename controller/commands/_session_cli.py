@@ -55,6 +55,12 @@ class OperatorInterrupts:
         self.job.request_abort("the operator (Ctrl-C)")
         raise KeyboardInterrupt
 
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        """Job listener: after a pause ends, by any prompt (the terminal's or the console's),
+        the next Ctrl-C pauses again instead of aborting."""
+        if event.get("kind") == "resumed":
+            self.count = 0
+
     def terminate(self, signum: int, frame: FrameType | None) -> None:
         """SIGTERM: abort at once, making the head safe; the message says it was SIGTERM."""
         if self.job is not None:
@@ -108,7 +114,7 @@ def _human_report(result: dict[str, Any]) -> None:
 def execute(command: str, starter: Starter, json_output: bool, **kwargs: Any) -> int:
     """Run a session through ``starter`` with operator controls, then report it."""
     interrupts = OperatorInterrupts()
-    listeners: list[JobListener] = []
+    listeners: list[JobListener] = [interrupts]
     reporter = None
     if ProgressReporter.wanted(json_output):
         reporter = ProgressReporter()
