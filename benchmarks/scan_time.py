@@ -37,7 +37,7 @@ from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
 from drivers.registry import create_driver
-from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
+from selscan.device_time import HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
 from selscan.selection import ScanCloud
 from selscan.windows import ScanWindow
@@ -58,8 +58,9 @@ class TimedScanner(svu.Scanner):
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
-        link = self.driver._require_link()  # type: ignore[attr-defined]
-        self.timing = HeadTiming.from_queries({op: link.query_float(op) for op in TIMING_QUERIES})
+        if self.info.timing is None:
+            raise RuntimeError(f"{self.info.model} reports no timing to predict device time")
+        self.timing: HeadTiming = self.info.timing
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""

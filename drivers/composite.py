@@ -26,14 +26,17 @@ from drivers import protocol as p
 from drivers.errors import (
     DeviceConnectionError,
     DeviceTimeoutError,
+    LimitError,
     ProtocolError,
     escape_device_text,
 )
 from drivers.interface import (
+    STOP_AND_SHOOT,
     DeviceInfo,
     Measurement,
     SampleBlock,
     SampleFlags,
+    ScanSettings,
     strength_from_device,
 )
 from drivers.lifecycle import ContextManagedDriver
@@ -240,6 +243,11 @@ class CompositeScannerDriver(ContextManagedDriver):
             tilt=tilt.info(),
             extra={"ptu_version": version, "rangefinder": name},
             beam_offset_m=self.beam_offset_m,
+            # No timing: a shot's time is the host's round trips to the rangefinder, which
+            # neither unit reports (and the device clock is the host's).
+            timing=None,
+            motion_bounds=ptu.motion_bounds(),
+            scan_modes=(STOP_AND_SHOOT,),
         )
 
     def close(self) -> None:
@@ -273,6 +281,25 @@ class CompositeScannerDriver(ContextManagedDriver):
     def events(self) -> list[DeviceEvent]:
         """Take the PTU's unprompted limit events seen so far."""
         return self._require()[0].events()
+
+    def set_scan(self, settings: ScanSettings) -> DeviceInfo:
+        """Stop-and-shoot only; sets serpentine order and the PTU's speed and acceleration.
+
+        Raises
+        ------
+        LimitError
+            For continuous mode (the host triggers every shot), or a speed or acceleration
+            outside the PTU's bounds.
+        """
+        ptu = self._require()[0]
+        if settings.mode != STOP_AND_SHOOT:
+            raise LimitError(
+                f"the composite scanner scans stop-and-shoot only (its host triggers every "
+                f'shot), not {settings.mode}: set [scan] mode = "stop_and_shoot"'
+            )
+        ptu.set_motion(settings.speed_deg_s, settings.accel_deg_s2)
+        self.serpentine = settings.serpentine
+        return self.identify()
 
     # ------------------------------------------------------------------ motion and laser
 

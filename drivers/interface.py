@@ -17,7 +17,11 @@ from typing import Final, Protocol, Self, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from selscan.device_time import HeadTiming
 from selscan.windows import ScanWindow
+
+STOP_AND_SHOOT: Final = "stop_and_shoot"
+CONTINUOUS: Final = "continuous"
 
 
 class SampleFlags(enum.IntFlag):
@@ -69,6 +73,71 @@ class AxisInfo:
 
 
 @dataclass(frozen=True)
+class AxisMotionBounds:
+    """What one axis accepts: speeds (deg/s) and accelerations (deg/s^2), inclusive.
+
+    ``speed_names`` are the head's words for the speed bounds (``PL``/``PU``), so a refusal
+    can name the bound the operator would look up.
+    """
+
+    min_speed_deg_s: float
+    max_speed_deg_s: float
+    min_accel_deg_s2: float
+    max_accel_deg_s2: float
+    speed_names: tuple[str, str] = ("lower speed bound", "upper speed bound")
+
+
+@dataclass(frozen=True)
+class MotionBounds:
+    """The speed and acceleration bounds of both axes, as the head reported them at connect."""
+
+    pan: AxisMotionBounds
+    tilt: AxisMotionBounds
+
+    @property
+    def top_speed_deg_s(self) -> float:
+        """The fastest speed both axes accept: the default sweep speed."""
+        return min(self.pan.max_speed_deg_s, self.tilt.max_speed_deg_s)
+
+    @property
+    def max_accel_deg_s2(self) -> float:
+        """The highest acceleration both axes accept."""
+        return min(self.pan.max_accel_deg_s2, self.tilt.max_accel_deg_s2)
+
+
+@dataclass(frozen=True)
+class ScanSettings:
+    """How rasters run: the mode, and the speed and acceleration of both axes.
+
+    ``speed_deg_s`` and ``accel_deg_s2`` apply to pan and tilt alike (the sweep runs along pan,
+    the tilt steps between rows); None leaves the axis's setting as it is.
+    """
+
+    mode: str = STOP_AND_SHOOT
+    serpentine: bool = False
+    speed_deg_s: float | None = None
+    accel_deg_s2: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in (STOP_AND_SHOOT, CONTINUOUS):
+            raise ValueError(f"scan mode {self.mode!r} is not {STOP_AND_SHOOT!r} or {CONTINUOUS!r}")
+
+    @property
+    def mode_bits(self) -> int:
+        """The ``$RS`` mode bits (docs/protocol.md 6.1): 1 continuous, 2 serpentine."""
+        return (1 if self.mode == CONTINUOUS else 0) | (2 if self.serpentine else 0)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON form, as the manifest records it."""
+        return {
+            "mode": self.mode,
+            "serpentine": self.serpentine,
+            "speed_deg_s": self.speed_deg_s,
+            "accel_deg_s2": self.accel_deg_s2,
+        }
+
+
+@dataclass(frozen=True)
 class DeviceInfo:
     """What :meth:`ScannerDriver.identify` reports.
 
@@ -76,6 +145,11 @@ class DeviceInfo:
     crossing of the pan and tilt axes (metres); it belongs to the device description because
     every conversion of (pan, tilt, range) to a point needs it
     (:func:`selscan.geometry.points_from_polar`).
+
+    ``timing`` is the head's timing in force (speeds, accelerations, top speeds, resolution),
+    what :mod:`selscan.device_time` predicts device seconds from; None for a head that cannot
+    report it. ``motion_bounds`` is what :meth:`ScannerDriver.set_scan` accepts (None: the
+    driver changes no speed), ``scan_modes`` the modes its rasters can run in.
     """
 
     model: str
@@ -86,6 +160,14 @@ class DeviceInfo:
     tilt: AxisInfo
     extra: dict[str, str] = field(default_factory=dict)
     beam_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    timing: HeadTiming | None = None
+    motion_bounds: MotionBounds | None = None
+    scan_modes: tuple[str, ...] = (STOP_AND_SHOOT,)
+
+    @property
+    def supports_continuous(self) -> bool:
+        """Whether rasters can sweep continuously (shots triggered by position)."""
+        return CONTINUOUS in self.scan_modes
 
 
 @dataclass(frozen=True)
@@ -172,4 +254,15 @@ class ScannerDriver(Protocol):
 
     def device_seconds(self) -> float:
         """The device clock: motion and measurement time since power-up, in seconds."""
+        ...
+
+    def set_scan(self, settings: ScanSettings) -> DeviceInfo:
+        """Run the next rasters as ``settings`` says; returns the description now in force.
+
+        Raises
+        ------
+        LimitError
+            Before anything is sent, for a mode the head lacks (not in ``scan_modes``) or a
+            speed or acceleration outside ``motion_bounds``, naming the bound.
+        """
         ...

@@ -2,13 +2,17 @@
 
 Every driver needs the same two methods of :class:`drivers.interface.ScannerDriver`; inherit
 :class:`ContextManagedDriver` to get them (a third-party driver can too) instead of writing
-them again. The driver supplies ``is_open``, ``open()``, ``safe_stop()`` and ``close()``.
+them again. The driver supplies ``is_open``, ``open()``, ``safe_stop()`` and ``close()``. The
+mixin also gives a driver that scans only stop-and-shoot at its own speeds its ``set_scan``.
 """
 
 from __future__ import annotations
 
 from types import TracebackType
 from typing import Protocol, TypeVar
+
+from drivers.errors import LimitError
+from drivers.interface import STOP_AND_SHOOT, DeviceInfo, ScanSettings
 
 
 class _Lifecycle(Protocol):
@@ -22,6 +26,8 @@ class _Lifecycle(Protocol):
     def safe_stop(self) -> None: ...
 
     def close(self) -> None: ...
+
+    def identify(self) -> DeviceInfo: ...
 
 
 _Driver = TypeVar("_Driver", bound=_Lifecycle)
@@ -48,3 +54,22 @@ class ContextManagedDriver:
     ) -> None:
         self.safe_stop()
         self.close()
+
+    def set_scan(self: _Lifecycle, settings: ScanSettings) -> DeviceInfo:
+        """The default for a driver that scans one way: stop-and-shoot at its own speeds.
+
+        A driver that can sweep or change speeds overrides this (see the serial driver).
+
+        Raises
+        ------
+        LimitError
+            For continuous mode or a speed or acceleration, which this driver cannot set.
+        """
+        info = self.identify()
+        if settings.mode != STOP_AND_SHOOT:
+            raise LimitError(f"{info.model} scans stop-and-shoot only, not {settings.mode}")
+        if settings.serpentine:
+            raise LimitError(f"{info.model} does not scan rows backwards (serpentine)")
+        if settings.speed_deg_s is not None or settings.accel_deg_s2 is not None:
+            raise LimitError(f"{info.model} does not let selscan set its speed or acceleration")
+        return info

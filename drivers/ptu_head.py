@@ -17,9 +17,17 @@ from dataclasses import dataclass
 import serial
 
 from drivers import protocol as p
-from drivers.errors import DeviceConnectionError, ProtocolError, ScannerError
+from drivers.errors import (
+    DeviceConnectionError,
+    DeviceFault,
+    LimitError,
+    ProtocolError,
+    ScannerError,
+)
+from drivers.interface import AxisMotionBounds, MotionBounds
 from drivers.raster_rows import AxisUnits
 from drivers.serial_link import DeviceEvent, SerialLink
+from selscan.device_time import AxisTiming, HeadTiming
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +51,18 @@ class Motion:
 
 # What a host may assume until it has read PS/TS/PA/TA (docs/protocol.md section 2).
 ASSUMED_MOTION = Motion(p.HOST_ASSUMES.speed_pos_s, p.HOST_ASSUMES.speed_pos_s, 2000, 2000)
+#: The accelerations ``PA``/``TA`` accept (positions/s^2, docs/protocol.md section 2). No
+#: command reports this bound, so it is the dialect's documented range; a head that holds
+#: less answers E005, which :meth:`PtuHead.set_motion` reports as a LimitError as well.
+ACCEL_BOUNDS_POS_S2 = (1, 100000)
+
+
+@dataclass(frozen=True)
+class SpeedBounds:
+    """``PL``/``PU`` and ``TL``/``TU`` as read at connect (positions/s)."""
+
+    pan: tuple[int, int]
+    tilt: tuple[int, int]
 
 
 class PtuHead:
@@ -57,6 +77,7 @@ class PtuHead:
         self.motion = ASSUMED_MOTION
         self.pos = (0, 0)
         self._axes: tuple[AxisUnits, AxisUnits] | None = None
+        self.speed_bounds: SpeedBounds | None = None
 
     @property
     def link(self) -> SerialLink:
@@ -112,6 +133,8 @@ class PtuHead:
             pan, tilt = self._read_limits()
         link = self._link
         self.motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
+        pl, pu, tl, tu = (max(1, link.query_int(op)) for op in ("PL", "PU", "TL", "TU"))
+        self.speed_bounds = SpeedBounds((pl, max(pl, pu)), (tl, max(tl, tu)))
         self.read_position()
         self._axes = (pan, tilt)
         return pan, tilt
@@ -121,6 +144,90 @@ class PtuHead:
         pan_limits = (link.query_int("PN"), link.query_int("PX"), link.query_float("PR"))
         tilt_limits = (link.query_int("TN"), link.query_int("TX"), link.query_float("TR"))
         return AxisUnits.checked(*pan_limits, "pan"), AxisUnits.checked(*tilt_limits, "tilt")
+
+    def timing(self, settle_s: float, measure_s: float) -> HeadTiming:
+        """The head's timing in force, for :mod:`selscan.device_time` (after :meth:`read_axes`).
+
+        ``settle_s`` and ``measure_s`` are what no command reports (the rangefinder's part).
+        """
+        pan, tilt = self.axes
+        bounds = self._bounds()
+        m = self.motion
+        return HeadTiming(
+            AxisTiming(m.pan_speed, m.pan_accel, pan.deg_per_pos, max(m.pan_speed, bounds.pan[1])),
+            AxisTiming(
+                m.tilt_speed, m.tilt_accel, tilt.deg_per_pos, max(m.tilt_speed, bounds.tilt[1])
+            ),
+            settle_s,
+            measure_s,
+        )
+
+    def motion_bounds(self) -> MotionBounds:
+        """What :meth:`set_motion` accepts, in degrees (after :meth:`read_axes`)."""
+        pan, tilt = self.axes
+        bounds = self._bounds()
+
+        def axis(units: AxisUnits, speeds: tuple[int, int], prefix: str) -> AxisMotionBounds:
+            dpp = units.deg_per_pos
+            return AxisMotionBounds(
+                speeds[0] * dpp,
+                speeds[1] * dpp,
+                ACCEL_BOUNDS_POS_S2[0] * dpp,
+                ACCEL_BOUNDS_POS_S2[1] * dpp,
+                (f"{prefix}L", f"{prefix}U"),
+            )
+
+        return MotionBounds(axis(pan, bounds.pan, "P"), axis(tilt, bounds.tilt, "T"))
+
+    def _bounds(self) -> SpeedBounds:
+        if self.speed_bounds is None:
+            raise DeviceConnectionError("the driver is not connected")
+        return self.speed_bounds
+
+    def set_motion(self, speed_deg_s: float | None, accel_deg_s2: float | None) -> None:
+        """Set both axes' speed (``PS``/``TS``) and acceleration (``PA``/``TA``) in degrees.
+
+        None leaves a setting as it is. Every value is checked against the bounds read at
+        connect before anything is sent.
+
+        Raises
+        ------
+        LimitError
+            Naming the axis, the value in degrees and positions, and the bound it breaks;
+            also when the head itself refuses a value (E004, E005).
+        """
+        pan, tilt = self.axes
+        bounds = self._bounds()
+        m = self.motion
+        settings = {
+            "PS": m.pan_speed, "TS": m.tilt_speed, "PA": m.pan_accel, "TA": m.tilt_accel
+        }  # fmt: skip
+        wanted = (
+            (speed_deg_s, "S", "speed", "/s", {"P": bounds.pan, "T": bounds.tilt}),
+            (accel_deg_s2, "A", "acceleration", "/s^2", dict.fromkeys("PT", ACCEL_BOUNDS_POS_S2)),
+        )
+        commands: list[p.Command] = []
+        for value, op, what, unit, limits in wanted:
+            if value is None:
+                continue
+            for prefix, units in (("P", pan), ("T", tilt)):
+                names = (
+                    (f"lower speed bound {prefix}L", f"upper speed bound {prefix}U")
+                    if op == "S"
+                    else ("lowest acceleration", "acceleration bound")
+                )
+                axis = "pan" if prefix == "P" else "tilt"
+                pos = _checked(value, units, limits[prefix], names, axis, what, unit)
+                settings[prefix + op] = pos
+                commands.append(p.Command(prefix + op, pos))
+        try:
+            for command in commands:
+                self._link.exchange(command)
+        except DeviceFault as err:
+            if err.code not in (p.ErrorCode.SPEED_OUT_OF_RANGE, p.ErrorCode.ACCEL_OUT_OF_RANGE):
+                raise
+            raise LimitError(f"{self.name} refused the setting: {err.message}", err.code) from err
+        self.motion = Motion(*(settings[op] for op in ("PS", "TS", "PA", "TA")))
 
     def read_position(self) -> tuple[int, int]:
         """Ask both axes where they stand (after a reset they may not be where we left them)."""
@@ -203,3 +310,32 @@ class PtuHead:
             f"lost the link to {where} during a raster and could not reconnect within "
             f"{timeouts.reconnect_s:.3g} s ({last}); check the cable and the head's power"
         ) from cause
+
+
+def _checked(
+    value: float,
+    units: AxisUnits,
+    limits: tuple[int, int],
+    names: tuple[str, str],
+    axis: str,
+    what: str,
+    unit: str,
+) -> int:
+    """``value`` (degrees) in whole positions, refused outside ``limits`` (positions).
+
+    ``unit`` is the time part (``/s``, ``/s^2``) of both the degree and the position unit.
+    """
+    dpp = units.deg_per_pos
+    if not (value > 0 and value < float("inf")):
+        raise LimitError(f"{axis} {what} {value!r} deg{unit} must be a positive number")
+    pos = round(value / dpp)
+    lo, hi = limits
+    if pos > hi or pos < lo:
+        side, bound = (names[1], hi) if pos > hi else (names[0], lo)
+        raise LimitError(
+            f"{axis} {what} {value:g} deg{unit} ({pos} positions{unit}) is "
+            f"{'above' if pos > hi else 'below'} the head's {side} = {bound} positions{unit} "
+            f"({bound * dpp:.4g} deg{unit}); choose a value in {lo * dpp:.4g} .. "
+            f"{hi * dpp:.4g} deg{unit}"
+        )
+    return pos

@@ -36,10 +36,13 @@ from drivers.errors import (
     ScannerError,
 )
 from drivers.interface import (
+    CONTINUOUS,
+    STOP_AND_SHOOT,
     DeviceInfo,
     Measurement,
     SampleBlock,
     SampleFlags,
+    ScanSettings,
     strength_from_device,
 )
 from drivers.lifecycle import ContextManagedDriver
@@ -214,6 +217,9 @@ class SerialScannerDriver(ContextManagedDriver):
             tilt.info(),
             {"port": str(getattr(link.port, "port", "") or ""), "baud": str(link.port.baudrate)},
             beam_offset_m=self.beam_offset_m,
+            timing=head.timing(p.HOST_ASSUMES.settle_s, p.HOST_ASSUMES.measure_s),
+            motion_bounds=head.motion_bounds(),
+            scan_modes=(STOP_AND_SHOOT, CONTINUOUS),
         )
         log.info("connected to %s %s", identity.model, identity.serial)
 
@@ -263,6 +269,27 @@ class SerialScannerDriver(ContextManagedDriver):
     def events(self) -> list[DeviceEvent]:
         """Take the unprompted events (limit hits, faults) seen so far."""
         return self._require_head().events()
+
+    def set_scan(self, settings: ScanSettings) -> DeviceInfo:
+        """Set the raster mode, speed and acceleration of the next rasters (both modes).
+
+        The speed and acceleration are checked against ``PL``..``PU`` / ``TL``..``TU`` and
+        the acceleration range before anything is sent; the returned description's
+        ``timing`` is the one now in force.
+
+        Raises
+        ------
+        LimitError
+            Naming the bound a value breaks.
+        """
+        head = self._require_head()
+        info = self.identify()
+        head.set_motion(settings.speed_deg_s, settings.accel_deg_s2)
+        self.mode = p.RasterMode(settings.mode_bits)
+        self._info = dataclasses.replace(
+            info, timing=head.timing(p.HOST_ASSUMES.settle_s, p.HOST_ASSUMES.measure_s)
+        )
+        return self._info
 
     # ------------------------------------------------------------------ motion and laser
 

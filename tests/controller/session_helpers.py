@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import SessionConfig, validate_config
-from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver
+from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver, ScanSettings
 from selscan.cloud_io import read_cloud
 from selscan.windows import ScanWindow
 from sim_device.urlhandler import register_url_handler
@@ -122,3 +122,6 @@ class WrappedDriver:
 
     def device_seconds(self) -> float:
         return self.inner.device_seconds()
+
+    def set_scan(self, settings: ScanSettings) -> DeviceInfo:
+        return self.inner.set_scan(settings)

@@ -31,6 +31,15 @@ def frame_bytes(*indices: int) -> bytes:
     return b"".join(unhex(VECTORS["frame"][i]["hex"]) for i in indices)
 
 
+#: The speed bound queries after PS TS PA TA, with the factory bounds (10 .. 2900).
+SPEED_BOUNDS = [
+    (b"PL ", b"* 10\r\n"),
+    (b"PU ", b"* 2900\r\n"),
+    (b"TL ", b"* 10\r\n"),
+    (b"TU ", b"* 2900\r\n"),
+]
+
+
 def connect_script(laser_on: bool = False, fast: bool = False) -> list[tuple[bytes, bytes | None]]:
     """What the driver sends at open (docs/protocol.md section 10), with a default head.
 
@@ -53,6 +62,7 @@ def connect_script(laser_on: bool = False, fast: bool = False) -> list[tuple[byt
         (b"TS ", b"* " + speed + b"\r\n"),
         (b"PA ", b"* " + accel + b"\r\n"),
         (b"TA ", b"* " + accel + b"\r\n"),
+        *SPEED_BOUNDS,
         golden("query pan position"),
         (b"TP ", b"* 0\r\n"),
         (b"$LQ ", b"* 1\r\n" if laser_on else b"* 0\r\n"),

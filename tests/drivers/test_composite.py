@@ -7,7 +7,7 @@ import struct
 
 import numpy as np
 import pytest
-from driver_scripts import FAST
+from driver_scripts import FAST, SPEED_BOUNDS
 from scripted_port import ScriptedPort, TimedPort, expected_protocol
 
 from drivers import lwnx
@@ -31,6 +31,7 @@ PTU_CONNECT = [
     (b"TS ", b"* 1000\r\n"),
     (b"PA ", b"* 2000\r\n"),
     (b"TA ", b"* 2000\r\n"),
+    *SPEED_BOUNDS,
     (b"PP ", b"* 0\r\n"),
     (b"TP ", b"* 0\r\n"),
     (b"V ", b"* Pan-Tilt Controller v3.0.0\r\n"),
