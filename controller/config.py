@@ -19,7 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from controller.errors import ConfigError
-from drivers.interface import DeviceInfo
+from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, DeviceInfo, ScanSettings
 from drivers.registry import check_driver_name, is_import_path, load_factory
 from selscan.device_grid import SessionGrid, session_grid
 from selscan.gng import GNGParams
@@ -189,11 +189,59 @@ class FineConfig(_Section):
         return self.step_deg * self.level_step_ratio ** (level - 1)
 
 
+ScanModeName = Literal["continuous", "stop_and_shoot"]
+ScanStage = Literal["coarse", "fine"]
+
+
+class ScanLevelConfig(_Section):
+    """How one stage's rasters run; every key unset takes the ``[scan]`` value, then the head's.
+
+    ``mode``: continuous sweeps (shots triggered by position as the pan passes them) or
+    stop-and-shoot. ``serpentine``: odd rows run backwards. ``sweep_speed_deg_s`` and
+    ``accel_deg_s2`` are set on both axes, within the bounds the head reports.
+    """
+
+    mode: ScanModeName | None = None
+    serpentine: bool | None = None
+    sweep_speed_deg_s: PositiveFloat | None = None
+    accel_deg_s2: PositiveFloat | None = None
+
+
+class ScanConfig(ScanLevelConfig):
+    """The ``[scan]`` table; ``[scan.coarse]`` and ``[scan.fine]`` override it per stage.
+
+    Defaults, resolved against the identified head (:func:`scan_settings`): continuous where
+    the head supports it, else stop-and-shoot; serpentine when continuous; the fastest speed
+    both axes allow (``PU``/``TU``); the pan acceleration the head reported at connect.
+    """
+
+    coarse: ScanLevelConfig = ScanLevelConfig()
+    fine: ScanLevelConfig = ScanLevelConfig()
+
+    def stage(self, stage: ScanStage) -> ScanLevelConfig:
+        """The stage's own keys over the table's."""
+        own = getattr(self, stage).model_dump(exclude_none=True)
+        base = ScanLevelConfig.model_validate(
+            self.model_dump(exclude={"coarse", "fine"}, exclude_none=True)
+        )
+        return base.model_copy(update=own)
+
+
 class BudgetConfig(_Section):
-    """Limits on the whole session (coarse scan included); None for no limit."""
+    """Limits on the whole session (coarse scan included); None for no limit.
+
+    ``device_seconds`` refuses a stage whose estimate (:mod:`selscan.device_time`) exceeds what
+    is left. ``confirm_long_coarse`` lets a coarse stage estimated over
+    :data:`LONG_COARSE_S` (4 device hours) run (``selscan run --yes``).
+    """
 
     points: int | None = Field(default=None, ge=1)
     device_seconds: PositiveFloat | None = None
+    confirm_long_coarse: bool = False
+
+
+LONG_COARSE_S = 4 * 3600.0
+"""A coarse stage estimated longer than this runs only when confirmed (``--yes``)."""
 
 
 class RetryConfig(_Section):
@@ -225,6 +273,7 @@ class SessionConfig(_Section):
     gng: GNGConfig = GNGConfig()
     roi: RoiConfig = RoiConfig()
     fine: FineConfig = FineConfig()
+    scan: ScanConfig = ScanConfig()
     budget: BudgetConfig = BudgetConfig()
     retry: RetryConfig = RetryConfig()
     merge: MergeConfig = MergeConfig()
@@ -402,6 +451,8 @@ def check_against_device(config: SessionConfig, info: DeviceInfo) -> SessionGrid
                 f"resolution of {info.model} ({limits.resolution_deg:g} deg): use a coarser "
                 "fine.step_deg or fewer levels"
             )
+    for stage in ("coarse", "fine"):
+        scan_settings(config.scan.stage(stage), info, driver_mode_option(config), f"scan.{stage}")
     try:
         return session_grid(
             c.pan_deg,
@@ -413,6 +464,77 @@ def check_against_device(config: SessionConfig, info: DeviceInfo) -> SessionGrid
         )
     except ValueError as err:
         raise ConfigError(f"coarse.step_deg, fine.step_deg on {info.model}: {err}") from err
+
+
+def driver_mode_option(config: SessionConfig) -> int | None:
+    """The serial driver's ``mode`` option (``$RS`` mode bits), if the config sets it."""
+    mode = config.driver.options.get("mode")
+    if isinstance(mode, int) and not isinstance(mode, bool):
+        return mode
+    return None
+
+
+def scan_settings(
+    scan: ScanLevelConfig, info: DeviceInfo, driver_mode: int | None = None, key: str = "scan"
+) -> ScanSettings:
+    """A stage's scan settings on the identified head, defaults filled in and checked.
+
+    ``driver_mode`` (the driver option ``mode``'s bits) stands in for an unset ``mode`` and
+    ``serpentine``: a config written before ``[scan]`` keeps the mode it chose.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``key``, the value and the head's bound it breaks, or the mode it lacks.
+    """
+    mode: str
+    if scan.mode is not None:
+        mode = scan.mode
+    elif driver_mode is not None:
+        mode = CONTINUOUS if driver_mode & 1 else STOP_AND_SHOOT
+    else:
+        mode = CONTINUOUS if info.supports_continuous else STOP_AND_SHOOT
+    if mode not in info.scan_modes:
+        raise ConfigError(
+            f"{key}.mode = {mode!r}, but {info.model} scans {' or '.join(info.scan_modes)} "
+            'only: set [scan] mode = "stop_and_shoot" (or leave it unset)'
+        )
+    if scan.serpentine is not None:
+        serpentine = scan.serpentine
+    elif driver_mode is not None:
+        serpentine = bool(driver_mode & 2)
+    else:
+        serpentine = mode == CONTINUOUS
+    bounds = info.motion_bounds
+    speed, accel = scan.sweep_speed_deg_s, scan.accel_deg_s2
+    if bounds is None:
+        if speed is not None or accel is not None:
+            raise ConfigError(
+                f"{key}: {info.model} reports no speed or acceleration bounds, so selscan "
+                "cannot set them: remove sweep_speed_deg_s and accel_deg_s2"
+            )
+        return ScanSettings(mode, serpentine)
+    top, most = bounds.top_speed_deg_s, bounds.max_accel_deg_s2
+    slowest = max(bounds.pan.min_speed_deg_s, bounds.tilt.min_speed_deg_s)
+    if speed is None:
+        speed = top
+    elif not slowest * 0.999 <= speed <= top * 1.001:
+        raise ConfigError(
+            f"{key}.sweep_speed_deg_s = {speed:g} is outside what {info.model} allows "
+            f"({slowest:.4g} .. {top:.4g} deg/s, its speed bounds {bounds.pan.speed_names[0]}"
+            f"..{bounds.pan.speed_names[1]}): choose a speed in that range or leave it unset "
+            "(the fastest)"
+        )
+    if accel is None:
+        timing = info.timing
+        accel = None if timing is None else timing.pan.accel_pos_s2 * timing.pan.deg_per_pos
+    elif accel > most * 1.001:
+        raise ConfigError(
+            f"{key}.accel_deg_s2 = {accel:g} is above the acceleration bound of {info.model} "
+            f"({most:.5g} deg/s^2): lower it, or leave it unset for the head's own (README, "
+            '"Scan modes", on what a loaded head holds)'
+        )
+    return ScanSettings(mode, serpentine, speed, accel)
 
 
 def fine_steps(config: SessionConfig) -> list[float]:
@@ -463,9 +585,26 @@ min_window_points = 4        # smaller windows are skipped
 step_deg = 0.25              # must be smaller than coarse.step_deg
 level_step_ratio = 0.5       # each further level's step = previous step x this
 
+[scan]                       # how rasters run; every key defaults to what the head allows
+# mode = "continuous"        # default: continuous where the head supports it (the selscan
+#                            # head), else "stop_and_shoot" (the composite PTU + LW20)
+# serpentine = true          # odd rows run backwards; default: true when continuous
+# sweep_speed_deg_s = 149.1  # both axes; default: the fastest the head allows (PU/TU,
+#                            # 2900 positions/s = 149.1 deg/s on a PTU-D46)
+# accel_deg_s2 = 102.9       # both axes; default: the head's as read at connect (factory
+#                            # 2000 positions/s^2 = 102.9 deg/s^2). Up to the bound the head
+#                            # accepts (5143 deg/s^2), but a stepper that is asked for more
+#                            # than its load allows loses steps without a word, and no maker's
+#                            # figure for a loaded PTU-D46 is known: keep the factory value
+#                            # unless you have checked yours (README, "Scan modes")
+# [scan.coarse]              # overrides for the coarse raster, same keys
+# [scan.fine]                # overrides for every fine level, same keys
+# accel_deg_s2 = 300.0
+
 [budget]                     # whole-session limits; most valuable regions are planned first
 # points = 200000
-# device_seconds = 1800.0
+# device_seconds = 1800.0    # a stage whose estimate exceeds what is left is refused
+# confirm_long_coarse = true # run a coarse stage estimated over 4 device hours (--yes)
 
 [retry]
 max_attempts = 3             # tries of one operation on a recoverable device fault

@@ -4,7 +4,8 @@
 
     ControllerError(Exception)
     ├── ConfigError(ValueError)          an impossible or unknown configuration value
-    │   └── EmptyScanError               the coarse window held (almost) no returns
+    │   ├── EmptyScanError               the coarse window held (almost) no returns
+    │   └── DeviceTimeBudgetError        a stage's estimate is over the budget or the guard
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
     │   └── NotASessionError             the directory holds no (readable) session
     ├── SessionAborted                   the operator aborted; the session can be resumed
@@ -32,6 +33,14 @@ class EmptyScanError(ConfigError):
 
     A configuration error (exit code 2) rather than a device one: the head worked, the window
     points it at nothing, and resuming would scan the same window again.
+    """
+
+
+class DeviceTimeBudgetError(ConfigError):
+    """A stage's estimated device seconds exceed what is left, or the long-coarse guard.
+
+    Raised before the stage moves the head; a configuration error (exit code 2): the settings,
+    not the device, ask for more time than allowed.
     """
 
 

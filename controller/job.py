@@ -31,9 +31,10 @@ from controller.machine import ScanMachine
 from controller.modelling import scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
+from controller.stage_time import check_stage, estimate_stage, legacy_scans, session_scans
 from controller.store import DamagedFileError, SessionStore
 from controller.window_runner import WindowRunner
-from drivers.interface import DeviceInfo, ScannerDriver
+from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.merge import LevelCloud, MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -132,6 +133,8 @@ class ScanJob:
         self._abort_requested = False
         self._abort_cause = "the operator (Ctrl-C)"
         self.grid: SessionGrid | None = None
+        self.scans: dict[str, ScanSettings] = {}
+        self._pose = (0, 0)  # where the estimates leave the head (positions)
         self.runner = WindowRunner(
             driver,
             store,
@@ -245,13 +248,15 @@ class ScanJob:
     def _connect(self) -> None:
         info = self.runner.retry("connect", self.driver.open)
         self.info = info
-        self.grid = self._session_grid(check_against_device(self.config, info))
+        c = self.config
+        self.grid = self._session_grid(check_against_device(c, info))
         try:
             check_window_limits([self.grid.coarse_window], limits_of(info))
         except ValueError as err:
             raise ConfigError(f"coarse window: {err}") from err
+        began_with_scan = "scan" in (self.store.read_manifest().get("config") or {})
+        self.scans = session_scans(c, info) if began_with_scan else legacy_scans(c)
         self.emit("connected", device=device_to_dict(info), grid=self.grid.to_dict())
-        c = self.config
         for note in step_notes(self.grid, c.coarse.step_deg, fine_steps(c)):
             self.emit("note", message=note)
 
@@ -287,10 +292,33 @@ class ScanJob:
     def _coarse_window(self) -> ScanWindow:
         return self._grid().coarse_window
 
+    def _begin_stage(
+        self, stage: str, windows: Sequence[ScanWindow], keys: Sequence[RasterKey]
+    ) -> None:
+        """Estimate the stage (refused if too long, :mod:`controller.stage_time`), then set
+        its scan settings on the head."""
+        settings = self.scans[stage]
+        done = [self._stored_rows(k) for k in keys]
+        estimate = estimate_stage(stage, windows, self._device(), settings, self._pose, done)
+        self._pose = estimate.end
+        self.emit("estimate", summary=estimate.describe(), **estimate.to_dict())
+        check_stage(estimate, self.config, self.totals.device_seconds)
+        self.runner.retry(f"{stage} scan settings", lambda: self.driver.set_scan(settings))
+
+    def _stored_rows(self, key: RasterKey) -> int:
+        """Rows of ``key`` already stored (0 if damaged: the runner sets those aside)."""
+        if not self.store.has_raster(key):
+            return 0
+        try:
+            return self.store.read_raster(key, on_damaged=lambda _: None).next_row
+        except DamagedFileError:
+            return 0
+
     # ----------------------------------------------------------------- rasters
     def _coarse(self) -> Source:
         """Scan (or finish) the coarse window; its cloud is the first level's source."""
         window = self._coarse_window()
+        self._begin_stage("coarse", [window], [RasterKey.COARSE])
         data = self.runner.run(RasterKey.COARSE, window, "coarse")
         scan = scan_cloud([data], self._grid().coarse_step, self._device().beam_offset_m)
         self.totals.points_coarse = int(scan.valid.sum())
@@ -302,6 +330,7 @@ class ScanJob:
             rays=len(data),
             points=self.totals.points_coarse,
             device_seconds=data.device_seconds,
+            scan=self.scans["coarse"].to_dict(),
         )
         if self.totals.points_coarse < MIN_COARSE_POINTS:
             c = self.config.coarse
@@ -325,6 +354,8 @@ class ScanJob:
                 self.machine.send("no_rois")
                 return fine
             self.machine.send("rois_selected")
+            keys = [RasterKey.fine(level, r.roi_id, i) for r in rois for i in range(len(r.windows))]
+            self._begin_stage("fine", [w for r in rois for w in r.windows], keys)
             sources = []
             for roi in rois:
                 sources.append(self._fine_roi(level, roi))
@@ -443,6 +474,7 @@ class ScanJob:
             points=n_valid,
             device_seconds=seconds,
             windows=len(windows),
+            scan=self.scans["fine"].to_dict(),
         )
         return Source(level, roi_id, scan, windows)
 

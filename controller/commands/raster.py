@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     import numpy as np
     import numpy.typing as npt
 
-    from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver
+    from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver, ScanSettings
     from selscan.windows import ScanWindow
 
 
@@ -65,6 +65,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--pan", required=True, metavar="MIN:MAX", help="pan range in degrees")
     p.add_argument("--tilt", required=True, metavar="MIN:MAX", help="tilt range in degrees")
     p.add_argument("--step", required=True, type=float, metavar="DEG", help="step in degrees")
+    p.add_argument(
+        "--mode",
+        choices=("continuous", "stop-and-shoot"),
+        help="raster mode (default: continuous serpentine at the head's top speed where it "
+        "supports it, else stop-and-shoot; with --option mode=N and no --mode the driver's "
+        "own mode bits stand)",
+    )
     p.add_argument("--start-row", type=int, default=0, metavar="N", help="resume from row N")
     p.add_argument("--out", type=Path, metavar="FILE.ply", help="write the cloud here")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
@@ -91,6 +98,7 @@ class Acquired:
     device_seconds: float = 0.0
     window: ScanWindow | None = None
     info: DeviceInfo | None = None
+    scan: ScanSettings | None = None
 
     @property
     def rays(self) -> int:
@@ -125,8 +133,12 @@ def handle(args: argparse.Namespace) -> int:
     except (UnknownDriverError, ValueError) as err:
         raise CliError(str(err)) from err
     acquired = Acquired()
+    mode = args.mode.replace("-", "_") if args.mode else None
+    keep_driver_mode = mode is None and "mode" in options
     try:
-        _acquire(driver, request, args.start_row, acquired)
+        _acquire(
+            driver, request, args.start_row, acquired, None if keep_driver_mode else mode or ""
+        )
     except LimitError as err:
         raise CliError(f"{err}") from err
     except (ScannerError, KeyboardInterrupt) as err:
@@ -194,10 +206,21 @@ def head_window(request: ScanWindow, info: DeviceInfo) -> ScanWindow:
 
 
 def _acquire(
-    driver: ScannerDriver, request: ScanWindow, start_row: int, acquired: Acquired
+    driver: ScannerDriver,
+    request: ScanWindow,
+    start_row: int,
+    acquired: Acquired,
+    mode: str | None = "",
 ) -> None:
+    """Identify, set the scan mode (``mode`` None: the driver's own), raster the window.
+
+    ``mode`` ``""`` is the default: what a session's ``[scan]`` defaults to on this head.
+    """
     with driver:
         acquired.info = driver.identify()
+        if mode is not None:
+            acquired.scan = _scan_settings(acquired.info, mode or None)
+            acquired.info = driver.set_scan(acquired.scan)
         window = acquired.window = head_window(request, acquired.info)
         if start_row >= window.n_rows:
             raise CliError(
@@ -214,6 +237,17 @@ def _acquire(
                 acquired.device_seconds = driver.device_seconds() - before
             except Exception:  # the clock must not mask the raster's own error
                 acquired.device_seconds = float("nan")
+
+
+def _scan_settings(info: DeviceInfo, mode: str | None) -> ScanSettings:
+    """A session's ``[scan]`` resolution for one stage with ``mode`` (None: the default)."""
+    from controller.config import ScanLevelConfig, scan_settings
+    from controller.errors import ConfigError
+
+    try:
+        return scan_settings(ScanLevelConfig.model_validate({"mode": mode}), info, key="--mode")
+    except ConfigError as err:
+        raise CliError(str(err).replace("--mode.mode", "--mode")) from err
 
 
 def _points(
@@ -263,6 +297,8 @@ def _report(args: argparse.Namespace, acquired: Acquired, out: Path | None) -> N
         "device_seconds": round(acquired.device_seconds, 6),
         "out": str(out) if out is not None else None,
     }
+    if acquired.scan is not None:
+        summary |= {"mode": acquired.scan.mode, "serpentine": acquired.scan.serpentine}
     if w is not None:  # the window as the head scanned it, after snapping
         summary |= {
             "pan_step_deg": w.pan_step_deg,

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,28 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     p.add_argument("--levels", type=int, metavar="N", help="fine levels (default 1)")
     p.add_argument("--seed", type=int, metavar="S", help="seed of the GNG training")
     p.add_argument("--out", metavar="DIR", help="session directory (must not exist yet)")
+    p.add_argument(
+        "--mode",
+        choices=("continuous", "stop-and-shoot"),
+        help="raster mode of every stage (default: continuous serpentine where the head "
+        "supports it, else stop-and-shoot; [scan] in the config)",
+    )
+    p.add_argument(
+        "--max-device-seconds",
+        type=float,
+        metavar="S",
+        help="device-time budget: refuse any stage whose estimate exceeds what is left",
+    )
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="run a coarse stage estimated over 4 device hours (refused without it)",
+    )
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="connect, identify the head, plan and estimate the coarse stage, print it; no move",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
     p.set_defaults(handler=handle)
 
@@ -64,7 +88,19 @@ def overrides_from(args: argparse.Namespace) -> dict[str, object]:
         "levels": args.levels,
         "seed": args.seed,
         "output.dir": args.out,
+        "scan.mode": args.mode.replace("-", "_") if args.mode else None,
+        "budget.device_seconds": args.max_device_seconds,
+        "budget.confirm_long_coarse": True if args.yes else None,
     }
+
+
+class EstimatePrinter:
+    """Prints each stage's estimate to stderr before the stage moves the head."""
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        """Print ``estimate`` events."""
+        if event.get("kind") == "estimate":
+            print(f"selscan run: {event['summary']}", file=sys.stderr, flush=True)
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -74,8 +110,60 @@ def handle(args: argparse.Namespace) -> int:
     from controller.config import load_config
     from controller.session import SessionOutcome, start_session
 
+    if args.dry_run:
+        return dry_run(args)
+
     def starter(**kwargs: Any) -> SessionOutcome:
         config = load_config(args.config, overrides_from(args))
-        return start_session(config, **kwargs)
+        listeners = [*kwargs.pop("listeners", ()), EstimatePrinter()]
+        return start_session(config, listeners=listeners, **kwargs)
 
     return execute("run", starter, args.json)
+
+
+def dry_run(args: argparse.Namespace) -> int:
+    """Connect, identify, plan and estimate the coarse stage, print it; nothing moves.
+
+    Exits 0 with the estimate; ``refused`` says what the budget or the 4-hour guard would
+    say of it (the real run would exit 2).
+    """
+    from controller.config import check_against_device, load_config
+    from controller.errors import CliError, ConfigError
+    from controller.exit_codes import ExitCode
+    from controller.session import driver_from_config
+    from controller.stage_time import check_stage, estimate_stage, session_scans
+    from drivers.errors import ScannerError
+
+    try:
+        config = load_config(args.config, overrides_from(args))
+        driver = driver_from_config(config)
+        with driver:
+            info = driver.identify()
+            window = check_against_device(config, info).coarse_window
+    except ConfigError as err:
+        raise CliError(str(err)) from err
+    except ScannerError as err:
+        raise CliError(f"{config.driver.url}: {err}", ExitCode.DEVICE) from err
+    estimate = estimate_stage("coarse", [window], info, session_scans(config, info)["coarse"])
+    refused = None
+    try:
+        check_stage(estimate, config, 0.0)
+    except ConfigError as err:
+        refused = str(err)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "coarse_rays": estimate.rays,
+                    "coarse_device_seconds_estimate": estimate.to_dict()["device_seconds_estimate"],
+                    **estimate.settings.to_dict(),
+                    "device": info.model,
+                    "refused": refused,
+                }
+            )
+        )
+    else:
+        print(f"{info.model}: {estimate.describe()}")
+        if refused:
+            print(f"a run would refuse it: {refused}")
+    return int(ExitCode.OK)
