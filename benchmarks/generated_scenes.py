@@ -33,7 +33,7 @@ from selective_vs_uniform import (
 )
 
 from selscan.evaluation import GroundTruth
-from selscan.selection import ScanCloud
+from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
 from sim_device.generated_scenes import GENERATED, relief_bumps
 from sim_device.scenes import build_scene
