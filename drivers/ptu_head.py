@@ -229,6 +229,16 @@ class PtuHead:
             raise LimitError(f"{self.name} refused the setting: {err.message}", err.code) from err
         self.motion = Motion(*(settings[op] for op in ("PS", "TS", "PA", "TA")))
 
+    def restore_motion(self) -> None:
+        """Send the speeds and accelerations in force again (a reset head is back at its own)."""
+        m = self.motion
+        for op, value in zip(
+            ("PS", "TS", "PA", "TA"),
+            (m.pan_speed, m.tilt_speed, m.pan_accel, m.tilt_accel),
+            strict=True,
+        ):
+            self._link.exchange(p.Command(op, value))
+
     def read_position(self) -> tuple[int, int]:
         """Ask both axes where they stand (after a reset they may not be where we left them)."""
         self.pos = (self._link.query_int("PP"), self._link.query_int("TP"))

@@ -414,7 +414,11 @@ class SerialScannerDriver(ContextManagedDriver):
         """Re-read laser and axes before resuming: the head may have been reset meanwhile."""
         head = self._require_head()
         if head.link.exchange(p.Command("$LQ")) != "1":
-            log.warning("the laser was off when resuming (the head was reset?); switching it on")
+            log.warning(
+                "the laser was off when resuming (the head was reset?); setting its speeds and "
+                "accelerations again and switching it on"
+            )
+            head.restore_motion()
             self.set_laser(True)
         else:
             self._laser_on = True

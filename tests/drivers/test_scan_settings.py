@@ -20,6 +20,7 @@ from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, DeviceInfo, ScanSettin
 from drivers.lifecycle import ContextManagedDriver
 from drivers.serial_driver import SerialScannerDriver
 from selscan.device_time import TIMING_QUERIES, HeadTiming
+from selscan.windows import ScanWindow
 
 urlhandler = pytest.importorskip("sim_device.urlhandler")
 DEG_PER_POS = 185.1428 / 3600
@@ -129,3 +130,21 @@ def test_a_driver_without_set_scan_of_its_own_accepts_plain_stop_and_shoot_only(
     ):
         with pytest.raises(LimitError, match=refused):
             driver.set_scan(settings)
+
+
+def test_a_head_reset_mid_raster_gets_its_speeds_and_accelerations_again() -> None:
+    from sim_device.urlhandler.protocol_scansim import open_link, release
+
+    url = "scansim://settings-reset?scene=door&power_cycle_after_s=2"
+    speed, accel = 2900 * DEG_PER_POS, 20000 * DEG_PER_POS
+    try:
+        with SerialScannerDriver(url, timeouts=FAST) as driver:
+            driver.set_scan(ScanSettings(STOP_AND_SHOOT, False, speed, accel))
+            window = ScanWindow(-10.0, 10.0, -5.0, 5.0, 0.5, 1.0)
+            assert sum(len(b) for b in driver.raster(window)) == window.n_points
+            link = driver._require_link()
+            settings = [link.query_int(op) for op in ("PS", "TS", "PA", "TA")]
+        assert open_link(url).device.power_cycles == 1  # type: ignore[attr-defined]
+    finally:
+        release("settings-reset")
+    assert settings == [2900, 2900, 20000, 20000]
