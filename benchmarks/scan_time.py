@@ -351,7 +351,9 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, GNG map), coarse raster "
-        "included. Stop-and-shoot is `$RS` mode 0 (what a session uses by default), continuous "
+        "included. Stop-and-shoot is `$RS` mode 0 (what a session used by default before "
+        "`[scan]`; it now defaults to continuous serpentine at the top speed, README "
+        '"Scan modes"), continuous '
         "is mode 3, serpentine (`[driver] options = { mode = 3 }`). The factory head: "
         "1000 positions/s, 2000 positions/s^2, a 1 kHz rangefinder, 5 ms settle. Device s: the "
         "emulated head's clock (`$CK`), summed over the rasters; model s: "
