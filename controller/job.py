@@ -302,6 +302,7 @@ class ScanJob:
         self.emit("estimate", summary=estimate.describe(), **estimate.to_dict())
         check_stage(estimate, self.config, self.totals.device_seconds)
         self.runner.retry(f"{stage} scan settings", lambda: self.driver.set_scan(settings))
+        self.runner.scan = settings
 
     def _stored_rows(self, key: RasterKey) -> int:
         """Rows of ``key`` already stored (0 if damaged: the runner sets those aside)."""

@@ -25,7 +25,7 @@ from drivers.errors import (
     LimitError,
     ProtocolError,
 )
-from drivers.interface import ScannerDriver
+from drivers.interface import ScannerDriver, ScanSettings
 from selscan.windows import ScanWindow
 
 RECOVERABLE: tuple[type[Exception], ...] = (
@@ -50,6 +50,8 @@ class WindowRunner:
 
     ``safe_point`` is called before every attempt (it pauses or aborts the session by raising);
     ``stop_requested`` is polled between blocks and ends a stream early, at a stored block.
+    ``scan`` (the stage's settings, set by the job) is applied again after a reopened link: the
+    head may have been power-cycled back to its own speeds.
     """
 
     def __init__(
@@ -71,6 +73,7 @@ class WindowRunner:
         self.stop_requested = stop_requested
         self.sleep = sleep
         self.next_row = 0
+        self.scan: ScanSettings | None = None
 
     def retry(
         self,
@@ -120,6 +123,8 @@ class WindowRunner:
             if isinstance(err, DeviceConnectionError):
                 self.driver.close()
                 self.driver.open()
+                if self.scan is not None:
+                    self.driver.set_scan(self.scan)
         except RECOVERABLE as again:
             self.emit("recover_failed", error=str(again))
 

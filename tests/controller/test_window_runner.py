@@ -10,6 +10,7 @@ from controller.config import RetryConfig
 from controller.store import SessionStore
 from controller.window_runner import WindowRunner
 from drivers.errors import DeviceConnectionError, DeviceTimeoutError, LimitError
+from drivers.interface import CONTINUOUS, ScanSettings
 
 
 class RecordingHead:
@@ -26,6 +27,9 @@ class RecordingHead:
 
     def open(self) -> None:
         self.calls.append("open")
+
+    def set_scan(self, settings: ScanSettings) -> None:
+        self.calls.append(f"set_scan {settings.mode}")
 
 
 def runner(tmp_path, head: RecordingHead, events: list[dict[str, Any]], sleeps: list[float]):
@@ -63,6 +67,17 @@ def test_recoverable_faults_are_retried_with_growing_backoff_then_succeed(tmp_pa
     assert kinds == ["safe_point", "retry", "safe_point", "retry", "safe_point"]
     assert [e["attempt"] for e in events if e["kind"] == "retry"] == [1, 2]
     assert all("row" not in e for e in events)
+
+
+def test_a_reopened_link_gets_the_stages_scan_settings_again(tmp_path):
+    head, events, sleeps = RecordingHead(), [], []
+    r = runner(tmp_path, head, events, sleeps)
+    r.scan = ScanSettings(CONTINUOUS, True, 100.0, 200.0)
+    errors: list[Exception] = [DeviceTimeoutError("slow"), DeviceConnectionError("gone")]
+    assert r.retry("coarse", failing(errors)) == "ok"
+    # A timeout keeps the link (and the head's settings); a reopened one may face a head
+    # power-cycled back to its own speeds.
+    assert head.calls == ["abort", "abort", "close", "open", "set_scan continuous"]
 
 
 def test_the_last_attempt_raises_and_says_so(tmp_path):
