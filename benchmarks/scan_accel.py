@@ -13,13 +13,14 @@ Run ``python benchmarks/scan_accel.py`` (about a minute).
 
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 
 from controller.config import validate_config
 from controller.session import start_session
+from controller.session_keys import PlanKey
 from controller.stage_time import timing_under
+from controller.store import SessionStore
 from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, ScanSettings
 from drivers.serial_driver import SerialScannerDriver
 from selscan.device_time import plan_time
@@ -47,11 +48,14 @@ def door_plan(mode: str = CONTINUOUS) -> tuple[list[ScanWindow], list[ScanWindow
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the door session ended {outcome.state}: {outcome.error}")
-        grid = json.loads((root / "manifest.json").read_text())["grid"]["coarse"]
-        plan = json.loads((root / "plans" / "level-1.json").read_text())
+        store = SessionStore.open(root)
+        grid = store.read_manifest()["grid"]["coarse"]
+        plan = store.read_plan(PlanKey(1))
+    if plan is None:
+        raise RuntimeError("the door session stored no level-1 plan")
     (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
     coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
-    fine = [ScanWindow(**w) for i in plan["order"] for w in plan["rois"][i]["windows"]]
+    fine = [w for roi in plan.rois for w in roi.windows]
     return [coarse], fine, float(outcome.result["device_seconds"])
 
 

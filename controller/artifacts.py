@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -62,6 +63,9 @@ def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
         },
         "extra": dict(info.extra),
         "beam_offset_m": [float(v) for v in info.beam_offset_m],
+        # What [scan] was checked against, so a rebuild without the head checks it the same.
+        "scan_modes": list(info.scan_modes),
+        "motion_bounds": None if info.motion_bounds is None else asdict(info.motion_bounds),
     }
 
 

@@ -243,3 +243,26 @@ def test_raster_runs_continuous_by_default_and_stop_and_shoot_on_request():
     assert json.loads(out)["device_seconds"] == pytest.approx(
         runs["stop-and-shoot"]["device_seconds"], rel=0.05
     )
+
+
+def test_a_rebuild_without_the_head_checks_the_scan_settings_against_the_recorded_one(
+    tmp_path: Path,
+):
+    from controller.session import resume_session
+
+    scan = {"mode": "continuous", "sweep_speed_deg_s": 100.0, "accel_deg_s2": 500.0}
+    config = small_config(tmp_path / "s", scan=scan)
+    assert start_session(config).state == "done"
+    merged = tmp_path / "s" / "merged.ply"
+    original = merged.read_bytes()
+    merged.unlink()
+
+    def no_head(config: Any) -> Any:
+        raise AssertionError("the rebuild asked for the head's driver")
+
+    outcome = resume_session(tmp_path / "s", rebuild=True, driver_factory=no_head)
+    assert outcome.state == "done", outcome.error
+    assert merged.read_bytes() == original
+    device = json.loads((tmp_path / "s" / "manifest.json").read_text())["device"]
+    assert device["scan_modes"] == [STOP_AND_SHOOT, CONTINUOUS]
+    assert device["motion_bounds"]["pan"]["max_speed_deg_s"] == pytest.approx(TOP)
