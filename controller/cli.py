@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "controller.commands.status",
     "controller.commands.report",
     "controller.commands.export",
+    "controller.commands.ui",
     "controller.commands.diagram",
     "controller.commands.config",
 )

@@ -10,6 +10,7 @@ from typing import Any
 
 from controller.commands._angles import min_max
 from controller.commands._help import LineKeepingHelpFormatter, exit_code_epilog
+from controller.commands.ui import add_run_flags, live_starter
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -72,6 +73,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="connect, identify the head, plan and estimate the coarse stage, print it; no move",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object at the end")
+    add_run_flags(p)
     p.set_defaults(handler=handle)
 
 
@@ -118,6 +120,8 @@ def handle(args: argparse.Namespace) -> int:
         listeners = [*kwargs.pop("listeners", ()), EstimatePrinter()]
         return start_session(config, listeners=listeners, **kwargs)
 
+    if args.ui is not None:
+        return execute("run", live_starter(starter, args.ui, args.ui_remote), args.json)
     return execute("run", starter, args.json)
 
 
