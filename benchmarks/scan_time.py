@@ -38,7 +38,7 @@ from controller.session import start_session
 from controller.session_keys import PlanKey
 from controller.store import SessionStore
 from drivers.registry import create_driver
-from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
+from selscan.device_time import HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
 from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
@@ -59,8 +59,9 @@ class TimedScanner(svu.Scanner):
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
-        link = self.driver._require_link()  # type: ignore[attr-defined]
-        self.timing = HeadTiming.from_queries({op: link.query_float(op) for op in TIMING_QUERIES})
+        if self.info.timing is None:
+            raise RuntimeError(f"{self.info.model} reports no timing to predict device time")
+        self.timing: HeadTiming = self.info.timing
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""
@@ -353,7 +354,9 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, GNG map), coarse raster "
-        "included. Stop-and-shoot is `$RS` mode 0 (what a session uses by default), continuous "
+        "included. Stop-and-shoot is `$RS` mode 0 (what a session used by default before "
+        "`[scan]`; it now defaults to continuous serpentine at the top speed, README "
+        '"Scan modes"), continuous '
         "is mode 3, serpentine (`[driver] options = { mode = 3 }`). The factory head: "
         "1000 positions/s, 2000 positions/s^2, a 1 kHz rangefinder, 5 ms settle. Device s: the "
         "emulated head's clock (`$CK`), summed over the rasters; model s: "

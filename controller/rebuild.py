@@ -16,7 +16,16 @@ from typing import Any, Self
 from controller.errors import RebuildNeedsTheHead
 from controller.store import SessionStore
 from controller.stored_counts import stored_counts
-from drivers.interface import AxisInfo, DeviceInfo, Measurement, SampleBlock
+from drivers.interface import (
+    STOP_AND_SHOOT,
+    AxisInfo,
+    AxisMotionBounds,
+    DeviceInfo,
+    Measurement,
+    MotionBounds,
+    SampleBlock,
+    ScanSettings,
+)
 from selscan.windows import ScanWindow
 
 
@@ -44,7 +53,27 @@ def device_from_dict(device: dict[str, Any]) -> DeviceInfo:
         tilt=axis(device["tilt"]),
         extra={str(k): str(v) for k, v in dict(device.get("extra", {})).items()},
         beam_offset_m=(offset[0], offset[1], offset[2]),
+        motion_bounds=_motion_bounds(device.get("motion_bounds")),
+        scan_modes=tuple(str(m) for m in device.get("scan_modes", [STOP_AND_SHOOT])),
     )
+
+
+def _motion_bounds(recorded: Any) -> MotionBounds | None:
+    """The recorded speed and acceleration bounds (None: not recorded, or none reported)."""
+    if not isinstance(recorded, dict):
+        return None
+
+    def axis(d: dict[str, Any]) -> AxisMotionBounds:
+        names = d.get("speed_names", ("lower speed bound", "upper speed bound"))
+        return AxisMotionBounds(
+            float(d["min_speed_deg_s"]),
+            float(d["max_speed_deg_s"]),
+            float(d["min_accel_deg_s2"]),
+            float(d["max_accel_deg_s2"]),
+            (str(names[0]), str(names[1])),
+        )
+
+    return MotionBounds(axis(recorded["pan"]), axis(recorded["tilt"]))
 
 
 class StoredHead:
@@ -108,6 +137,10 @@ class StoredHead:
     def device_seconds(self) -> float:
         """No device time passes."""
         return 0.0
+
+    def set_scan(self, settings: ScanSettings) -> DeviceInfo:
+        """Accepted: nothing is scanned, so no setting reaches a head."""
+        return self.info
 
 
 def check_rebuildable(store: SessionStore) -> None:

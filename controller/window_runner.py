@@ -25,7 +25,7 @@ from drivers.errors import (
     LimitError,
     ProtocolError,
 )
-from drivers.interface import ScannerDriver
+from drivers.interface import ScannerDriver, ScanSettings
 from selscan.windows import ScanWindow
 
 RECOVERABLE: tuple[type[Exception], ...] = (
@@ -50,6 +50,8 @@ class WindowRunner:
 
     ``safe_point`` is called before every attempt (it pauses or aborts the session by raising);
     ``stop_requested`` is polled between blocks and ends a stream early, at a stored block.
+    ``scan`` (the stage's settings, set by the job) is applied again after a reopened link: the
+    head may have been power-cycled back to its own speeds.
     """
 
     def __init__(
@@ -71,6 +73,7 @@ class WindowRunner:
         self.stop_requested = stop_requested
         self.sleep = sleep
         self.next_row = 0
+        self.scan: ScanSettings | None = None
         self.link_down: DeviceConnectionError | None = None
         """The fault that took the link down while reopening it keeps failing (else None)."""
 
@@ -104,8 +107,7 @@ class WindowRunner:
             start = progress() if progress is not None else 0
             try:
                 if self.link_down is not None:
-                    self.driver.open()
-                    self.link_down = None
+                    self._reopen()
                 result = action()
             except LimitError:
                 raise
@@ -136,14 +138,21 @@ class WindowRunner:
             return lost
         return DeviceConnectionError(f"{lost}, and reopening the link failed: {reopening}")
 
+    def _reopen(self) -> None:
+        """Open the lost link again, with the stage's scan settings (a power-cycled head is back
+        at its own speeds)."""
+        self.driver.open()
+        if self.scan is not None:
+            self.driver.set_scan(self.scan)
+        self.link_down = None
+
     def _recover(self, err: Exception) -> None:
         try:
             self.driver.abort()
             if isinstance(err, DeviceConnectionError) and self.link_down is None:
                 self.driver.close()
                 self.link_down = err  # until it reopens; else the next attempt reopens it
-                self.driver.open()
-                self.link_down = None
+                self._reopen()
         except RECOVERABLE as again:
             self.emit("recover_failed", error=str(again))
 
