@@ -8,6 +8,7 @@ with a limits error. The emulator plays the delay here (``scansim://?delay_ms=``
 from __future__ import annotations
 
 import itertools
+import re
 
 import pytest
 from driver_scripts import FAST, connect_script
@@ -40,7 +41,11 @@ def test_replies_later_than_the_timeout_give_a_timeout_that_names_the_delay(
         driver.open()
     assert isinstance(caught.value, DeviceTimeoutError)  # the CLI's exit 4
     message = str(caught.value)
-    assert f"came {delay_ms / 1000:.2f} s after the command" in message
+    # The delay is measured on the host's clock: on a loaded machine it comes out longer than
+    # the head's, never shorter.
+    found = re.search(r"came (\d+\.\d+) s after the command", message)
+    assert found, message
+    assert delay_ms / 1000 - 0.005 <= float(found.group(1)) < delay_ms / 1000 + 1.0
     assert "past the 0.2 s timeout" in message
     assert "query_timeout_s" in message
     assert not driver.is_open
