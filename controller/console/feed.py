@@ -31,6 +31,8 @@ class StageProgress:
     first_block_s: float | None = None
     last_block_s: float | None = None
     finished: bool = False
+    estimate_s: float | None = None  # the device-time model's seconds for estimate_rays
+    estimate_rays: int | None = None
 
     def points_per_s(self) -> float | None:
         """Points per second of this run (rays stored before a resume do not count)."""
@@ -40,9 +42,15 @@ class StageProgress:
         return self.fresh_points / span if span > 0 else None
 
     def seconds_left(self) -> float | None:
-        """The rays still to go at this run's ray rate (None before it can be told)."""
+        """Device seconds still to go: the device-time model's estimate of the stage, in
+        proportion to the rays left of those it estimated; without an estimate (a head that
+        reports no timing), the rays left at this run's ray rate (None before it can be told).
+        """
         if self.finished:
             return 0.0
+        if self.estimate_s is not None and self.estimate_rays and self.planned_rays is not None:
+            left = max(self.planned_rays - self.rays, 0)
+            return self.estimate_s * min(left / self.estimate_rays, 1.0)
         if self.planned_rays is None or self.first_block_s is None or self.last_block_s is None:
             return None
         span = self.last_block_s - self.first_block_s
@@ -103,6 +111,7 @@ class SessionFeed:
         self._device: dict[str, Any] | None = None
         self._stages: dict[str, StageProgress] = {}
         self._current: StageProgress | None = None
+        self._fine_level: str | None = None  # the fine level planned last ("fine L<n>")
         self._log: deque[dict[str, Any]] = deque(maxlen=LOG_LENGTH)
         self._results: list[str] = []
 
@@ -142,8 +151,11 @@ class SessionFeed:
                 self._device = dict(event.get("device") or {})
             if kind == "stage_summary" and (line := summary_line(event)):
                 self._results.append(line)
+            if kind == "estimate":
+                self._estimate(event)
             if kind == "stage_summary" and event.get("stage") == "selecting_rois":
                 name = f"fine L{event['level']}"
+                self._fine_level = name
                 self._stages.setdefault(name, StageProgress(name)).planned_rays = int(
                     event.get("rays", 0)
                 )
@@ -153,6 +165,15 @@ class SessionFeed:
                 self._paused, self._pause_requested = True, False
             elif kind == "resumed":
                 self._paused = False
+
+    def _estimate(self, event: dict[str, Any]) -> None:
+        """A stage's device-time estimate (the coarse scan, or the fine level just planned)."""
+        seconds = event.get("device_seconds_estimate")
+        name = "coarse" if event.get("stage") == "coarse" else self._fine_level
+        if seconds is None or name is None:
+            return
+        stage = self._stages.setdefault(name, StageProgress(name))
+        stage.estimate_s, stage.estimate_rays = float(seconds), int(event.get("rays") or 0)
 
     def _begin(self, event: dict[str, Any]) -> None:
         name = stage_group(str(event.get("stage", "")))

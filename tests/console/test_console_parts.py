@@ -71,6 +71,23 @@ def test_feed_counts_rays_points_and_the_pace():
     assert not feed.snapshot().paused
 
 
+def test_time_left_comes_from_the_device_time_estimate_when_the_head_reports_timing():
+    feed = SessionFeed(clock=lambda: 0.0)
+    feed.on_job_event({"kind": "estimate", "stage": "coarse", "rays": 100,
+                       "device_seconds_estimate": 50.0})  # fmt: skip
+    feed.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 100})
+    feed.on_job_event({"kind": "block", "rays": 40, "points": 30})
+    (coarse,) = feed.snapshot().stages
+    assert coarse.seconds_left() == pytest.approx(50.0 * 60 / 100)
+    # a fine level's estimate belongs to the level planned just before it
+    feed.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,
+                       "rays": 20, "rois": 1, "candidates": 1})  # fmt: skip
+    feed.on_job_event({"kind": "estimate", "stage": "fine", "rays": 20,
+                       "device_seconds_estimate": 8.0})  # fmt: skip
+    fine = next(s for s in feed.snapshot().stages if s.name == "fine L1")
+    assert fine.seconds_left() == pytest.approx(8.0)
+
+
 def test_feed_groups_fine_rasters_by_level():
     feed = SessionFeed(clock=lambda: 0.0)
     feed.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,
