@@ -268,12 +268,21 @@ def _row_ends(grid: _Grid, mode: ScanMode) -> tuple[npt.NDArray[np.int64], npt.N
 
 def _row_s(grid: _Grid, timing: HeadTiming, mode: ScanMode) -> float:
     """Seconds of one row from its first shot to its last (docs/protocol.md 7)."""
-    if mode & ScanMode.CONTINUOUS:
-        # One ramped sweep over the row's span, slowed to the shot rate, then the last shot.
-        sweep = timing.pan.move_s((grid.cols - 1) * grid.dp, grid.dp / timing.measure_s)
+    return row_seconds(grid.cols, grid.dp, timing, mode)
+
+
+def row_seconds(cols: int, dp: int, timing: HeadTiming, mode: int) -> float:
+    """Seconds of one row of ``cols`` shots ``dp`` positions apart, first shot to last.
+
+    Continuous: one ramped sweep over the row's span, slowed to the shot rate, then the last
+    shot; stop-and-shoot: a step, a settle and a shot per point (docs/protocol.md 7). A planner
+    prices a row with it before it builds a window.
+    """
+    if int(mode) & ScanMode.CONTINUOUS:
+        sweep = timing.pan.move_s((cols - 1) * dp, dp / timing.measure_s)
         return float(sweep) + timing.measure_s
-    step = float(timing.pan.move_s(grid.dp))
-    return (grid.cols - 1) * step + grid.cols * (timing.settle_s + timing.measure_s)
+    step = float(timing.pan.move_s(dp))
+    return (cols - 1) * step + cols * (timing.settle_s + timing.measure_s)
 
 
 def window_time(
