@@ -36,10 +36,15 @@ from _results_doc import replace_section
 from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
+from drivers.protocol import Command
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
-from selscan.selection import ScanCloud
+from selscan.merge import LevelCloud, merge_clouds
+from selscan.planning import GridOrigin
+from selscan.selection import ScanCloud, SelectionRequest, make_strategy
+from selscan.sweep_plan import FineGrid, plan_sweeps
+from selscan.sweep_shapes import shape_times
 from selscan.windows import ScanWindow
 from sim_device.scene import Mesh
 from sim_device.urlhandler import register_url_handler
@@ -48,17 +53,31 @@ SECTION = "## Scan time"
 NOISE = svu.NOISE_LEVELS["tau"]
 STRATEGY = "refine_edges"  # the default rule of `selscan run`, one level
 MODES = {"stop-and-shoot": 0, "continuous": 3}
+#: Heads of the time-aware comparison (continuous serpentine): speed in positions/s and
+#: acceleration in positions/s^2, set on both axes (``PS``/``TS``, ``PA``/``TA``) at connect.
+HEADS = {
+    "factory": (1000, 2000),
+    "PA 20000": (1000, 20000),
+    "PA 100000": (1000, 100000),
+    "fastest: PS 2900, PA 100000": (2900, 100000),
+}
 
 
 class TimedScanner(svu.Scanner):
     """The benchmark's scanner in a raster mode, logging every raster and its device seconds."""
 
-    def __init__(self, url: str, mode: int) -> None:
+    def __init__(self, url: str, mode: int, head: tuple[int, int] | None = None) -> None:
         self.log: list[tuple[ScanWindow, float]] = []
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
         link = self.driver._require_link()  # type: ignore[attr-defined]
+        if head is not None:  # the head's own commands, as an operator's tool would send them
+            speed, accel = head
+            for op, value in zip(
+                ("PS", "TS", "PA", "TA"), (speed, speed, accel, accel), strict=True
+            ):
+                link.exchange(Command(op, value))
         self.timing = HeadTiming.from_queries({op: link.query_float(op) for op in TIMING_QUERIES})
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
@@ -134,6 +153,169 @@ def measure(
             )
         )
     return results[0], results[1]
+
+
+@dataclass(frozen=True)
+class HeadRow:
+    """One object on one head (continuous serpentine): dense, today's plan, the time-aware one."""
+
+    object: str
+    head: str
+    dense_s: float
+    today_s: float
+    timed_s: float
+    timed_model_s: float
+    shape: str
+    extra_poses: int
+    rays: tuple[int, int, int]  # dense, today, time-aware
+    completeness: tuple[float, float, float]
+    bound_s: float  # the time-aware session's lower bound
+    coarse_s: float
+    floor_s: float  # coarse, plus each wanted pose at the fine sweep's speed: no plan does better
+    columns_s: float | None = None  # the model's shapes (coarse included), with --shapes
+    column_share: float = 0.0
+    segmented_s: float | None = None
+    segmented_bound_s: float | None = None
+
+
+def _fine(
+    scanner: TimedScanner, coarse: ScanCloud, coarse_s: float, windows: Sequence[ScanWindow]
+) -> svu.Acquired:
+    """Scan one fine level's windows and merge them with the coarse cloud (as ``selective``)."""
+    parts = [LevelCloud(0, -1, coarse.step_deg, coarse.pan_deg, coarse.tilt_deg, coarse.points, ())]
+    seconds = coarse_s
+    for w in windows:
+        cloud, s = scanner.raster(w)
+        parts.append(
+            LevelCloud(1, 0, w.pan_step_deg, cloud.pan_deg, cloud.tilt_deg, cloud.points, (w,))
+        )
+        seconds += s
+    merged = merge_clouds(parts, "replace")
+    rays = coarse.pan_deg.size + sum(w.n_points for w in windows)
+    return svu.Acquired(merged.points, rays, seconds)
+
+
+def measure_heads(
+    name: str, mesh: Mesh, source: str, truth: GroundTruth, setup: svu.Setup, shapes: bool
+) -> list[HeadRow]:
+    """Dense, today's default session and the time-aware plan of it, on every head of HEADS.
+
+    The regions are chosen once, on the first head's coarse scan (a continuous row's shots are
+    taken at the nominal grid positions whatever the head's speed, so the coarse cloud, and
+    the regions, do not depend on it).
+    """
+    window = svu.coarse_window(mesh, setup.coarse_step)
+    url = f"scansim://?{source}&seed={setup.seed}&noise={NOISE}"
+    mode = MODES["continuous"]
+    windows: tuple[ScanWindow, ...] | None = None
+    out: list[HeadRow] = []
+    for head, settings in HEADS.items():
+        dense_scanner = TimedScanner(url, mode, settings)
+        try:
+            dense = svu.uniform(dense_scanner, window, setup.fine_pos, setup.fine_pos)
+        finally:
+            dense_scanner.close()
+        scanner = TimedScanner(url, mode, settings)
+        try:
+            coarse, coarse_s = scanner.raster(window)
+            origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
+            if windows is None:
+                model = svu.train_maps(coarse, setup.seed)["GNG"]
+                request = SelectionRequest(origin, scanner.limits, setup.fine_step, setup.margin, 4)
+                plan = make_strategy(STRATEGY, {}).select(coarse, model, request).plan
+                windows = tuple(w.window for w in plan.windows)
+            today = _fine(scanner, coarse, coarse_s, windows)
+        finally:
+            scanner.close()
+        scanner = TimedScanner(url, mode, settings)  # from the coarse raster's end, as a session
+        try:
+            coarse, coarse_s = scanner.raster(window)
+            timing = scanner.timing
+            grid = FineGrid(origin.pan_deg, origin.tilt_deg, setup.fine_step, setup.fine_step)
+            start = plan_time([window], timing, mode).end
+            timed_plan = plan_sweeps(windows, grid, timing, mode, start)
+            timed = _fine(scanner, coarse, coarse_s, timed_plan.windows)
+        finally:
+            scanner.close()
+        fc = [
+            svu.score(k, a, truth).feature_completeness
+            for k, a in (("dense", dense), ("today", today), ("timed", timed))
+        ]
+        bound = lower_bound([window, *timed_plan.windows], timing, mode)
+        dp = timing.pan.step_pos(setup.fine_step)
+        wanted = grid.cells(windows).shape[0]
+        floor = coarse_s + wanted * dp / min(timing.pan.speed_pos_s, dp / timing.measure_s)
+        extra: dict[str, float | None] = {}
+        share = 0.0
+        if shapes:
+            st = shape_times(grid.cells(windows), grid, timing, mode, start)
+            extra = {
+                "columns_s": coarse_s + st.columns_s,
+                "segmented_s": coarse_s + st.segmented_s,
+                "segmented_bound_s": coarse_s + st.segmented_bound_s,
+            }
+            share = st.column_share
+        out.append(
+            HeadRow(
+                name,
+                head,
+                dense.seconds,
+                today.seconds,
+                timed.seconds,
+                coarse_s + timed_plan.seconds,
+                timed_plan.shape,
+                timed_plan.extra_poses,
+                (dense.rays, today.rays, timed.rays),
+                (fc[0], fc[1], fc[2]),
+                bound.seconds,
+                coarse_s,
+                floor,
+                column_share=share,
+                **extra,
+            )
+        )
+        print(
+            f"#   {name} {head}: dense {dense.seconds:.0f} s, today {today.seconds:.0f} s, "
+            f"time-aware {timed.seconds:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+    return out
+
+
+def head_table(rows: Sequence[HeadRow]) -> list[str]:
+    """Per object and head: device seconds over dense of today's plan and the time-aware one."""
+
+    def pct(x: float | None, dense: float) -> str:
+        return "" if x is None else f"{100 * x / dense:.0f} %"
+
+    shapes = any(r.columns_s is not None for r in rows)
+    head = (
+        "| object | head | dense s | coarse / dense | today / dense | time-aware / dense "
+        "| time-aware: model / device | shape, extra poses | feature compl. dense, today, "
+        "time-aware % | time-aware / bound | floor / dense |"
+    )
+    rule = "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"
+    if shapes:
+        head += " columns (model) / dense | segmented rows (model) / dense, bound |"
+        rule += "---:|---:|"
+    lines = [head, rule]
+    for r in rows:
+        line = (
+            f"| {r.object} | {r.head} | {r.dense_s:.1f} | {pct(r.coarse_s, r.dense_s)} | "
+            f"{pct(r.today_s, r.dense_s)} | **{pct(r.timed_s, r.dense_s)}** | "
+            f"{r.timed_model_s / r.timed_s:.4f} | {r.shape}, {r.extra_poses:,} | "
+            f"{r.completeness[0]:.1f}, {r.completeness[1]:.1f}, {r.completeness[2]:.1f} | "
+            f"{r.timed_s / r.bound_s:.1f} | {pct(r.floor_s, r.dense_s)} |"
+        )
+        if shapes:
+            line += (
+                f" {pct(r.columns_s, r.dense_s)} ({100 * r.column_share:.0f} % of poses as "
+                f"columns) | {pct(r.segmented_s, r.dense_s)}, "
+                f"{pct(r.segmented_bound_s, r.dense_s)} |"
+            )
+        lines.append(line)
+    return lines
 
 
 #: The door session of issue 11, as a new user runs it (``selscan run --pan=-22:24 --tilt=-22:22
@@ -285,6 +467,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=svu.MESH_DIR,
         help=f"folder of shared meshes, skipped when missing (default {svu.MESH_DIR})",
     )
+    parser.add_argument(
+        "--shapes",
+        action="store_true",
+        help="also price columns and segmented rows with the model (sweep_shapes; slower)",
+    )
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
     args = parser.parse_args(argv)
@@ -293,18 +480,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     default_meshes, svu.MESH_DIR = svu.MESH_DIR, args.meshes  # where svu.objects looks
     started = time.perf_counter()
     pairs: list[tuple[Measured, Measured]] = []
+    by_head: list[HeadRow] = []
     only = [o for o in args.objects.split(",") if o]
     for name, mesh, source in svu.objects(args.quick, only):
         t0 = time.perf_counter()
         truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=setup.max_samples)
         for mode in MODES:
             pairs.append(measure(name, mesh, source, truth, mode, setup))
+        by_head += measure_heads(name, mesh, source, truth, setup, args.shapes)
         print(f"# {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     issue = [] if args.quick else issue_table()
     rows = [r for pair in pairs for r in pair]
     command = "python benchmarks/scan_time.py" + (" --quick" if args.quick else "")
     if args.objects:
         command += f" --objects {args.objects}"
+    if args.shapes:
+        command += " --shapes"
     if args.meshes != default_meshes:
         command += f" --meshes {args.meshes}"
     body = "\n".join(
@@ -318,6 +509,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "Every acquisition:",
             "",
             *table(rows),
+            "",
+            "### The time-aware fine plan (issue 11 section 2)",
+            "",
+            heads_intro(by_head),
+            "",
+            *head_table(by_head),
             *(
                 [
                     "",
@@ -338,6 +535,52 @@ def main(argv: Sequence[str] | None = None) -> int:
         replace_section(svu.RESULTS, SECTION, body)
         print(f"wrote {svu.RESULTS}", file=sys.stderr)
     return 0
+
+
+def heads_intro(rows: Sequence[HeadRow]) -> str:
+    """What the time-aware table holds, and what it says."""
+    heads = ", ".join(f"{k} ({v[0]} positions/s, {v[1]} positions/s^2)" for k, v in HEADS.items())
+    text = (
+        "Continuous serpentine only, on three heads set with `PS`/`TS` and `PA`/`TA` through "
+        f"the driver's link before anything moves: {heads}. Today: the default session's "
+        "fine windows as the strategy plans them; time-aware: the same poses planned by "
+        "`selscan.sweep_plan.plan_sweeps` for that head (shape: which candidate the model "
+        "chose; extra poses: fine poses it sweeps through besides the wanted ones). Both "
+        "include the coarse raster, measured on the emulator's clock; model / device is the "
+        "time-aware plan's prediction over its measurement. Bound: `lower_bound` of the "
+        "session's rasters (coarse and fine). Floor: the coarse raster plus every wanted fine "
+        "pose at the fine sweep's speed (`min(PS, step / 1 ms)`), no ramp, turn or move: what "
+        "no plan of these poses can beat, whatever its shape."
+    )
+    if any(r.columns_s is not None for r in rows):
+        text += (
+            " Columns and segmented rows are priced by the model only "
+            "(`selscan.sweep_shapes`): no command of the head sweeps tilt or changes speed "
+            "within a row yet."
+        )
+    timed = [100 * r.timed_s / r.dense_s for r in rows]
+    today = [100 * r.today_s / r.dense_s for r in rows]
+    floor = [100 * r.floor_s / r.dense_s for r in rows]
+    gain = [r.completeness[2] - r.completeness[1] for r in rows]
+    if timed:
+        met = [
+            r.object
+            for r in rows
+            if r.timed_s <= 0.4 * r.dense_s and r.completeness[2] >= r.completeness[0] - 3
+        ]
+        text += (
+            f" **What it says.** Today's plan costs {min(today):.0f}-{max(today):.0f} % of the "
+            f"dense raster's device seconds, the time-aware one {min(timed):.0f}-"
+            f"{max(timed):.0f} %; its feature completeness minus today's is "
+            f"{min(gain):+.1f} to {max(gain):+.1f} points (the poses it sweeps through add "
+            "points). The target (at most 40 % of dense within 3 points) is met on "
+            f"{len(met)} of {len(rows)} object-head pairs"
+            + (f" ({', '.join(sorted(set(met)))})" if met else "")
+            + f". The floor lies at {min(floor):.0f}-{max(floor):.0f} % of dense: where it is "
+            "above 40 %, the regions want too many fine poses for the target, whatever the "
+            "sweeps."
+        )
+    return text
 
 
 def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measured]) -> str:
