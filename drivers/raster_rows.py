@@ -66,6 +66,9 @@ def plan_raster(
 ) -> p.RasterCommand:
     """The ``$RS`` command that scans ``window`` with its row and column counts kept.
 
+    A window with ``by_columns`` is scanned in ``COLUMNS`` mode (``start_row`` then counts
+    columns); the driver's other mode bits stay.
+
     Raises
     ------
     LimitError
@@ -74,8 +77,11 @@ def plan_raster(
     ValueError
         If ``start_row`` is not a row of the window.
     """
-    if not 0 <= start_row < window.n_rows:
-        raise ValueError(f"start_row {start_row} is not a row of a {window.n_rows}-row window")
+    lines = window.n_cols if window.by_columns else window.n_rows
+    if not 0 <= start_row < lines:
+        raise ValueError(f"start_row {start_row} is not a line of a {lines}-line window")
+    if window.by_columns:
+        mode = p.RasterMode(mode | p.RasterMode.COLUMNS)
     p0 = pan.to_pos(window.pan_min_deg, "pan")
     t0 = tilt.to_pos(window.tilt_min_deg, "tilt")
     dp = pan.step_pos(window.pan_step_deg, "pan")
@@ -109,7 +115,7 @@ class RowAssembler:
         self._reset()
 
     def _reset(self) -> None:
-        cols = self.command.cols
+        cols = self.command.per_line
         self._filled = np.zeros(cols, dtype=bool)
         self._pan_pos = np.zeros(cols, dtype=np.int64)
         self._range = np.zeros(cols, dtype=np.uint32)
@@ -131,7 +137,7 @@ class RowAssembler:
                 f"{self.scan_id} row {self.next_row}"
             )
         cols = frame.columns()
-        if frame.count and (cols.min() < 0 or cols.max() >= self.command.cols):
+        if frame.count and (cols.min() < 0 or cols.max() >= self.command.per_line):
             raise RowMismatch(f"frame columns {cols.min()}..{cols.max()} outside the window")
         if self._filled[cols].any():
             raise RowMismatch(f"frame repeats columns of row {frame.row}")
@@ -151,16 +157,22 @@ class RowAssembler:
         return block
 
     def _block(self) -> SampleBlock:
-        n = self.command.cols
+        """The line as a block; in ``COLUMNS`` mode the frame's swept axis is the tilt."""
+        n = self.command.per_line
         no_return = (self._range == 0) | ((self._flags & int(SampleFlags.NO_RETURN)) != 0)
         range_m: npt.NDArray[np.float64] = self._range.astype(np.float64) * p.RANGE_UNIT_M
         range_m[no_return] = np.nan
-        tilt_deg = np.full(n, float(self._tilt_pos or 0) * self._tilt.deg_per_pos)
+        fixed = np.full(n, self._tilt_pos or 0, dtype=np.int64)
+        line = np.full(n, self.next_row, dtype=np.int32)
+        along = np.arange(n, dtype=np.int32)
+        pan_pos, tilt_pos, row, col = self._pan_pos, fixed, line, along
+        if self.command.by_columns:
+            pan_pos, tilt_pos, row, col = fixed, self._pan_pos, along, line
         return SampleBlock(
-            row=np.full(n, self.next_row, dtype=np.int32),
-            col=np.arange(n, dtype=np.int32),
-            pan_deg=self._pan_pos.astype(np.float64) * self._pan.deg_per_pos,
-            tilt_deg=tilt_deg,
+            row=row,
+            col=col,
+            pan_deg=pan_pos.astype(np.float64) * self._pan.deg_per_pos,
+            tilt_deg=tilt_pos.astype(np.float64) * self._tilt.deg_per_pos,
             range_m=range_m,
             strength=self._strength.copy(),
             flags=self._flags.copy(),

@@ -122,7 +122,7 @@ class RasterStream:
             self.active = False
             self.end = frame
             self.link.feed_back(self.decoder.take_pending())
-            if frame.status == p.EndStatus.COMPLETE and self.next_row < self.command.rows:
+            if frame.status == p.EndStatus.COMPLETE and self.next_row < self.command.lines:
                 self.broken = f"END after row {self.next_row - 1} of a complete scan"
         else:
             log.debug("reply frame during a stream: %r", frame.text)

@@ -342,7 +342,7 @@ class SerialScannerDriver(ContextManagedDriver):
         next_row = command.start_row
         stalled = reconnects = 0
         resumes_before = self.resumes
-        while next_row < command.rows:
+        while next_row < command.lines:
             stream: RasterStream | None = None
             try:
                 if self.resumes > resumes_before:
@@ -371,7 +371,7 @@ class SerialScannerDriver(ContextManagedDriver):
                 return
             if stream.end is not None and not stream.broken:
                 self._check_end(stream)
-                if next_row >= command.rows:
+                if next_row >= command.lines:
                     return
             stalled = 0 if progressed else stalled + 1
             if stalled > self.max_resumes:
@@ -458,15 +458,24 @@ class SerialScannerDriver(ContextManagedDriver):
         )
 
     def _row_timeout_s(self, command: p.RasterCommand, first: bool) -> float:
-        cols = command.cols
+        cols = command.per_line
         motion = self._motion
+        if command.by_columns:  # a line sweeps the tilt; the next one is a pan step away
+            step, speed = command.tilt_step, motion.tilt_speed
+            along = (0, command.tilt_stop - command.tilt_start)
+            across = (command.pan_step, 0)
+        else:
+            step, speed = command.pan_step, motion.pan_speed
+            along = (command.pan_stop - command.pan_start, 0)
+            across = (0, command.tilt_step)
         if command.mode & p.RasterMode.CONTINUOUS:
-            interval = max(command.pan_step / motion.pan_speed, p.HOST_ASSUMES.measure_s)
+            interval = max(step / speed, p.HOST_ASSUMES.measure_s)
             row_s = cols * interval
         else:
-            per_point = motion.move_s(command.pan_step, 0) + p.HOST_ASSUMES.settle_s
+            one_step = (0, step) if command.by_columns else (step, 0)
+            per_point = motion.move_s(*one_step) + p.HOST_ASSUMES.settle_s
             row_s = cols * (per_point + p.HOST_ASSUMES.measure_s)
-        row_s += motion.move_s(command.pan_stop - command.pan_start, command.tilt_step)
+        row_s += motion.move_s(along[0] + across[0], along[1] + across[1])
         if first:
             start = (command.pan_start - self._pos[0], command.tilt_start - self._pos[1])
             row_s += motion.move_s(*start)

@@ -76,11 +76,17 @@ class Command:
 
 
 class RasterMode(enum.IntFlag):
-    """The ``<mode>`` bits of ``$RS``: 0 is stop-and-shoot, left to right on every row."""
+    """The ``<mode>`` bits of ``$RS``: 0 is stop-and-shoot, left to right on every row.
+
+    ``COLUMNS`` scans the window by columns of constant pan, each sweeping the tilt
+    (docs/protocol.md 6.1): a silhouette that runs along the tilt is one long sweep, not many
+    short ramp-bound rows.
+    """
 
     STOP_AND_SHOOT = 0
     CONTINUOUS = 1
     SERPENTINE = 2
+    COLUMNS = 4
 
 
 @dataclass(frozen=True)
@@ -110,13 +116,28 @@ class RasterCommand:
             return "Raster steps must be positive"
         if self.pan_stop < self.pan_start or self.tilt_stop < self.tilt_start:
             return "Raster window stop is below its start"
-        if int(self.mode) & ~0x3:
-            return "Raster mode must be 0..3"
+        if int(self.mode) & ~0x7:
+            return "Raster mode must be 0..7"
         if self.cols > 0xFFFF or self.rows > 0xFFFF:
             return "Raster window has more than 65535 rows or columns"
-        if not 0 <= self.start_row < self.rows:
-            return f"Raster start row must be 0..{self.rows - 1}"
+        if not 0 <= self.start_row < self.lines:
+            return f"Raster start row must be 0..{self.lines - 1}"
         return ""
+
+    @property
+    def by_columns(self) -> bool:
+        """Whether each line of the scan is a column (tilt swept at constant pan)."""
+        return bool(self.mode & RasterMode.COLUMNS)
+
+    @property
+    def lines(self) -> int:
+        """Lines the scan streams (rows; columns in ``COLUMNS`` mode); ``start_row`` counts them."""
+        return self.cols if self.by_columns else self.rows
+
+    @property
+    def per_line(self) -> int:
+        """Samples per line."""
+        return self.rows if self.by_columns else self.cols
 
     @property
     def cols(self) -> int:
@@ -214,8 +235,8 @@ def _parse_raster(rest: str) -> RasterCommand:
     if any(not _I32_MIN <= v <= _I32_MAX for v in values):
         raise CommandError(ErrorCode.MALFORMED_ARGUMENT, "$RS argument is out of 32 bits")
     start_row = values[7] if len(values) == 8 else 0
-    if int(values[6]) & ~0x3 or values[6] < 0:
-        raise CommandError(ErrorCode.BAD_WINDOW, "Raster mode must be 0..3")
+    if int(values[6]) & ~0x7 or values[6] < 0:
+        raise CommandError(ErrorCode.BAD_WINDOW, "Raster mode must be 0..7")
     p0, p1, dp, t0, t1, dt = values[:6]
     return RasterCommand(p0, p1, dp, t0, t1, dt, RasterMode(values[6]), start_row)
 

@@ -14,7 +14,9 @@ docs/protocol.md section 7:
 * continuous: a row is one rest-to-rest sweep over its ``(cols - 1) * dp`` positions at the
   cruise speed ``min(PS, dp / measure)`` (slowed to the rangefinder's rate), ramps included,
   plus one measurement for the last shot, then the move to the next row;
-* serpentine (mode bit 2): rows of odd absolute index run from the last column back.
+* serpentine (mode bit 2): rows of odd absolute index run from the last column back;
+* a window ``by_columns`` (``$RS`` mode bit 4) follows the same rules with the axes exchanged:
+  each column is one sweep of the tilt at ``TS``/``TA``, then the pan steps to the next.
 
 A raster starts with the move from wherever the head stands to its first point, so the moves
 between the windows of a plan are part of the plan's time. Windows are in degrees and become
@@ -24,6 +26,7 @@ counts kept). Pure numpy, no device I/O.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from collections.abc import Iterable, Mapping, Sequence
@@ -307,6 +310,10 @@ def window_time(
         If ``mode`` is not 0..3 or a step is finer than one position.
     """
     scan_mode = _mode(mode)
+    if window.by_columns:  # the same rules with the axes' roles exchanged
+        swapped = window_time(_transposed(window), _swapped(timing), mode, (start[1], start[0]))
+        end = (swapped.end[1], swapped.end[0])
+        return dataclasses.replace(swapped, window=window, end=end)
     grid = _grid(window, timing)
     first, last = _row_ends(grid, scan_mode)
     tilts = grid.t0 + grid.dt * np.arange(grid.rows, dtype=np.int64)
@@ -348,16 +355,35 @@ def lower_bound(
     pans: list[npt.NDArray[np.int64]] = [np.array([start[0]], dtype=np.int64)]
     tilts: list[npt.NDArray[np.int64]] = [np.array([start[1]], dtype=np.int64)]
     for window in windows:
-        grid = _grid(window, timing)
+        columns = window.by_columns
+        grid = _grid(_transposed(window), _swapped(timing)) if columns else _grid(window, timing)
         first, last = _row_ends(grid, scan_mode)
         row_tilt = grid.t0 + grid.dt * np.arange(grid.rows, dtype=np.int64)
-        pans.append(np.column_stack([first, last]).ravel())
-        tilts.append(np.repeat(row_tilt, 2))
+        ends, lines = np.column_stack([first, last]).ravel(), np.repeat(row_tilt, 2)
+        pans.append(lines if columns else ends)
+        tilts.append(ends if columns else lines)
     pan, tilt = np.concatenate(pans), np.concatenate(tilts)
     travel = np.maximum(
         np.abs(np.diff(pan)) / timing.pan.top_speed, np.abs(np.diff(tilt)) / timing.tilt.top_speed
     )
     return Bound(rays * timing.measure_s, float(np.sum(travel)))
+
+
+def _transposed(window: ScanWindow) -> ScanWindow:
+    """The window with pan and tilt exchanged, swept by rows: a column raster's twin."""
+    return ScanWindow(
+        window.tilt_min_deg,
+        window.tilt_max_deg,
+        window.pan_min_deg,
+        window.pan_max_deg,
+        window.tilt_step_deg,
+        window.pan_step_deg,
+    )
+
+
+def _swapped(timing: HeadTiming) -> HeadTiming:
+    """The head with its axes exchanged (for a column raster priced as rows)."""
+    return HeadTiming(timing.tilt, timing.pan, timing.settle_s, timing.measure_s)
 
 
 def _mode(mode: int) -> ScanMode:

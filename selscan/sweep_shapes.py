@@ -92,8 +92,9 @@ class _Level:
         start_pos = grid_pos(grid, timing, start)
         best: tuple[float, list[Box]] | None = None
         for bridge in ("never", "alone", "banded"):
-            boxes = shape_boxes(cells, timing.pan, timing.tilt, timing, self.mode, steps, start,
-                                bridge)  # fmt: skip
+            boxes = shape_boxes(
+                cells, timing.pan, timing.tilt, timing, self.mode, steps, start, bridge
+            )
             s = plan_time([grid.window(b) for b in boxes], timing, self.mode, start_pos).seconds
             if best is None or s < best[0]:
                 best = (s, boxes)

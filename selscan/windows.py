@@ -3,13 +3,15 @@
 A window is a raster of rows of constant tilt, from ``tilt_min_deg`` upwards in steps of
 ``tilt_step_deg``; each row runs from ``pan_min_deg`` in steps of ``pan_step_deg``. Both ends are
 inclusive when the span is a whole number of steps (to 1e-9 of a step), so a window of span 0 is
-a single row or column.
+a single row or column. A :class:`ColumnWindow` has the same poses but is swept by columns of
+constant pan, each running along the tilt (``$RS`` mode bit ``4``, docs/protocol.md 6.1).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
+from typing import ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -42,6 +44,8 @@ class ScanWindow:
     tilt_max_deg: float
     pan_step_deg: float
     tilt_step_deg: float
+    #: Swept by columns (tilt at constant pan): :class:`ColumnWindow`.
+    by_columns: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         values = (
@@ -86,3 +90,18 @@ class ScanWindow:
     def n_points(self) -> int:
         """Rays the window fires."""
         return self.n_rows * self.n_cols
+
+
+@dataclass(frozen=True)
+class ColumnWindow(ScanWindow):
+    """A window swept by columns: each column one sweep of the tilt at constant pan.
+
+    Same poses as the :class:`ScanWindow` of the same fields (and never equal to it); an edge
+    running along the tilt is then a few long sweeps, not many short ramp-bound rows.
+    """
+
+    by_columns: ClassVar[bool] = True
+
+    def as_rows(self) -> ScanWindow:
+        """The same poses, swept by rows."""
+        return ScanWindow(*astuple(self))

@@ -593,17 +593,20 @@ class EmulatedScanner:
         timing = Timing(self.config.settle_s, self.config.measure_s)
         ack = self._ok(f"{self._scan_id},{c.rows},{c.cols}")
         self._job = RasterJob(c, self._scan_id, rangefinder, self.pan, self.tilt, timing)
-        self._progress = Progress(self._scan_id, "RUNNING", c.start_row, c.rows)
+        self._progress = Progress(self._scan_id, "RUNNING", c.start_row, c.lines)
         return ack
 
     def _row_out_of_reach(self, job: RasterJob) -> Axis | None:
-        """The axis whose end stop the next row would run into (limits disabled)."""
-        tilt, pans, _, _ = job.row_positions(job.next_row)
-        if not self.tilt.config.hard_min <= tilt <= self.tilt.config.hard_max:
-            return self.tilt
-        lo, hi = int(pans.min()), int(pans.max())
-        if lo < self.pan.config.hard_min or hi > self.pan.config.hard_max:
-            return self.pan
+        """The axis whose end stop the next line would run into (limits disabled)."""
+        fixed, swept, _, _ = job.row_positions(job.next_row)
+        fixed_axis, swept_axis = (
+            (self.pan, self.tilt) if job.command.by_columns else (self.tilt, self.pan)
+        )
+        if not fixed_axis.config.hard_min <= fixed <= fixed_axis.config.hard_max:
+            return fixed_axis
+        lo, hi = int(swept.min()), int(swept.max())
+        if lo < swept_axis.config.hard_min or hi > swept_axis.config.hard_max:
+            return swept_axis
         return None
 
     def _end_limit(self, job: RasterJob, axis: Axis) -> list[bytes]:
@@ -627,7 +630,7 @@ class EmulatedScanner:
         }[status]
         frame = job.end_frame(status)
         self._job = None
-        self._progress = Progress(job.scan_id, state, job.next_row, job.command.rows)
+        self._progress = Progress(job.scan_id, state, job.next_row, job.command.lines)
         return [encode_frame(frame)]
 
     def _abort(self, c: Command) -> list[bytes]:
@@ -638,7 +641,7 @@ class EmulatedScanner:
         job = self._job
         if job is None:
             return self._progress
-        return Progress(job.scan_id, "RUNNING", job.next_row, job.command.rows)
+        return Progress(job.scan_id, "RUNNING", job.next_row, job.command.lines)
 
 
 FAULTABLE_COMMANDS = frozenset(ALL_OPS | {"$RS", "@"})

@@ -1,4 +1,4 @@
-"""A raster scan in progress on the emulated head: one row of shots per step.
+"""A raster scan in progress on the emulated head: one row (or column) of shots per step.
 
 Each row is shot as one batch of rays through the world's :class:`Rangefinder` and leaves as
 SAMPLES frames of :mod:`drivers.protocol` (a row longer than a frame holds is split). The job
@@ -119,8 +119,8 @@ class RasterJob:
 
     @property
     def done(self) -> bool:
-        """Whether every row has been shot."""
-        return self.next_row >= self.command.rows
+        """Whether every line (row, or column in ``COLUMNS`` mode) has been shot."""
+        return self.next_row >= self.command.lines
 
     def next_seq(self) -> int:
         """The sequence number for the next frame of this stream (u16, wrapping)."""
@@ -129,28 +129,49 @@ class RasterJob:
         return seq
 
     def row_positions(self, row: int) -> tuple[int, npt.NDArray[np.int64], int, int]:
-        """(tilt, pan positions in shooting order, first column, pan step) of ``row``."""
+        """(line position, swept positions in shooting order, first index, step) of a line.
+
+        A line is a row (the tilt fixed, the pan swept) or, in ``COLUMNS`` mode, a column (the
+        pan fixed, the tilt swept), as the SAMPLES frame carries it (docs/protocol.md 6.2).
+        """
         c = self.command
-        tilt = c.tilt_start + row * c.tilt_step
-        pans = c.pan_start + c.pan_step * np.arange(c.cols, dtype=np.int64)
+        if c.by_columns:
+            fixed, start, step, count = (
+                c.pan_start + row * c.pan_step,
+                c.tilt_start,
+                c.tilt_step,
+                c.rows,
+            )
+        else:
+            fixed, start, step, count = (
+                c.tilt_start + row * c.tilt_step,
+                c.pan_start,
+                c.pan_step,
+                c.cols,
+            )
+        swept = start + step * np.arange(count, dtype=np.int64)
         backwards = bool(c.mode & RasterMode.SERPENTINE) and row % 2 == 1
         if backwards:
-            return tilt, pans[::-1].copy(), c.cols - 1, -c.pan_step
-        return tilt, pans, 0, c.pan_step
+            return fixed, swept[::-1].copy(), count - 1, -step
+        return fixed, swept, 0, step
 
     def shoot_row(self, now_s: float) -> tuple[list[Frame], float]:
-        """Shoot the next row; returns its SAMPLES frames and the device time it took."""
+        """Shoot the next line; returns its SAMPLES frames and the device time it took."""
         row = self.next_row
-        tilt_pos, pans, first_col, step = self.row_positions(row)
-        elapsed = self._row_seconds(now_s, int(pans[0]), tilt_pos, len(pans))
+        fixed, swept, first_col, step = self.row_positions(row)
+        if self.command.by_columns:
+            pans, tilts = np.full_like(swept, fixed), swept
+        else:
+            pans, tilts = swept, np.full_like(swept, fixed)
+        elapsed = self._row_seconds(now_s, int(pans[0]), int(tilts[0]), len(swept))
         shots = self.rangefinder.measure(
-            pans, tilt_pos, self.pan.config.resolution_arcsec, self.tilt.config.resolution_arcsec
+            pans, tilts, self.pan.config.resolution_arcsec, self.tilt.config.resolution_arcsec
         )
         ranges, strength, flags = wire_shots(shots)
-        flags = self._mark_limits(flags, pans, tilt_pos)
+        flags = self._mark_limits(flags, pans, tilts)
         frames: list[Frame] = []
-        for start in range(0, len(pans), MAX_SAMPLES_PER_FRAME):
-            stop = min(start + MAX_SAMPLES_PER_FRAME, len(pans))
+        for start in range(0, len(swept), MAX_SAMPLES_PER_FRAME):
+            stop = min(start + MAX_SAMPLES_PER_FRAME, len(swept))
             col = first_col + (start if step > 0 else -start)
             frames.append(
                 SampleFrame(
@@ -158,8 +179,8 @@ class RasterJob:
                     self.scan_id,
                     row,
                     col,
-                    tilt_pos,
-                    int(pans[start]),
+                    fixed,
+                    int(swept[start]),
                     step,
                     ranges[start:stop],
                     strength[start:stop],
@@ -167,41 +188,46 @@ class RasterJob:
                 )
             )
         self.pan.place(int(pans[-1]), now_s + elapsed)
-        self.tilt.place(tilt_pos, now_s + elapsed)
-        self.samples_sent += len(pans)
+        self.tilt.place(int(tilts[-1]), now_s + elapsed)
+        self.samples_sent += len(swept)
         self.next_row += 1
         if self.done:
             self.state = "COMPLETE"
         return frames, elapsed
 
     def _mark_limits(
-        self, flags: npt.NDArray[np.uint8], pans: npt.NDArray[np.int64], tilt_pos: int
+        self,
+        flags: npt.NDArray[np.uint8],
+        pans: npt.NDArray[np.int64],
+        tilts: npt.NDArray[np.int64],
     ) -> npt.NDArray[np.uint8]:
         """Set ``LIMIT`` on shots taken at (or, limits disabled, beyond) a soft limit."""
         pan_cfg, tilt_cfg = self.pan.config, self.tilt.config
         at_limit = (pans <= pan_cfg.min_pos) | (pans >= pan_cfg.max_pos)
-        if tilt_pos <= tilt_cfg.min_pos or tilt_pos >= tilt_cfg.max_pos:
-            at_limit[:] = True
+        at_limit |= (tilts <= tilt_cfg.min_pos) | (tilts >= tilt_cfg.max_pos)
         return np.where(at_limit, flags | int(SampleFlags.LIMIT), flags).astype(np.uint8)
 
-    def _row_seconds(self, now_s: float, pan0: int, tilt_pos: int, count: int) -> float:
-        """Device time of one row: reach its first point, then shoot along it."""
+    def _row_seconds(self, now_s: float, pan0: int, tilt0: int, count: int) -> float:
+        """Device time of one line: reach its first point, then shoot along it."""
         reach = max(
             move_seconds(pan0 - self.pan.position_at(now_s), self.pan.speed, self.pan.acceleration),
             move_seconds(
-                tilt_pos - self.tilt.position_at(now_s), self.tilt.speed, self.tilt.acceleration
+                tilt0 - self.tilt.position_at(now_s), self.tilt.speed, self.tilt.acceleration
             ),
         )
         shot = self.timing.settle_s + self.timing.measure_s
-        dp = abs(self.command.pan_step)
+        if self.command.by_columns:
+            axis, step_pos = self.tilt, abs(self.command.tilt_step)
+        else:
+            axis, step_pos = self.pan, abs(self.command.pan_step)
         if self.command.mode & RasterMode.CONTINUOUS:
-            # One rest-to-rest sweep over the row, ramps included; shots trigger as the pan
+            # One rest-to-rest sweep over the line, ramps included; shots trigger as the axis
             # passes each grid position, so the reported positions are where they were taken.
             # The cruise speed drops where shots would come faster than the rangefinder's rate.
-            cruise = min(float(self.pan.speed), dp / self.timing.measure_s)
-            sweep = move_seconds((count - 1) * dp, cruise, self.pan.acceleration)
+            cruise = min(float(axis.speed), step_pos / self.timing.measure_s)
+            sweep = move_seconds((count - 1) * step_pos, cruise, axis.acceleration)
             return reach + sweep + self.timing.measure_s
-        step = move_seconds(dp, self.pan.speed, self.pan.acceleration)
+        step = move_seconds(step_pos, axis.speed, axis.acceleration)
         return reach + count * shot + (count - 1) * step
 
     def end_frame(self, status: EndStatus) -> EndFrame:

@@ -90,7 +90,7 @@ def test_parse_command_is_case_insensitive_and_picks_the_longest_op() -> None:
         ("PPX", p.ErrorCode.UNKNOWN_COMMAND),
         ("PP99999999999", p.ErrorCode.MALFORMED_ARGUMENT),
         ("$RS1,2,3", p.ErrorCode.MALFORMED_ARGUMENT),
-        ("$RS0,10,1,0,10,1,4", p.ErrorCode.BAD_WINDOW),
+        ("$RS0,10,1,0,10,1,8", p.ErrorCode.BAD_WINDOW),
         ("$RS0,10,1,0,10,1,0,11", p.ErrorCode.BAD_WINDOW),
         ("@(115200,1,F)", p.ErrorCode.BAD_BAUD),
         ("A5", p.ErrorCode.NO_ARGUMENT_ALLOWED),

@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from drivers.interface import SampleFlags
-from drivers.protocol import RANGE_UNIT_M, EndFrame, Frame, FrameDecoder
+from drivers.protocol import RANGE_UNIT_M, EndFrame, Frame, FrameDecoder, SampleFrame, encode_frame
 from sim_device.device import EmulatedScanner
 from sim_device.rangefinder import Shots
 from sim_device.raster import STRENGTH_SCALE
@@ -202,4 +202,19 @@ def golden_walk(wire: Wire, shots: ScriptedShots) -> int:
             row2, end = stream[2], stream[3]
             # The resumed stream: scan 2's row 2 and its END (5 samples, next row 3).
             assert len(wire.read_exact(len(row2) + len(end))) == len(row2) + len(end)
+        elif name == "raster 5 x 3 by columns, continuous serpentine":
+            _column_stream(wire, vectors["frame"])
     return checked
+
+
+def _column_stream(wire: Wire, frames: list[dict[str, Any]]) -> None:
+    """The column raster's stream: five columns of three, column 1 byte for byte, then END."""
+    [golden] = [f for f in frames if f["name"].startswith("SAMPLES by columns")]
+    sample_bytes = 8 + 20 + 5 * 3  # framing, SAMPLES header, three records
+    end_bytes = 8 + 9
+    got = FrameDecoder().decode(wire.read_exact(5 * sample_bytes + end_bytes))
+    samples = [f for f in got if isinstance(f, SampleFrame)]
+    assert [(f.row, f.count) for f in samples] == [(c, 3) for c in range(5)]
+    assert encode_frame(samples[1]) == unhex(golden["hex"])
+    assert isinstance(got[-1], EndFrame)
+    assert (got[-1].count, got[-1].next_row) == (15, 5)
