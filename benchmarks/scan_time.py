@@ -40,10 +40,11 @@ from drivers.protocol import Command
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
+from selscan.fine_sweeps import plan_sweeps
 from selscan.merge import LevelCloud, merge_clouds
 from selscan.planning import GridOrigin
 from selscan.selection import ScanCloud, SelectionRequest, make_strategy
-from selscan.sweep_plan import FineGrid, plan_sweeps
+from selscan.sweep_plan import FineGrid
 from selscan.sweep_shapes import shape_times
 from selscan.windows import ScanWindow
 from sim_device.scene import Mesh
@@ -61,6 +62,8 @@ HEADS = {
     "PA 100000": (1000, 100000),
     "fastest: PS 2900, PA 100000": (2900, 100000),
 }
+#: The time-aware planner with row windows only, and with column windows too.
+PLANNERS = {"rows": False, "rows + columns": True}
 
 
 class TimedScanner(svu.Scanner):
@@ -161,6 +164,7 @@ class HeadRow:
 
     object: str
     head: str
+    planner: str  # "rows", or "rows + columns" (a head with $RS mode bit 4)
     dense_s: float
     today_s: float
     timed_s: float
@@ -227,60 +231,99 @@ def measure_heads(
             today = _fine(scanner, coarse, coarse_s, windows)
         finally:
             scanner.close()
-        scanner = TimedScanner(url, mode, settings)  # from the coarse raster's end, as a session
-        try:
-            coarse, coarse_s = scanner.raster(window)
-            timing = scanner.timing
-            grid = FineGrid(origin.pan_deg, origin.tilt_deg, setup.fine_step, setup.fine_step)
-            start = plan_time([window], timing, mode).end
-            timed_plan = plan_sweeps(windows, grid, timing, mode, start)
-            timed = _fine(scanner, coarse, coarse_s, timed_plan.windows)
-        finally:
-            scanner.close()
-        fc = [
-            svu.score(k, a, truth).feature_completeness
-            for k, a in (("dense", dense), ("today", today), ("timed", timed))
-        ]
-        bound = lower_bound([window, *timed_plan.windows], timing, mode)
-        dp = timing.pan.step_pos(setup.fine_step)
-        wanted = grid.cells(windows).shape[0]
-        floor = coarse_s + wanted * dp / min(timing.pan.speed_pos_s, dp / timing.measure_s)
-        extra: dict[str, float | None] = {}
-        share = 0.0
-        if shapes:
-            st = shape_times(grid.cells(windows), grid, timing, mode, start)
-            extra = {
-                "columns_s": coarse_s + st.columns_s,
-                "segmented_s": coarse_s + st.segmented_s,
-                "segmented_bound_s": coarse_s + st.segmented_bound_s,
-            }
-            share = st.column_share
-        out.append(
-            HeadRow(
-                name,
-                head,
-                dense.seconds,
-                today.seconds,
-                timed.seconds,
-                coarse_s + timed_plan.seconds,
-                timed_plan.shape,
-                timed_plan.extra_poses,
-                (dense.rays, today.rays, timed.rays),
-                (fc[0], fc[1], fc[2]),
-                bound.seconds,
-                coarse_s,
-                floor,
-                column_share=share,
-                **extra,
+        for planner, columns in PLANNERS.items():
+            out.append(
+                _timed_row(
+                    (name, head, planner),
+                    url,
+                    settings,
+                    window,
+                    windows,
+                    origin,
+                    setup,
+                    (dense, today),
+                    truth,
+                    shapes and not columns,
+                    columns,
+                )
             )
-        )
-        print(
-            f"#   {name} {head}: dense {dense.seconds:.0f} s, today {today.seconds:.0f} s, "
-            f"time-aware {timed.seconds:.0f} s",
-            file=sys.stderr,
-            flush=True,
-        )
     return out
+
+
+def _timed_row(
+    label: tuple[str, str, str],
+    url: str,
+    settings: tuple[int, int],
+    window: ScanWindow,
+    windows: tuple[ScanWindow, ...],
+    origin: GridOrigin,
+    setup: svu.Setup,
+    dense_today: tuple[svu.Acquired, svu.Acquired],
+    truth: GroundTruth,
+    shapes: bool,
+    columns: bool,
+) -> HeadRow:
+    """The time-aware plan of ``windows`` scanned from the coarse raster's end, as a session."""
+    mode = MODES["continuous"]
+    dense, today = dense_today
+    scanner = TimedScanner(url, mode, settings)
+    try:
+        coarse, coarse_s = scanner.raster(window)
+        timing = scanner.timing
+        grid = FineGrid(origin.pan_deg, origin.tilt_deg, setup.fine_step, setup.fine_step)
+        start = plan_time([window], timing, mode).end
+        timed_plan = plan_sweeps(windows, grid, timing, mode, start, columns=columns)
+        timed = _fine(scanner, coarse, coarse_s, timed_plan.windows)
+    finally:
+        scanner.close()
+    fc = [
+        svu.score(k, a, truth).feature_completeness
+        for k, a in (("dense", dense), ("today", today), ("timed", timed))
+    ]
+    bound = lower_bound([window, *timed_plan.windows], timing, mode)
+    dp = timing.pan.step_pos(setup.fine_step)
+    wanted = grid.cells(windows).shape[0]
+    floor = coarse_s + wanted * dp / min(timing.pan.speed_pos_s, dp / timing.measure_s)
+    extra: dict[str, float | None] = {}
+    share = sum(w.n_points for w in timed_plan.windows if w.by_columns) / max(
+        timed_plan.n_points, 1
+    )
+    if shapes:
+        st = shape_times(grid.cells(windows), grid, timing, mode, start)
+        extra = {
+            "columns_s": coarse_s + st.columns_s,
+            "segmented_s": coarse_s + st.segmented_s,
+            "segmented_bound_s": coarse_s + st.segmented_bound_s,
+        }
+    name, head, planner = label
+    print(
+        f"#   {name} {head} {planner}: dense {dense.seconds:.0f} s, today {today.seconds:.0f} s, "
+        f"time-aware {timed.seconds:.0f} s ({timed_plan.shape})",
+        file=sys.stderr,
+        flush=True,
+    )
+    return HeadRow(
+        name,
+        head,
+        planner,
+        dense.seconds,
+        today.seconds,
+        timed.seconds,
+        coarse_s + timed_plan.seconds,
+        timed_plan.shape,
+        timed_plan.extra_poses,
+        (dense.rays, today.rays, timed.rays),
+        (fc[0], fc[1], fc[2]),
+        bound.seconds,
+        coarse_s,
+        floor,
+        column_share=share,
+        **extra,
+    )
+
+
+def _share(r: HeadRow) -> str:
+    return f", {100 * r.column_share:.0f} % of rays by columns" if r.column_share else ""
 
 
 def head_table(rows: Sequence[HeadRow]) -> list[str]:
@@ -291,20 +334,22 @@ def head_table(rows: Sequence[HeadRow]) -> list[str]:
 
     shapes = any(r.columns_s is not None for r in rows)
     head = (
-        "| object | head | dense s | coarse / dense | today / dense | time-aware / dense "
+        "| object | head | planner | dense s | coarse / dense | today / dense | time-aware / dense "
         "| time-aware: model / device | shape, extra poses | feature compl. dense, today, "
         "time-aware % | time-aware / bound | floor / dense |"
     )
-    rule = "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"
+    rule = "|---|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"
     if shapes:
         head += " columns (model) / dense | segmented rows (model) / dense, bound |"
         rule += "---:|---:|"
     lines = [head, rule]
     for r in rows:
         line = (
-            f"| {r.object} | {r.head} | {r.dense_s:.1f} | {pct(r.coarse_s, r.dense_s)} | "
+            f"| {r.object} | {r.head} | {r.planner} | {r.dense_s:.1f} | "
+            f"{pct(r.coarse_s, r.dense_s)} | "
             f"{pct(r.today_s, r.dense_s)} | **{pct(r.timed_s, r.dense_s)}** | "
-            f"{r.timed_model_s / r.timed_s:.4f} | {r.shape}, {r.extra_poses:,} | "
+            f"{r.timed_model_s / r.timed_s:.4f} | {r.shape}, {r.extra_poses:,}"
+            f"{_share(r)} | "
             f"{r.completeness[0]:.1f}, {r.completeness[1]:.1f}, {r.completeness[2]:.1f} | "
             f"{r.timed_s / r.bound_s:.1f} | {pct(r.floor_s, r.dense_s)} |"
         )
@@ -541,44 +586,50 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
     """What the time-aware table holds, and what it says."""
     heads = ", ".join(f"{k} ({v[0]} positions/s, {v[1]} positions/s^2)" for k, v in HEADS.items())
     text = (
-        "Continuous serpentine only, on three heads set with `PS`/`TS` and `PA`/`TA` through "
+        "Continuous serpentine only, on four heads set with `PS`/`TS` and `PA`/`TA` through "
         f"the driver's link before anything moves: {heads}. Today: the default session's "
-        "fine windows as the strategy plans them; time-aware: the same poses planned by "
-        "`selscan.sweep_plan.plan_sweeps` for that head (shape: which candidate the model "
-        "chose; extra poses: fine poses it sweeps through besides the wanted ones). Both "
-        "include the coarse raster, measured on the emulator's clock; model / device is the "
-        "time-aware plan's prediction over its measurement. Bound: `lower_bound` of the "
-        "session's rasters (coarse and fine). Floor: the coarse raster plus every wanted fine "
-        "pose at the fine sweep's speed (`min(PS, step / 1 ms)`), no ramp, turn or move: what "
-        "no plan of these poses can beat, whatever its shape."
+        "fine windows as the strategy plans them; time-aware: the same wanted poses planned "
+        "by `selscan.fine_sweeps.plan_sweeps` for that head, with row windows only (planner "
+        "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 4, "
+        "docs/protocol.md 6.1); shape: the candidate the model chose; extra poses: fine poses "
+        "swept through besides the wanted ones. All include the coarse raster, measured on "
+        "the emulator's clock; model / device is the time-aware plan's prediction over its "
+        "measurement. Bound: `lower_bound` of the session's rasters (coarse and fine). Floor: "
+        "the coarse raster plus every wanted fine pose at the fine sweep's speed "
+        "(`min(PS, step / 1 ms)`), no ramp, turn or move: what no plan of these poses beats."
     )
     if any(r.columns_s is not None for r in rows):
         text += (
-            " Columns and segmented rows are priced by the model only "
-            "(`selscan.sweep_shapes`): no command of the head sweeps tilt or changes speed "
-            "within a row yet."
+            " Columns (model) and segmented rows are the model's prices of `--shapes` "
+            "(`selscan.sweep_shapes`); segmented rows have no command: estimate, and bound "
+            "with every gap free."
         )
-    timed = [100 * r.timed_s / r.dense_s for r in rows]
-    today = [100 * r.today_s / r.dense_s for r in rows]
-    floor = [100 * r.floor_s / r.dense_s for r in rows]
-    gain = [r.completeness[2] - r.completeness[1] for r in rows]
-    if timed:
+    for planner in PLANNERS:
+        mine = [r for r in rows if r.planner == planner]
+        if not mine:
+            continue
+        timed = [100 * r.timed_s / r.dense_s for r in mine]
+        gain = [r.completeness[2] - r.completeness[1] for r in mine]
         met = [
-            r.object
-            for r in rows
+            f"{r.object} ({r.head})"
+            for r in mine
             if r.timed_s <= 0.4 * r.dense_s and r.completeness[2] >= r.completeness[0] - 3
         ]
         text += (
-            f" **What it says.** Today's plan costs {min(today):.0f}-{max(today):.0f} % of the "
-            f"dense raster's device seconds, the time-aware one {min(timed):.0f}-"
-            f"{max(timed):.0f} %; its feature completeness minus today's is "
-            f"{min(gain):+.1f} to {max(gain):+.1f} points (the poses it sweeps through add "
-            "points). The target (at most 40 % of dense within 3 points) is met on "
-            f"{len(met)} of {len(rows)} object-head pairs"
-            + (f" ({', '.join(sorted(set(met)))})" if met else "")
-            + f". The floor lies at {min(floor):.0f}-{max(floor):.0f} % of dense: where it is "
-            "above 40 %, the regions want too many fine poses for the target, whatever the "
-            "sweeps."
+            f" **{planner}**: {min(timed):.0f}-{max(timed):.0f} % of dense, feature "
+            f"completeness {min(gain):+.1f} to {max(gain):+.1f} points against today's; the "
+            f"target (at most 40 % of dense within 3 points) met on {len(met)} of {len(mine)} "
+            "object-head pairs" + (f": {', '.join(met)}" if met else "") + "."
+        )
+    today = [100 * r.today_s / r.dense_s for r in rows]
+    floor = [100 * r.floor_s / r.dense_s for r in rows]
+    bound = [r.timed_s / r.bound_s for r in rows]
+    if rows:
+        text += (
+            f" Today's plan: {min(today):.0f}-{max(today):.0f} % of dense. The time-aware "
+            f"session takes {min(bound):.1f}-{max(bound):.1f}x its lower bound. The floor lies "
+            f"at {min(floor):.0f}-{max(floor):.0f} % of dense: where it is above 40 %, the "
+            "regions want too many fine poses for the target, whatever the sweeps."
         )
     return text
 

@@ -17,10 +17,11 @@ fastest are rarely the strategy's rectangles. This planner prices every choice w
    costs less than both plus the move between them;
 4. **order**: windows in nearest-neighbour order from where the head stands.
 
-The strategy's own windows (as given and reordered) stay candidates, and the plan the model
-prices lowest wins, so the result is never slower than today's plan by the model, in either
-mode. Poses are never dropped: rows that run through background (coarse misses) are already cut
-off by step 1, which only bridges a gap when bridging is cheaper. Pure numpy, no device I/O.
+:mod:`selscan.fine_sweeps` keeps the strategy's own windows (as given and reordered) beside
+these as candidates and takes the plan the model prices lowest, so the result is never slower
+than today's plan by the model, in either mode. Poses are never dropped: rows that run through
+background (coarse misses) are already cut off by step 1, which only bridges a gap when
+bridging is cheaper. Pure numpy, no device I/O.
 """
 
 from __future__ import annotations
@@ -36,7 +37,6 @@ from selscan.device_time import (
     HeadTiming,
     Pose,
     ScanMode,
-    plan_time,
     row_seconds,
 )
 from selscan.windows import ScanWindow
@@ -114,22 +114,6 @@ class FineGrid:
     @staticmethod
     def _deg(origin: float, index: int, step: float) -> float:
         return round(origin + index * step, 12) + 0.0
-
-
-@dataclass(frozen=True)
-class SweepPlan:
-    """The chosen windows in scan order, and what the model says they and the others cost."""
-
-    windows: tuple[ScanWindow, ...]
-    seconds: float
-    given_seconds: float
-    shape: str
-    extra_poses: int
-
-    @property
-    def n_points(self) -> int:
-        """Rays the plan fires (the wanted poses plus ``extra_poses``)."""
-        return sum(w.n_points for w in self.windows)
 
 
 class _Pricer:
@@ -371,62 +355,3 @@ def shape_boxes(
     shift = (int(lo[0]), int(lo[0]), int(lo[1]), int(lo[1]))
     placed = [(b[0] + shift[0], b[1] + shift[1], b[2] + shift[2], b[3] + shift[3]) for b in boxes]
     return _nearest_order(placed, pricer, start)
-
-
-def plan_sweeps(
-    windows: Sequence[ScanWindow],
-    grid: FineGrid,
-    timing: HeadTiming,
-    mode: int,
-    start: Pose = (0, 0),
-) -> SweepPlan:
-    """The fastest windows, by the model, over every pose of ``windows`` (a level's plan).
-
-    Parameters
-    ----------
-    windows
-        The strategy's windows of one level, in its scan order, all on ``grid``.
-    grid
-        The level's grid (the session origin, the level's steps).
-    timing, mode
-        The head's timing and the ``$RS`` mode bits the level is scanned in.
-    start
-        Where the head stands (positions) when the level begins.
-
-    Raises
-    ------
-    ValueError
-        If a window is off the grid or a step is finer than one head position.
-    """
-    given = list(windows)
-    given_s = plan_time(given, timing, mode, start).seconds
-    cells = grid.cells(given)
-    if cells.shape[0] == 0:
-        return SweepPlan((), 0.0, given_s, "given", 0)
-    steps = (timing.pan.step_pos(grid.pan_step_deg), timing.tilt.step_pos(grid.tilt_step_deg))
-    origin = (timing.pan.to_pos(grid.pan_origin_deg), timing.tilt.to_pos(grid.tilt_origin_deg))
-    start_idx = ((start[0] - origin[0]) // steps[0], (start[1] - origin[1]) // steps[1])
-    pricer = _Pricer(timing.pan, timing.tilt, timing, ScanMode(int(mode)), steps)
-    given_boxes = [_box_of(w, grid) for w in given]
-    candidates = {
-        "given": given,
-        "given-reordered": [grid.window(b) for b in _nearest_order(given_boxes, pricer, start_idx)],
-    }
-    for bridge in BRIDGES:
-        boxes = shape_boxes(cells, timing.pan, timing.tilt, timing, mode, steps, start_idx, bridge)
-        candidates[f"rows-{bridge}"] = [grid.window(b) for b in boxes]
-    priced = {k: plan_time(v, timing, mode, start).seconds for k, v in candidates.items()}
-    shape = min(priced, key=lambda k: (priced[k], k != "given"))
-    chosen = tuple(candidates[shape])
-    extra = sum(w.n_points for w in chosen) - int(cells.shape[0])
-    return SweepPlan(chosen, priced[shape], given_s, shape, extra)
-
-
-def _box_of(window: ScanWindow, grid: FineGrid) -> Box:
-    cells = grid.cells([window])
-    return (
-        int(cells[:, 0].min()),
-        int(cells[:, 0].max()),
-        int(cells[:, 1].min()),
-        int(cells[:, 1].max()),
-    )

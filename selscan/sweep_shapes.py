@@ -21,14 +21,16 @@ Pure numpy (scipy for the grouping), no device I/O.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 from scipy import ndimage
 
 from selscan.device_time import HeadTiming, Pose, plan_time
-from selscan.sweep_plan import Box, FineGrid, IntArray, shape_boxes
-from selscan.windows import ScanWindow
+from selscan.sweep_plan import BRIDGES, Box, FineGrid, IntArray, shape_boxes
+from selscan.windows import ColumnWindow, ScanWindow
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,7 @@ def _swap_grid(grid: FineGrid) -> FineGrid:
 
 
 class _Level:
-    """One level's grid and head, in both orientations."""
+    """One level's grid and head: row plans, and column plans on the transposed grid."""
 
     def __init__(self, grid: FineGrid, timing: HeadTiming, mode: int) -> None:
         self.grid, self.timing, self.mode = grid, timing, mode
@@ -67,23 +69,28 @@ class _Level:
         )
 
     def index(self, pose: Pose) -> Pose:
+        """The grid index nearest below a head pose."""
         return (
             (pose[0] - self.origin[0]) // self.steps[0],
             (pose[1] - self.origin[1]) // self.steps[1],
         )
 
     def rows(self, cells: IntArray, start: Pose) -> list[ScanWindow]:
-        t = self.timing
-        boxes = self._best(cells, t, self.steps, self.index(start), self.grid)
+        """The cheapest row windows of ``cells``, from head pose ``start``."""
+        boxes = self._best(cells, self.timing, self.steps, self.index(start), self.grid)
         return [self.grid.window(b) for b in boxes]
 
     def columns(self, cells: IntArray, start: Pose) -> list[ScanWindow]:
-        """Column windows in the swapped frame (pan and tilt exchanged)."""
+        """The cheapest column windows of ``cells``: row plans of the transposed grid."""
         i = self.index(start)
         steps = (self.steps[1], self.steps[0])
         swapped = _swap_grid(self.grid)
         boxes = self._best(cells[:, ::-1], _swap(self.timing), steps, (i[1], i[0]), swapped)
-        return [swapped.window(b) for b in boxes]
+        pan_step, tilt_step = self.grid.pan_step_deg, self.grid.tilt_step_deg
+        return [
+            ColumnWindow(b[2], b[3], b[0], b[1], pan_step, tilt_step)
+            for b in map(_degrees(swapped), boxes)
+        ]
 
     def _best(
         self, cells: IntArray, timing: HeadTiming, steps: Pose, start: Pose, grid: FineGrid
@@ -91,7 +98,7 @@ class _Level:
         """The cheapest boxes of the three bridging rules."""
         start_pos = grid_pos(grid, timing, start)
         best: tuple[float, list[Box]] | None = None
-        for bridge in ("never", "alone", "banded"):
+        for bridge in BRIDGES:
             boxes = shape_boxes(
                 cells, timing.pan, timing.tilt, timing, self.mode, steps, start, bridge
             )
@@ -100,16 +107,19 @@ class _Level:
                 best = (s, boxes)
         return [] if best is None else best[1]
 
-    def seconds(self, windows: list[ScanWindow], start: Pose, swapped: bool) -> float:
-        if not swapped:
-            return plan_time(windows, self.timing, self.mode, start).seconds
-        return plan_time(windows, _swap(self.timing), self.mode, (start[1], start[0])).seconds
+    def seconds(self, windows: Sequence[ScanWindow], start: Pose) -> float:
+        """The model's seconds of ``windows`` in order from ``start``."""
+        return plan_time(windows, self.timing, self.mode, start).seconds
 
-    def end_of(self, windows: list[ScanWindow], start: Pose, swapped: bool) -> Pose:
-        if not swapped:
-            return plan_time(windows, self.timing, self.mode, start).end
-        e = plan_time(windows, _swap(self.timing), self.mode, (start[1], start[0])).end
-        return (e[1], e[0])
+
+def _degrees(grid: FineGrid) -> Callable[[Box], tuple[float, float, float, float]]:
+    """A box of ``grid`` as (pan lo, pan hi, tilt lo, tilt hi) degrees, steps as the grid's."""
+
+    def convert(box: Box) -> tuple[float, float, float, float]:
+        w = grid.window(box)
+        return (w.pan_min_deg, w.pan_max_deg, w.tilt_min_deg, w.tilt_max_deg)
+
+    return convert
 
 
 def grid_pos(grid: FineGrid, timing: HeadTiming, index: Pose) -> Pose:
@@ -145,33 +155,48 @@ def _gap_seconds(
     return cruise, saved
 
 
+def mixed_plans(
+    cells: IntArray, grid: FineGrid, timing: HeadTiming, mode: int, start: Pose = (0, 0)
+) -> dict[str, list[ScanWindow]]:
+    """Plans that sweep some poses by columns (:class:`ColumnWindow`), the rest by rows.
+
+    ``by-run``: a pose is swept by columns where its run along the tilt is longer than along
+    the pan; ``by-group``: each 8-connected group goes the way the model prices lower. Each
+    plan scans its rows first, then its columns from where the rows ended.
+    """
+    if cells.shape[0] == 0:
+        return {}
+    level = _Level(grid, timing, mode)
+    plans = {}
+    for name, as_column in (
+        ("by-group", _by_group(level, cells, start)),
+        ("by-run", _by_run(cells)),
+    ):
+        rows = level.rows(cells[~as_column], start)
+        mid = plan_time(rows, timing, mode, start).end
+        plans[f"columns-{name}"] = rows + level.columns(cells[as_column], mid)
+    return plans
+
+
 def shape_times(
     cells: IntArray, grid: FineGrid, timing: HeadTiming, mode: int, start: Pose = (0, 0)
 ) -> ShapeTimes:
     """Price one level's wanted poses (grid indices (n, 2): pan, tilt) in each shape."""
     level = _Level(grid, timing, mode)
     rows = level.rows(cells, start)
-    rows_s = level.seconds(rows, start, False)
+    rows_s = level.seconds(rows, start)
     best = (rows_s, 0.0)
-    for as_column in (_by_group(level, cells, start), _by_run(cells)):
-        s = _mixed_seconds(level, cells[~as_column], cells[as_column], start)
+    for windows in mixed_plans(cells, grid, timing, mode, start).values():
+        s = level.seconds(windows, start)
         if s < best[0]:
-            best = (s, float(as_column.mean()))
+            share = sum(w.n_points for w in windows if w.by_columns)
+            best = (s, share / sum(w.n_points for w in windows))
     wanted = {(int(p), int(t)) for p, t in cells}
     cruise, saved = _gap_seconds(rows, wanted, grid, timing)
     return ShapeTimes(rows_s, best[0], best[1], rows_s - saved, rows_s - cruise)
 
 
-def _mixed_seconds(level: _Level, as_rows: IntArray, as_columns: IntArray, start: Pose) -> float:
-    """Rows first, then columns from where the rows ended."""
-    first = level.rows(as_rows, start)
-    mid = level.end_of(first, start, False)
-    return level.seconds(first, start, False) + level.seconds(
-        level.columns(as_columns, mid), mid, True
-    )
-
-
-def _by_group(level: _Level, cells: IntArray, start: Pose) -> np.ndarray:
+def _by_group(level: _Level, cells: IntArray, start: Pose) -> npt.NDArray[np.bool_]:
     """Each connected group as columns where columns price lower than rows."""
     out = np.zeros(cells.shape[0], dtype=bool)
     lo = cells.min(axis=0)
@@ -182,18 +207,18 @@ def _by_group(level: _Level, cells: IntArray, start: Pose) -> np.ndarray:
     of = labels[cells[:, 0] - lo[0], cells[:, 1] - lo[1]]
     for k in range(1, n + 1):
         group = cells[of == k]
-        r = level.seconds(level.rows(group, start), start, False)
-        c = level.seconds(level.columns(group, start), start, True)
+        r = level.seconds(level.rows(group, start), start)
+        c = level.seconds(level.columns(group, start), start)
         out[of == k] = c < r
     return out
 
 
-def _by_run(cells: IntArray) -> np.ndarray:
+def _by_run(cells: IntArray) -> npt.NDArray[np.bool_]:
     """Each pose as a column where its run along tilt is longer than its run along pan."""
     return _run_lengths(cells, 1) > _run_lengths(cells, 0)
 
 
-def _run_lengths(cells: IntArray, axis: int) -> np.ndarray:
+def _run_lengths(cells: IntArray, axis: int) -> IntArray:
     """Length of the run of consecutive grid cells along ``axis`` through each pose."""
     other = 1 - axis
     order = np.lexsort((cells[:, axis], cells[:, other]))

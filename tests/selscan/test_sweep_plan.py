@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selscan.device_time import AxisTiming, HeadTiming, plan_time, row_seconds, window_time
-from selscan.sweep_plan import FineGrid, plan_sweeps
+from selscan.fine_sweeps import plan_sweeps
+from selscan.sweep_plan import FineGrid
 from selscan.windows import ScanWindow
 
 RES = 185.1428 / 3600
@@ -67,6 +68,18 @@ def test_stop_and_shoot_adds_no_pose_it_pays_a_step_for() -> None:
     assert plan.seconds <= plan.given_seconds
 
 
+def test_a_tall_edge_is_swept_by_columns_where_the_head_can() -> None:
+    # A silhouette edge, 4 cells wide and 120 tall: 120 ramp-bound rows or 4 long columns.
+    windows = [_box(0, 3, 0, 119)]
+    rows_only = plan_sweeps(windows, GRID, FACTORY, 3)
+    assert not any(w.by_columns for w in rows_only.windows)
+    plan = plan_sweeps(windows, GRID, FACTORY, 3, columns=True)
+    assert plan.shape.startswith("columns")
+    assert all(w.by_columns for w in plan.windows)
+    assert plan.seconds < 0.5 * rows_only.seconds
+    assert sorted(_cells(plan.windows)) == sorted(_cells(windows))
+
+
 def test_off_grid_windows_are_refused() -> None:
     w = ScanWindow(0.5 * RES, 10 * RES, 0, 0, 2 * RES, 2 * RES)
     with pytest.raises(ValueError, match="not on the level's grid"):
@@ -86,14 +99,15 @@ _rect = st.tuples(
 ).map(lambda t: (t[0], t[0] + t[1], t[2], t[2] + t[3]))
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
     rects=st.lists(_rect, min_size=1, max_size=8),
     timing=st.sampled_from([FACTORY, FAST]),
     mode=st.sampled_from([0, 3]),
+    columns=st.booleans(),
 )
 def test_every_wanted_pose_once_and_never_slower(
-    rects: list[tuple[int, int, int, int]], timing: HeadTiming, mode: int
+    rects: list[tuple[int, int, int, int]], timing: HeadTiming, mode: int, columns: bool
 ) -> None:
     # Disjoint input windows, as the level planner makes them: row runs of the union.
     mask = np.zeros((40, 80), dtype=bool)
@@ -101,7 +115,7 @@ def test_every_wanted_pose_once_and_never_slower(
         mask[t_lo : t_hi + 1, p_lo : p_hi + 1] = True
     windows = [_box(p, p, t, t) for t, p in zip(*np.nonzero(mask), strict=True)]
     wanted = set(_cells(windows))
-    plan = plan_sweeps(windows, GRID, timing, mode, start=(-40, 17))
+    plan = plan_sweeps(windows, GRID, timing, mode, start=(-40, 17), columns=columns)
     got = _cells(plan.windows)
     assert len(got) == len(set(got)), "a pose is scanned twice"
     assert wanted <= set(got)

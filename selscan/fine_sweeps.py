@@ -1,0 +1,120 @@
+"""A level's fine windows, chosen by their device seconds among every shape the head can scan.
+
+The strategy says which fine poses a level wants; this module returns the windows that scan
+them fastest by :mod:`selscan.device_time`. Candidates:
+
+* ``given``: the strategy's windows as they are; ``given-reordered``: nearest first;
+* ``rows-never`` / ``rows-alone`` / ``rows-banded``: :func:`selscan.sweep_plan.shape_boxes` with
+  each rule for sweeping through a gap in a row;
+* with ``columns`` (a head that scans by columns, ``$RS`` mode bit 4):
+  ``columns-by-run`` / ``columns-by-group`` of :func:`selscan.sweep_shapes.mixed_plans`, the
+  poses along tilt-running edges swept by columns (rows first, or all nearest first).
+
+The cheapest wins (``given`` on a tie), so the plan is never slower than the strategy's by
+the model, in either mode; every wanted pose is scanned once, some poses between them may be
+too (fine poses at the level's step, so the merged model's points stay the same in kind).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from selscan.device_time import HeadTiming, Pose, plan_time, window_time
+from selscan.sweep_plan import BRIDGES, FineGrid, shape_boxes
+from selscan.sweep_shapes import mixed_plans
+from selscan.windows import ScanWindow
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """The chosen windows in scan order, and what the model says they and today's cost."""
+
+    windows: tuple[ScanWindow, ...]
+    seconds: float
+    given_seconds: float
+    shape: str
+    extra_poses: int
+
+    @property
+    def n_points(self) -> int:
+        """Rays the plan fires (the wanted poses plus ``extra_poses``)."""
+        return sum(w.n_points for w in self.windows)
+
+
+def nearest_order(
+    windows: Sequence[ScanWindow], timing: HeadTiming, mode: int, start: Pose = (0, 0)
+) -> list[ScanWindow]:
+    """Windows (rows or columns) in greedy order of the move to each one's first shot."""
+    left = list(windows)
+    if not left:
+        return []
+    firsts = np.array(
+        [(timing.pan.to_pos(w.pan_min_deg), timing.tilt.to_pos(w.tilt_min_deg)) for w in left]
+    )
+    ends = [window_time(w, timing, mode, (0, 0)).end for w in left]
+    todo = np.ones(len(left), dtype=bool)
+    done: list[ScanWindow] = []
+    pose = start
+    for _ in range(len(left)):
+        cost = timing.move_s(firsts[:, 0] - pose[0], firsts[:, 1] - pose[1])
+        k = int(np.argmin(np.where(todo, cost, np.inf)))
+        todo[k] = False
+        done.append(left[k])
+        pose = ends[k]
+    return done
+
+
+def plan_sweeps(
+    windows: Sequence[ScanWindow],
+    grid: FineGrid,
+    timing: HeadTiming,
+    mode: int,
+    start: Pose = (0, 0),
+    *,
+    columns: bool = False,
+) -> SweepPlan:
+    """The fastest windows, by the model, over every pose of ``windows`` (a level's plan).
+
+    Parameters
+    ----------
+    windows
+        The strategy's windows of one level, in its scan order, all on ``grid``.
+    grid
+        The level's grid (the session origin, the level's steps).
+    timing, mode
+        The head's timing and the ``$RS`` mode bits the level is scanned in.
+    start
+        Where the head stands (positions) when the level begins.
+    columns
+        Whether the head scans by columns (``$RS`` mode bit 4, protocol 1.0 heads that
+        accept modes 0..7); without it only row windows are returned.
+
+    Raises
+    ------
+    ValueError
+        If a window is off the grid or a step is finer than one head position.
+    """
+    given = list(windows)
+    given_s = plan_time(given, timing, mode, start).seconds
+    cells = grid.cells(given)
+    if cells.shape[0] == 0:
+        return SweepPlan((), 0.0, given_s, "given", 0)
+    steps = (timing.pan.step_pos(grid.pan_step_deg), timing.tilt.step_pos(grid.tilt_step_deg))
+    origin = (timing.pan.to_pos(grid.pan_origin_deg), timing.tilt.to_pos(grid.tilt_origin_deg))
+    start_idx = ((start[0] - origin[0]) // steps[0], (start[1] - origin[1]) // steps[1])
+    candidates = {"given": given, "given-reordered": nearest_order(given, timing, mode, start)}
+    for bridge in BRIDGES:
+        boxes = shape_boxes(cells, timing.pan, timing.tilt, timing, mode, steps, start_idx, bridge)
+        candidates[f"rows-{bridge}"] = [grid.window(b) for b in boxes]
+    if columns:
+        for name, plan in mixed_plans(cells, grid, timing, mode, start).items():
+            candidates[name] = plan
+            candidates[f"{name}-reordered"] = nearest_order(plan, timing, mode, start)
+    priced = {k: plan_time(v, timing, mode, start).seconds for k, v in candidates.items()}
+    shape = min(priced, key=lambda k: (priced[k], k != "given"))
+    chosen = tuple(candidates[shape])
+    extra = sum(w.n_points for w in chosen) - int(cells.shape[0])
+    return SweepPlan(chosen, priced[shape], given_s, shape, extra)
