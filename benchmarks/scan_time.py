@@ -43,7 +43,9 @@ from selscan.evaluation import GroundTruth
 from selscan.fine_sweeps import plan_sweeps
 from selscan.merge import LevelCloud, merge_clouds
 from selscan.planning import GridOrigin
-from selscan.selection import ScanCloud, SelectionRequest, make_strategy
+from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import SelectionRequest
 from selscan.sweep_plan import FineGrid
 from selscan.sweep_shapes import shape_times
 from selscan.windows import ScanWindow

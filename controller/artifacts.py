@@ -9,8 +9,9 @@ import numpy as np
 import numpy.typing as npt
 
 from drivers.interface import DeviceInfo
-from selscan.merge import LevelCloud, MergedModel, merge_clouds
+from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import AngularLimits
+from selscan.scan_cloud import ScanCloud
 
 
 def limits_of(info: DeviceInfo) -> AngularLimits:
@@ -35,7 +36,7 @@ def model_attributes(merged: MergedModel) -> dict[str, npt.NDArray[Any]]:
     }
 
 
-def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[LevelCloud]) -> None:
+def write_stage_cloud(writer: Callable[..., None], path: Any, parts: Sequence[ScanCloud]) -> None:
     """Write a stage's own cloud (all its points with a return), if it has enough of them."""
     model = merge_clouds(parts, "keep")
     if len(model) >= 3:
@@ -60,4 +61,25 @@ def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
             "resolution_deg": info.tilt.resolution_deg,
         },
         "extra": dict(info.extra),
+        "beam_offset_m": [float(v) for v in info.beam_offset_m],
     }
+
+
+def beam_offset_of(manifest: dict[str, Any]) -> tuple[float, float, float]:
+    """The beam offset a session turned polar samples into points with (metres).
+
+    It is the identified device's (the manifest's ``device`` entry). Sessions recorded before
+    the device described it kept it only as the driver option ``beam_offset_m``, which the
+    driver reported back unchanged, so that is the fallback; then no offset.
+    """
+    device = manifest.get("device")
+    options = ((manifest.get("config") or {}).get("driver") or {}).get("options") or {}
+    for source in (device if isinstance(device, dict) else {}, options):
+        offset = source.get("beam_offset_m")
+        if (
+            isinstance(offset, list)
+            and len(offset) == 3
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in offset)
+        ):
+            return (float(offset[0]), float(offset[1]), float(offset[2]))
+    return (0.0, 0.0, 0.0)

@@ -10,53 +10,40 @@ store, ends with the same merged model as an uninterrupted run.
 Safe points are the moments between two stored blocks and between stages. There a pause request
 (Ctrl-C once) stops the raster stream, makes the head safe and asks the operator; an abort
 request (Ctrl-C twice, or "a" at the prompt) ends the session in ``aborted`` with everything
-acquired so far on disk. Recoverable device faults (timeouts, protocol errors, a lost link,
-device fault replies) are retried ``retry.max_attempts`` times per operation without progress.
-On every failure or abort the head is halted and the laser switched off.
+acquired so far on disk. The rasters themselves, and the retries of recoverable device faults,
+are run by :class:`~controller.window_runner.WindowRunner`. On every failure or abort the head
+is halted and the laser switched off.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
-
-import numpy as np
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
-from controller.store import RasterData, SessionStore, window_from_dict
-from drivers.errors import (
-    DeviceConnectionError,
-    DeviceFault,
-    DeviceTimeoutError,
-    LimitError,
-    ProtocolError,
-)
+from controller.modelling import scan_cloud, train_source_map
+from controller.records import LevelPlan, PlannedRoi
+from controller.session_keys import ModelKey, PlanKey, RasterKey
+from controller.store import DamagedFileError, SessionStore
+from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
-from selscan.geometry import points_from_polar
-from selscan.gng import train_gng
-from selscan.merge import LevelCloud, MergedModel, merge_clouds
-from selscan.normalize import fit_normalization
+from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
-from selscan.selection import MapModel, ScanCloud
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel
 from selscan.windows import ScanWindow
 
-RECOVERABLE: tuple[type[Exception], ...] = (
-    DeviceTimeoutError,
-    ProtocolError,
-    DeviceConnectionError,
-    DeviceFault,
-)
-MIN_MODEL_POINTS = 20
 MIN_COARSE_POINTS = 3
 """Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
+K = TypeVar("K", ModelKey, PlanKey)
 T = TypeVar("T")
 
 
@@ -70,13 +57,16 @@ class JobListener(Protocol):
 
 @dataclass(frozen=True)
 class Source:
-    """A cloud to model at one level: the coarse scan, or one ROI's fine cloud."""
+    """A cloud to model at one level: the coarse scan (level 0), or one ROI's fine cloud."""
 
-    key: str
     level: int
     roi_id: int
     scan: ScanCloud
     windows: tuple[ScanWindow, ...]
+
+    def level_cloud(self) -> ScanCloud:
+        """The cloud as the merge takes it (level 0 and ROI -1 for the coarse scan)."""
+        return self.scan.at_level(self.level, self.roi_id, self.windows)
 
 
 @dataclass
@@ -112,16 +102,6 @@ def empty_coarse_message(
     )
 
 
-def raster_key(level: int, roi_id: int, window_index: int) -> str:
-    """Store key of one fine window's raster."""
-    return f"L{level}-R{roi_id:04d}-W{window_index:03d}"
-
-
-def model_key(level: int, roi_id: int) -> str:
-    """Store key of the map trained at the start of ``level`` on one source."""
-    return "coarse" if level == 1 else f"L{level - 1}-R{roi_id:04d}"
-
-
 class ScanJob:
     """One session run (fresh or resumed) on one driver and one store."""
 
@@ -141,7 +121,6 @@ class ScanJob:
         self.driver = driver
         self.listeners = list(listeners)
         self.pause_prompt = pause_prompt or (lambda: True)
-        self.sleep = sleep
         self.machine = ScanMachine(listeners=list(machine_listeners))
         self.totals = SessionTotals()
         self.info: DeviceInfo | None = None
@@ -150,10 +129,16 @@ class ScanJob:
         self._pause_requested = False
         self._abort_requested = False
         self._abort_cause = "the operator (Ctrl-C)"
-        self._progress = 0
         self.grid: SessionGrid | None = None
-        offset = config.driver.options.get("beam_offset_m")
-        self._offset = (0.0, 0.0, 0.0) if not isinstance(offset, list) else tuple(offset)
+        self.runner = WindowRunner(
+            driver,
+            store,
+            config.retry,
+            emit=self.emit,
+            safe_point=self._safe_point,
+            stop_requested=lambda: self._pause_requested or self._abort_requested,
+            sleep=sleep,
+        )
 
     # ----------------------------------------------------------------- operator control
     def request_pause(self) -> None:
@@ -212,10 +197,10 @@ class ScanJob:
             self.machine.send("start")
             self._connect()
             self.machine.send("connected")
-            self._coarse()
+            coarse = self._coarse()
             self.machine.send("coarse_done")
-            self._levels()
-            self._merge()
+            fine = self._levels(coarse)
+            self._merge(coarse, fine)
             self.machine.send("merged")
         except (SessionAborted, KeyboardInterrupt) as err:
             self._make_safe()
@@ -254,36 +239,9 @@ class ScanJob:
         except Exception as err:  # closing must not mask the session's own outcome
             self.emit("warning", message=f"closing the driver failed: {err}")
 
-    # ----------------------------------------------------------------- retry
-    def _with_retry(self, what: str, action: Callable[[], T]) -> T:
-        attempts = 0
-        while True:
-            self._safe_point()
-            try:
-                return action()
-            except LimitError:
-                raise
-            except RECOVERABLE as err:
-                attempts += 1
-                if attempts >= self.config.retry.max_attempts:
-                    self.emit("retry_exhausted", what=what, error=str(err), attempts=attempts)
-                    raise
-                self.emit("retry", what=what, error=str(err), attempt=attempts)
-                self._recover(err)
-                self.sleep(self.config.retry.backoff_s * attempts)
-
-    def _recover(self, err: Exception) -> None:
-        try:
-            self.driver.abort()
-            if isinstance(err, DeviceConnectionError):
-                self.driver.close()
-                self.driver.open()
-        except RECOVERABLE as again:
-            self.emit("recover_failed", error=str(again))
-
     # ----------------------------------------------------------------- connecting
     def _connect(self) -> None:
-        info = self._with_retry("connect", self.driver.open)
+        info = self.runner.retry("connect", self.driver.open)
         self.info = info
         self.grid = self._session_grid(check_against_device(self.config, info))
         try:
@@ -299,7 +257,7 @@ class ScanJob:
         """The grid the session was started on (a resume never re-snaps differently)."""
         recorded = self.store.read_manifest().get("grid")
         if recorded is None:
-            if self.store.path("rasters/coarse/window.json").exists():
+            if self.store.has_raster(RasterKey.COARSE):
                 raise ConfigError(
                     f"{self.store.root}: this session was started by a selscan that planned "
                     "on nominal steps (its manifest records no grid); finish it with that "
@@ -314,6 +272,11 @@ class ScanJob:
             )
         return grid
 
+    def _device(self) -> DeviceInfo:
+        if self.info is None:
+            raise RuntimeError("the device is known only once it is identified")
+        return self.info
+
     def _grid(self) -> SessionGrid:
         if self.grid is None:
             raise RuntimeError("the session grid is known only once the device is identified")
@@ -323,75 +286,14 @@ class ScanJob:
         return self._grid().coarse_window
 
     # ----------------------------------------------------------------- rasters
-    def _raster(self, key: str, window: ScanWindow, stage: str) -> RasterData:
-        """Acquire (or finish) one raster, storing each block as it arrives."""
-        self.store.begin_raster(key, window)
-        data = self.store.read_raster(key)
-        self.emit(
-            "raster_begin",
-            key=key,
-            stage=stage,
-            rows=window.n_rows,
-            rays=window.n_points,
-            done_rows=data.next_row,
-            done_rays=len(data),
-            done_points=int(np.isfinite(data.range_m).sum()),
-        )
-        self._progress = data.next_row
-        attempts = 0
-        while self._progress < window.n_rows:
-            self._safe_point()
-            start = self._progress
-            try:
-                self._stream(key, window, start)
-            except LimitError:
-                raise
-            except RECOVERABLE as err:
-                attempts = 1 if self._progress > start else attempts + 1
-                if attempts >= self.config.retry.max_attempts:
-                    self.emit("retry_exhausted", what=key, error=str(err), attempts=attempts)
-                    raise
-                self.emit("retry", what=key, error=str(err), attempt=attempts, row=self._progress)
-                self._recover(err)
-                self.sleep(self.config.retry.backoff_s * attempts)
-        data = self.store.read_raster(key)
-        self.emit("raster_end", key=key, stage=stage, rays=len(data), chunks=data.chunks)
-        return data
-
-    def _stream(self, key: str, window: ScanWindow, start_row: int) -> None:
-        """Stream rows from ``start_row`` until done or a pause request, storing each block."""
-        before = self.driver.device_seconds()
-        blocks: Iterator[Any] = iter(self.driver.raster(window, start_row=start_row))
-        try:
-            for block in blocks:
-                self.store.write_chunk(key, block)
-                self._progress = int(block.row.max()) + 1
-                points = int(np.isfinite(block.range_m).sum())
-                self.emit("block", key=key, rays=len(block), points=points, next_row=self._progress)
-                if self._pause_requested or self._abort_requested:
-                    self.driver.abort()
-                    break
-        finally:
-            close = getattr(blocks, "close", None)
-            if close is not None:
-                close()
-        self.store.write_segment_time(key, start_row, self.driver.device_seconds() - before)
-
-    def _cloud(self, data: Sequence[RasterData], step: AxisSteps) -> ScanCloud:
-        pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
-        tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
-        rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
-        points = points_from_polar(pan, tilt, rng, self._offset).reshape(-1, 3)
-        return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
-
-    def _coarse(self) -> None:
+    def _coarse(self) -> Source:
+        """Scan (or finish) the coarse window; its cloud is the first level's source."""
         window = self._coarse_window()
-        data = self._raster("coarse", window, "coarse")
-        scan = self._cloud([data], self._grid().coarse_step)
+        data = self.runner.run(RasterKey.COARSE, window, "coarse")
+        scan = scan_cloud([data], self._grid().coarse_step, self._device().beam_offset_m)
         self.totals.points_coarse = int(scan.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
-        self._coarse_source = Source("coarse", 0, -1, scan, (window,))
         self.emit(
             "stage_summary",
             stage="coarse",
@@ -406,109 +308,120 @@ class ScanJob:
                     c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, len(data)
                 )
             )
+        return Source(0, -1, scan, (window,))
 
     # ----------------------------------------------------------------- levels
-    def _levels(self) -> None:
-        sources = [self._coarse_source]
-        self._fine_parts: list[LevelCloud] = []
+    def _levels(self, coarse: Source) -> list[Source]:
+        """Model, select and fine-scan each level in turn; returns every fine ROI's source."""
+        sources = [coarse]
+        fine: list[Source] = []
         for level in range(1, self.config.levels + 1):
             models = self._model(level, sources)
             self.machine.send("modelled")
-            plan_json = self._select(level, sources, models)
-            rois = plan_json["rois"]
+            rois = self._select(level, sources, models).rois
             if not rois:
                 self.machine.send("no_rois")
-                return
+                return fine
             self.machine.send("rois_selected")
             sources = []
             for roi in rois:
                 sources.append(self._fine_roi(level, roi))
                 self.machine.send("roi_done")
+            fine.extend(sources)
             if level < self.config.levels:
                 self.machine.send("next_level")
         self.machine.send("fine_done")
+        return fine
 
     def _model(self, level: int, sources: Sequence[Source]) -> dict[int, MapModel]:
+        """The map of each source (loaded if stored; sources with too few returns have none)."""
         models: dict[int, MapModel] = {}
         for src in sources:
             self._safe_point()
-            key = model_key(level, src.roi_id)
-            stored = self.store.read_model(key)
+            key = ModelKey(src.level, src.roi_id)
+            stored = self._stored(self.store.read_model, key)
             if stored is not None:
                 models[src.roi_id] = MapModel(*stored)
                 continue
-            valid = np.flatnonzero(src.scan.valid).astype(np.int64)
-            if valid.size < MIN_MODEL_POINTS:
-                self.emit("model_skipped", key=key, points=int(valid.size))
+            trained = train_source_map(self.config, level, src.roi_id, src.scan)
+            if trained is None:
+                self.emit("model_skipped", key=key.name, points=int(src.scan.valid.sum()))
                 continue
-            pts = src.scan.points[valid]
-            norm = fit_normalization(pts)
-            rng = np.random.default_rng([self.config.seed, level, src.roi_id + 1])
-            started = time.perf_counter()
-            nm = train_gng(norm.apply(pts), self.config.gng.params(int(valid.size), norm), rng)
-            self.store.write_model(key, nm, norm, valid)
-            models[src.roi_id] = MapModel(nm, norm, valid)
+            m = trained.model
+            self.store.write_model(key, m.neural_map, m.normalization, m.trained_on)
+            models[src.roi_id] = m
             self.emit(
                 "stage_summary",
                 stage="modelling",
-                key=key,
+                key=key.name,
                 level=level,
-                points=int(valid.size),
-                nodes=nm.size,
-                edges=int(nm.edges.shape[0]),
-                stop_reason=nm.stop_reason,
-                wall_seconds=time.perf_counter() - started,
+                points=int(m.trained_on.size),
+                nodes=m.neural_map.size,
+                edges=int(m.neural_map.edges.shape[0]),
+                stop_reason=m.neural_map.stop_reason,
+                wall_seconds=trained.wall_seconds,
             )
         return models
 
+    def _stored(self, read: Callable[[K], T | None], key: K) -> T | None:
+        """What ``read`` finds stored at ``key``; a damaged file is set aside and made again.
+
+        A model is trained again from the same rasters with the same seed, a plan planned
+        again: neither is measurement data, and the damaged file goes to ``quarantine/``.
+        """
+        try:
+            return read(key)
+        except DamagedFileError as err:
+            moved = self.store.quarantine(err.path)
+            self.emit("quarantined", path=str(err.path), moved_to=str(moved), reason=str(err))
+            return None
+
     def _select(
         self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
-    ) -> dict[str, Any]:
+    ) -> LevelPlan:
         """Choose the ROIs of ``level`` and plan their windows (loaded if already planned)."""
-        relpath = f"plans/level-{level}.json"
-        stored = self.store.read_json(relpath)
+        stored = self._stored(self.store.read_plan, PlanKey(level))
         if stored is not None:
-            self.totals.rois += len(stored["rois"])
-            return dict(stored)
+            self.totals.rois += len(stored.rois)
+            return stored
         self._safe_point()
-        if self.info is None:
-            raise RuntimeError("ROI selection before the device was identified")
-        previous = self.store.read_json(f"plans/level-{level - 1}.json") if level > 1 else None
+        previous = self.store.read_plan(PlanKey(level - 1)) if level > 1 else None
         plan_sources = [
             PlanSource(s.roi_id, s.scan, models[s.roi_id]) for s in sources if s.roi_id in models
         ]
-        plan_json, candidates = plan_level(
+        plan, candidates = plan_level(
             self.config,
             level,
             plan_sources,
             self._grid(),
-            limits_of(self.info),
-            int(previous["next_roi_id"]) if previous else 0,
+            limits_of(self._device()),
+            previous.next_roi_id if previous else 0,
             budget_points(self.config, self.totals.rays, self.totals.device_seconds),
         )
-        self.store.write_json(relpath, plan_json)
-        self.totals.rois += len(plan_json["rois"])
+        self.store.write_plan(plan)
+        self.totals.rois += len(plan.rois)
         self.emit(
             "stage_summary",
             stage="selecting_rois",
             level=level,
-            rois=len(plan_json["rois"]),
+            rois=len(plan.rois),
             candidates=candidates,
-            rays=plan_json["rays"],
-            over_budget=plan_json["over_budget"],
-            next_roi_id=plan_json["next_roi_id"],
+            rays=plan.rays,
+            over_budget=list(plan.over_budget),
+            next_roi_id=plan.next_roi_id,
         )
-        return plan_json
+        return plan
 
-    def _fine_roi(self, level: int, roi: dict[str, Any]) -> Source:
-        roi_id = int(roi["roi_id"])
-        windows = tuple(window_from_dict(w) for w in roi["windows"])
+    def _fine_roi(self, level: int, roi: PlannedRoi) -> Source:
+        roi_id = roi.roi_id
+        windows = roi.windows
         data = [
-            self._raster(raster_key(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
+            self.runner.run(RasterKey.fine(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
             for i, w in enumerate(windows)
         ]
         step = windows[0].pan_step_deg
-        scan = self._cloud(data, AxisSteps(step, windows[0].tilt_step_deg))
+        steps = AxisSteps(step, windows[0].tilt_step_deg)
+        scan = scan_cloud(data, steps, self._device().beam_offset_m)
         n_valid = int(scan.valid.sum())
         rays = sum(len(d) for d in data)
         seconds = sum(d.device_seconds for d in data)
@@ -519,9 +432,6 @@ class ScanJob:
         lv["rois"] += 1
         lv["rays"] += rays
         lv["points"] += n_valid
-        self._fine_parts.append(
-            LevelCloud(level, roi_id, step, scan.pan_deg, scan.tilt_deg, scan.points, windows)
-        )
         self.emit(
             "stage_summary",
             stage="fine_scanning",
@@ -532,27 +442,23 @@ class ScanJob:
             device_seconds=seconds,
             windows=len(windows),
         )
-        return Source(f"L{level}-R{roi_id:04d}", level, roi_id, scan, windows)
+        return Source(level, roi_id, scan, windows)
 
     # ----------------------------------------------------------------- merging
-    def _merge(self) -> None:
+    def _merge(self, coarse_source: Source, fine: Sequence[Source]) -> None:
         self._safe_point()
         started = time.perf_counter()
-        c = self._coarse_source
-        coarse = LevelCloud(
-            0, -1, c.scan.step_deg, c.scan.pan_deg, c.scan.tilt_deg, c.scan.points, c.windows
-        )
-        parts = [coarse, *getattr(self, "_fine_parts", [])]
+        coarse = coarse_source.level_cloud()
+        parts = [coarse, *(src.level_cloud() for src in fine)]
         merged = merge_clouds(parts, self.config.merge.rule)
         self.merged = merged
         from selscan.cloud_io import write_cloud
 
-        self.store.path("clouds").mkdir(exist_ok=True)
-        write_stage_cloud(write_cloud, self.store.path("clouds/coarse.ply"), [coarse])
+        write_stage_cloud(write_cloud, self.store.stage_cloud_path(0), [coarse])
         for level in sorted({p.level for p in parts if p.level > 0}):
             write_stage_cloud(
                 write_cloud,
-                self.store.path(f"clouds/level-{level}.ply"),
+                self.store.stage_cloud_path(level),
                 [p for p in parts if p.level == level],
             )
         if len(merged) < 3:
@@ -560,9 +466,9 @@ class ScanJob:
                 f"the merged model has only {len(merged)} points: the scan saw (almost) "
                 "nothing; check the window and that the object is in range"
             )
-        write_cloud(self.store.path("merged.ply"), merged.points, model_attributes(merged))
+        write_cloud(self.store.merged_path, merged.points, model_attributes(merged))
         self.totals.merged_points = len(merged)
-        self.totals.merged_path = str(self.store.path("merged.ply"))
+        self.totals.merged_path = str(self.store.merged_path)
         self.emit(
             "stage_summary",
             stage="merging",

@@ -7,6 +7,9 @@ import json
 from pathlib import Path
 from typing import Any
 
+from controller.errors import CliError, SessionStorageError
+from controller.exit_codes import ExitCode
+
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``status`` subcommand."""
@@ -25,21 +28,23 @@ def collect(session_dir: Path) -> dict[str, object]:
 
     Points and ROIs are counted from the stored rasters and plans, not taken from the
     manifest's totals, which a run writes only when it ends (an interrupted one has none).
+    Damaged files are left out of the counts and named under ``damaged``.
     """
     from controller.session import result_from_manifest
-    from controller.store import SessionStore
+    from controller.store import DamagedFileError, SessionStore
     from controller.stored_counts import stored_counts
 
     store = SessionStore(session_dir)
-    if not (session_dir / "manifest.json").exists():
+    if not store.manifest_path.exists():
         store = SessionStore.open(session_dir)  # raises the "not a session" error
     manifest = store.read_manifest()
     rasters = {}
-    folder = session_dir / "rasters"
-    if folder.is_dir():
-        for sub in sorted(folder.iterdir()):
-            data = store.read_raster(sub.name)
-            rasters[sub.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
+    for key in store.rasters():
+        try:  # a damaged file is listed under "damaged" (by stored_counts) and skipped
+            data = store.read_raster(key, on_damaged=lambda _: None)
+        except DamagedFileError:
+            continue
+        rasters[key.name] = {"rows_done": data.next_row, "rows": data.window.n_rows}
     last_run = manifest.get("runs", [{}])[-1]
     counts = stored_counts(store)
     return {
@@ -56,6 +61,7 @@ def collect(session_dir: Path) -> dict[str, object]:
         "rasters": rasters,
         "resumable": manifest.get("state") not in ("done",),
         "grid": manifest.get("grid"),
+        "damaged": [str(err) for err in counts.damaged],
     }
 
 
@@ -84,9 +90,6 @@ def grid_lines(grid: dict[str, Any], config: dict[str, Any]) -> list[str]:
 
 def handle(args: argparse.Namespace) -> int:
     """Print the status."""
-    from controller.cli import CliError
-    from controller.errors import SessionStorageError
-    from controller.exit_codes import ExitCode
     from controller.store import SessionStore
 
     try:
@@ -114,6 +117,8 @@ def handle(args: argparse.Namespace) -> int:
     print(f"rasters     {status['rasters_complete']} complete of {len(rasters)}")
     for key in partial:
         print(f"  partial   {key}: {rasters[key]['rows_done']} of {rasters[key]['rows']} rows")
+    for damage in status["damaged"]:  # type: ignore[attr-defined]
+        print(f"damaged     {damage}")
     if status["merged"]:
         print(f"merged      {status['merged']}")
     elif status["resumable"]:

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from selscan.selection import ScanCloud, Selection, SelectionRequest
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import Selection, SelectionRequest
 from selscan.strategies.cell_regions import grow
 from selscan.strategies.curvature_cues import CurvatureParams, curvature_cells
 from selscan.strategies.range_image import RangeImage
