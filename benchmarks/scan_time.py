@@ -41,7 +41,7 @@ from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
 from selscan.fine_sweeps import plan_sweeps
-from selscan.merge import LevelCloud, merge_clouds
+from selscan.merge import merge_clouds
 from selscan.planning import GridOrigin
 from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
@@ -188,13 +188,11 @@ def _fine(
     scanner: TimedScanner, coarse: ScanCloud, coarse_s: float, windows: Sequence[ScanWindow]
 ) -> svu.Acquired:
     """Scan one fine level's windows and merge them with the coarse cloud (as ``selective``)."""
-    parts = [LevelCloud(0, -1, coarse.step_deg, coarse.pan_deg, coarse.tilt_deg, coarse.points, ())]
+    parts = [coarse.at_level(0, -1, ())]
     seconds = coarse_s
     for w in windows:
         cloud, s = scanner.raster(w)
-        parts.append(
-            LevelCloud(1, 0, w.pan_step_deg, cloud.pan_deg, cloud.tilt_deg, cloud.points, (w,))
-        )
+        parts.append(cloud.at_level(1, 0, (w,)))
         seconds += s
     merged = merge_clouds(parts, "replace")
     rays = coarse.pan_deg.size + sum(w.n_points for w in windows)
