@@ -179,7 +179,8 @@ class HeadRow:
     coarse_s: float
     floor_s: float  # coarse, plus each wanted pose at the fine sweep's speed: no plan does better
     columns_s: float | None = None  # the model's shapes (coarse included), with --shapes
-    column_share: float = 0.0
+    column_share: float = 0.0  # of the time-aware plan's rays, swept by columns
+    model_column_share: float = 0.0  # of the poses, in the model's columns plan (--shapes)
     segmented_s: float | None = None
     segmented_bound_s: float | None = None
 
@@ -294,6 +295,7 @@ def _timed_row(
             "columns_s": coarse_s + st.columns_s,
             "segmented_s": coarse_s + st.segmented_s,
             "segmented_bound_s": coarse_s + st.segmented_bound_s,
+            "model_column_share": st.column_share,
         }
     name, head, planner = label
     print(
@@ -353,12 +355,14 @@ def head_table(rows: Sequence[HeadRow]) -> list[str]:
             f"{r.completeness[0]:.1f}, {r.completeness[1]:.1f}, {r.completeness[2]:.1f} | "
             f"{r.timed_s / r.bound_s:.1f} | {pct(r.floor_s, r.dense_s)} |"
         )
-        if shapes:
+        if shapes and r.columns_s is not None:
             line += (
-                f" {pct(r.columns_s, r.dense_s)} ({100 * r.column_share:.0f} % of poses as "
-                f"columns) | {pct(r.segmented_s, r.dense_s)}, "
+                f" {pct(r.columns_s, r.dense_s)} ({100 * r.model_column_share:.0f} % of poses "
+                f"as columns) | {pct(r.segmented_s, r.dense_s)}, "
                 f"{pct(r.segmented_bound_s, r.dense_s)} |"
             )
+        elif shapes:
+            line += " | |"
         lines.append(line)
     return lines
 
