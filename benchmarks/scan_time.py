@@ -22,7 +22,6 @@ ground truth (no file written unless ``--write``).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -36,6 +35,8 @@ from _results_doc import replace_section
 from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
+from controller.session_keys import PlanKey
+from controller.store import SessionStore
 from drivers.protocol import Command
 from drivers.registry import create_driver
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
@@ -76,14 +77,19 @@ class TimedScanner(svu.Scanner):
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
-        link = self.driver._require_link()  # type: ignore[attr-defined]
         if head is not None:  # the head's own commands, as an operator's tool would send them
+            link = self.driver._require_link()  # type: ignore[attr-defined]
             speed, accel = head
             for op, value in zip(
                 ("PS", "TS", "PA", "TA"), (speed, speed, accel, accel), strict=True
             ):
                 link.exchange(Command(op, value))
-        self.timing = HeadTiming.from_queries({op: link.query_float(op) for op in TIMING_QUERIES})
+            queried = {op: link.query_float(op) for op in TIMING_QUERIES}
+            self.timing: HeadTiming = HeadTiming.from_queries(queried)
+        elif self.info.timing is None:
+            raise RuntimeError(f"{self.info.model} reports no timing to predict device time")
+        else:
+            self.timing = self.info.timing
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""
@@ -392,12 +398,14 @@ def issue_session(mode: str) -> tuple[float, float, float, float]:
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the issue's door session ended {outcome.state}: {outcome.error}")
-        root = Path(tmp) / "s"
-        grid = json.loads((root / "manifest.json").read_text())["grid"]["coarse"]
-        plan = json.loads((root / "plans" / "level-1.json").read_text())
+        store = SessionStore.open(Path(tmp) / "s")
+        grid = store.read_manifest()["grid"]["coarse"]
+        plan = store.read_plan(PlanKey(1))
+    if plan is None:
+        raise RuntimeError("the issue's door session stored no level-1 plan")
     (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
     coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
-    fine = [ScanWindow(**w) for i in plan["order"] for w in plan["rois"][i]["windows"]]
+    fine = [w for roi in plan.rois for w in roi.windows]
     scanner = TimedScanner(url, MODES[mode])
     try:
         dense = ScanWindow.square(ISSUE_PAN, ISSUE_TILT, ISSUE_FINE)
@@ -648,7 +656,9 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, GNG map), coarse raster "
-        "included. Stop-and-shoot is `$RS` mode 0 (what a session uses by default), continuous "
+        "included. Stop-and-shoot is `$RS` mode 0 (what a session used by default before "
+        "`[scan]`; it now defaults to continuous serpentine at the top speed, README "
+        '"Scan modes"), continuous '
         "is mode 3, serpentine (`[driver] options = { mode = 3 }`). The factory head: "
         "1000 positions/s, 2000 positions/s^2, a 1 kHz rangefinder, 5 ms settle. Device s: the "
         "emulated head's clock (`$CK`), summed over the rasters; model s: "

@@ -4,9 +4,12 @@
 
     ControllerError(Exception)
     ├── ConfigError(ValueError)          an impossible or unknown configuration value
-    │   └── EmptyScanError               the coarse window held (almost) no returns
+    │   ├── EmptyScanError               the coarse window held (almost) no returns
+    │   └── DeviceTimeBudgetError        a stage's estimate is over the budget or the guard
     ├── SessionStorageError(OSError)     the session directory cannot be read or written
-    │   └── NotASessionError             the directory holds no (readable) session
+    │   ├── NotASessionError             the directory holds no (readable) session
+    │   └── InconsistentSessionError     its files contradict each other or the plan
+    ├── RebuildNeedsTheHead              ``resume --rebuild`` found rows missing on disk
     ├── SessionAborted                   the operator aborted; the session can be resumed
     └── CliError                         a bad command line or input, with its exit code
 
@@ -35,12 +38,36 @@ class EmptyScanError(ConfigError):
     """
 
 
+class DeviceTimeBudgetError(ConfigError):
+    """A stage's estimated device seconds exceed what is left, or the long-coarse guard.
+
+    Raised before the stage moves the head; a configuration error (exit code 2): the settings,
+    not the device, ask for more time than allowed.
+    """
+
+
 class SessionStorageError(ControllerError, OSError):
     """The session store failed (not a session, unreadable, disk full, ...)."""
 
 
 class NotASessionError(SessionStorageError):
     """The directory is missing or holds no selscan session manifest."""
+
+
+class InconsistentSessionError(SessionStorageError):
+    """The session's files contradict each other or its plan: resuming cannot repair that.
+
+    Chunks of a raster that overlap or leave a gap, a stored window other than the planned
+    one: files edited, copied together from two sessions, or a damaged disk, where a damaged
+    file (:class:`~controller.store_io.DamagedFileError`) can be set aside and made again.
+    """
+
+
+class RebuildNeedsTheHead(ControllerError):
+    """``selscan resume --rebuild`` found rows that are not on disk (damaged or never scanned).
+
+    A rebuild runs without the head, so it can remake models, plans and clouds, but not rows.
+    """
 
 
 class SessionAborted(ControllerError):

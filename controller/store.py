@@ -33,7 +33,7 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from controller.errors import NotASessionError, SessionStorageError
+from controller.errors import InconsistentSessionError, NotASessionError, SessionStorageError
 from controller.records import (
     LevelPlan,
     plan_from_json,
@@ -198,14 +198,26 @@ class SessionStore:
         finally:
             os.close(fd)
 
+    def tidy(self) -> None:
+        """Remove the temp files a killed run left, if the session is free and writable.
+
+        A run killed after it recorded ``done`` leaves a session that resume does not lock (it
+        has nothing to write), so the clean-up :meth:`lock` does would never come. A read-only
+        copy, or a session another process holds, is left exactly as it is.
+        """
+        with contextlib.suppress(SessionStorageError, OSError), self.lock():
+            pass
+
     # ----------------------------------------------------------------- manifest / events
     def read_manifest(self) -> dict[str, Any]:
         """The manifest as a dict.
 
         Raises
         ------
-        SessionStorageError
-            When it is missing or not valid JSON.
+        NotASessionError
+            When it is missing.
+        DamagedFileError
+            When it is not a JSON object (unreadable input, as for every stored file).
         """
         path = self.root / MANIFEST
         try:
@@ -213,9 +225,9 @@ class SessionStore:
         except FileNotFoundError as err:
             raise NotASessionError(f"{self.root}: not a selscan session (no {MANIFEST})") from err
         except (OSError, ValueError) as err:
-            raise SessionStorageError(f"{path}: unreadable manifest: {err}") from err
+            raise DamagedFileError(path, "manifest", err) from err
         if not isinstance(data, dict):
-            raise SessionStorageError(f"{path}: the manifest is not a JSON object")
+            raise DamagedFileError(path, "manifest", "not a JSON object")
         return data
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
@@ -236,6 +248,40 @@ class SessionStore:
         except OSError as err:
             raise SessionStorageError(f"{self.root / EVENTS}: cannot append: {err}") from err
 
+    def cut_torn_events(self) -> Path | None:
+        """Cut a torn last line of ``events.jsonl`` back to the last whole line.
+
+        A controller killed in the middle of an append (or a full disk) can leave a line
+        without its newline, and the next run would append to it. The torn bytes are first
+        kept in ``events.jsonl.torn-<n>`` (never overwritten), then the log is truncated.
+        Returns the side file, or None when the log was whole.
+
+        Raises
+        ------
+        SessionStorageError
+            When the side file cannot be written or the log cannot be truncated.
+        """
+        path = self.root / EVENTS
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            return None
+        except OSError as err:
+            raise SessionStorageError(f"{path}: cannot read: {err.strerror or err}") from err
+        if not data or data.endswith(b"\n"):
+            return None
+        whole = data.rfind(b"\n") + 1
+        n = 1
+        while (side := self.root / f"{EVENTS}.torn-{n}").exists():
+            n += 1
+        with atomic_file(side) as f:
+            f.write(data[whole:])
+        try:
+            os.truncate(path, whole)
+        except OSError as err:
+            raise SessionStorageError(f"{path}: cannot truncate: {err.strerror or err}") from err
+        return side
+
     def read_events(self) -> list[dict[str, Any]]:
         """Every complete event line (a torn last line after a kill is skipped)."""
         path = self.root / EVENTS
@@ -249,8 +295,17 @@ class SessionStore:
 
     # ----------------------------------------------------------------- listings
     def rasters(self) -> list[RasterKey]:
-        """Every raster begun or stored, in the order of their directory names."""
-        return self._listed(RASTERS, RasterKey.parse, directories=True)
+        """Every raster begun or stored, in the order of their directory names.
+
+        A raster directory holding neither ``window.json`` nor a chunk is left out: a
+        controller killed between making it and writing the window had not begun the raster.
+        """
+        listed = self._listed(RASTERS, RasterKey.parse, directories=True)
+        return [key for key in listed if self.raster_begun(key)]
+
+    def raster_begun(self, key: RasterKey) -> bool:
+        """Whether the raster's window or any of its chunks is on disk."""
+        return self.has_raster(key) or bool(self._chunks(key))
 
     def models(self) -> list[ModelKey]:
         """Every stored model, in the order of their file names."""
@@ -287,7 +342,7 @@ class SessionStore:
         if path.exists():
             stored = self._read_window(key)
             if stored != window:
-                raise SessionStorageError(
+                raise InconsistentSessionError(
                     f"{path}: the stored window {stored} differs from the planned {window}; "
                     "the session directory does not match its plan"
                 )
@@ -347,7 +402,7 @@ class SessionStore:
         next_row, stored_to = 0, None
         for first, last, path in chunks:
             if first != next_row:
-                raise SessionStorageError(
+                raise InconsistentSessionError(
                     f"{path}: rows {first}-{last} do not continue row {next_row - 1}; "
                     "the raster's chunks overlap or have a gap"
                 )
@@ -378,6 +433,8 @@ class SessionStore:
 
     def _chunks(self, key: RasterKey) -> list[tuple[int, int, Path]]:
         """The raster's chunk files as (first row, last row, path), in row order."""
+        if not self.raster_dir(key).is_dir():
+            return []
         return sorted(
             (int(m.group(1)), int(m.group(2)), p)
             for p in self.raster_dir(key).iterdir()
