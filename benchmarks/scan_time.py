@@ -37,10 +37,18 @@ from controller.config import validate_config
 from controller.session import start_session
 from controller.session_keys import PlanKey
 from controller.store import SessionStore
+from drivers.protocol import Command
 from drivers.registry import create_driver
-from selscan.device_time import HeadTiming, lower_bound, plan_time
+from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
+from selscan.fine_sweeps import plan_sweeps
+from selscan.merge import merge_clouds
+from selscan.planning import GridOrigin
 from selscan.scan_cloud import ScanCloud
+from selscan.selection import make_strategy
+from selscan.strategies.base import SelectionRequest
+from selscan.sweep_plan import FineGrid
+from selscan.sweep_shapes import shape_times
 from selscan.windows import ScanWindow
 from sim_device.scene import Mesh
 from sim_device.urlhandler import register_url_handler
@@ -49,19 +57,39 @@ SECTION = "## Scan time"
 NOISE = svu.NOISE_LEVELS["tau"]
 STRATEGY = "refine_edges"  # the default rule of `selscan run`, one level
 MODES = {"stop-and-shoot": 0, "continuous": 3}
+#: Heads of the time-aware comparison (continuous serpentine): speed in positions/s and
+#: acceleration in positions/s^2, set on both axes (``PS``/``TS``, ``PA``/``TA``) at connect.
+HEADS = {
+    "factory": (1000, 2000),
+    "PA 20000": (1000, 20000),
+    "PA 100000": (1000, 100000),
+    "fastest: PS 2900, PA 100000": (2900, 100000),
+}
+#: The time-aware planner with row windows only, and with column windows too.
+PLANNERS = {"rows": False, "rows + columns": True}
 
 
 class TimedScanner(svu.Scanner):
     """The benchmark's scanner in a raster mode, logging every raster and its device seconds."""
 
-    def __init__(self, url: str, mode: int) -> None:
+    def __init__(self, url: str, mode: int, head: tuple[int, int] | None = None) -> None:
         self.log: list[tuple[ScanWindow, float]] = []
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
-        if self.info.timing is None:
+        if head is not None:  # the head's own commands, as an operator's tool would send them
+            link = self.driver._require_link()  # type: ignore[attr-defined]
+            speed, accel = head
+            for op, value in zip(
+                ("PS", "TS", "PA", "TA"), (speed, speed, accel, accel), strict=True
+            ):
+                link.exchange(Command(op, value))
+            queried = {op: link.query_float(op) for op in TIMING_QUERIES}
+            self.timing: HeadTiming = HeadTiming.from_queries(queried)
+        elif self.info.timing is None:
             raise RuntimeError(f"{self.info.model} reports no timing to predict device time")
-        self.timing: HeadTiming = self.info.timing
+        else:
+            self.timing = self.info.timing
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""
@@ -136,6 +164,213 @@ def measure(
             )
         )
     return results[0], results[1]
+
+
+@dataclass(frozen=True)
+class HeadRow:
+    """One object on one head (continuous serpentine): dense, today's plan, the time-aware one."""
+
+    object: str
+    head: str
+    planner: str  # "rows", or "rows + columns" (a head with $RS mode bit 4)
+    dense_s: float
+    today_s: float
+    timed_s: float
+    timed_model_s: float
+    shape: str
+    extra_poses: int
+    rays: tuple[int, int, int]  # dense, today, time-aware
+    completeness: tuple[float, float, float]
+    bound_s: float  # the time-aware session's lower bound
+    coarse_s: float
+    floor_s: float  # coarse, plus each wanted pose at the fine sweep's speed: no plan does better
+    columns_s: float | None = None  # the model's shapes (coarse included), with --shapes
+    column_share: float = 0.0  # of the time-aware plan's rays, swept by columns
+    model_column_share: float = 0.0  # of the poses, in the model's columns plan (--shapes)
+    segmented_s: float | None = None
+    segmented_bound_s: float | None = None
+
+
+def _fine(
+    scanner: TimedScanner, coarse: ScanCloud, coarse_s: float, windows: Sequence[ScanWindow]
+) -> svu.Acquired:
+    """Scan one fine level's windows and merge them with the coarse cloud (as ``selective``)."""
+    parts = [coarse.at_level(0, -1, ())]
+    seconds = coarse_s
+    for w in windows:
+        cloud, s = scanner.raster(w)
+        parts.append(cloud.at_level(1, 0, (w,)))
+        seconds += s
+    merged = merge_clouds(parts, "replace")
+    rays = coarse.pan_deg.size + sum(w.n_points for w in windows)
+    return svu.Acquired(merged.points, rays, seconds)
+
+
+def measure_heads(
+    name: str, mesh: Mesh, source: str, truth: GroundTruth, setup: svu.Setup, shapes: bool
+) -> list[HeadRow]:
+    """Dense, today's default session and the time-aware plan of it, on every head of HEADS.
+
+    The regions are chosen once, on the first head's coarse scan (a continuous row's shots are
+    taken at the nominal grid positions whatever the head's speed, so the coarse cloud, and
+    the regions, do not depend on it).
+    """
+    window = svu.coarse_window(mesh, setup.coarse_step)
+    url = f"scansim://?{source}&seed={setup.seed}&noise={NOISE}"
+    mode = MODES["continuous"]
+    windows: tuple[ScanWindow, ...] | None = None
+    out: list[HeadRow] = []
+    for head, settings in HEADS.items():
+        dense_scanner = TimedScanner(url, mode, settings)
+        try:
+            dense = svu.uniform(dense_scanner, window, setup.fine_pos, setup.fine_pos)
+        finally:
+            dense_scanner.close()
+        scanner = TimedScanner(url, mode, settings)
+        try:
+            coarse, coarse_s = scanner.raster(window)
+            origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
+            if windows is None:
+                model = svu.train_maps(coarse, setup.seed)["GNG"]
+                request = SelectionRequest(origin, scanner.limits, setup.fine_step, setup.margin, 4)
+                plan = make_strategy(STRATEGY, {}).select(coarse, model, request).plan
+                windows = tuple(w.window for w in plan.windows)
+            today = _fine(scanner, coarse, coarse_s, windows)
+        finally:
+            scanner.close()
+        for planner, columns in PLANNERS.items():
+            out.append(
+                _timed_row(
+                    (name, head, planner),
+                    url,
+                    settings,
+                    window,
+                    windows,
+                    origin,
+                    setup,
+                    (dense, today),
+                    truth,
+                    shapes and not columns,
+                    columns,
+                )
+            )
+    return out
+
+
+def _timed_row(
+    label: tuple[str, str, str],
+    url: str,
+    settings: tuple[int, int],
+    window: ScanWindow,
+    windows: tuple[ScanWindow, ...],
+    origin: GridOrigin,
+    setup: svu.Setup,
+    dense_today: tuple[svu.Acquired, svu.Acquired],
+    truth: GroundTruth,
+    shapes: bool,
+    columns: bool,
+) -> HeadRow:
+    """The time-aware plan of ``windows`` scanned from the coarse raster's end, as a session."""
+    mode = MODES["continuous"]
+    dense, today = dense_today
+    scanner = TimedScanner(url, mode, settings)
+    try:
+        coarse, coarse_s = scanner.raster(window)
+        timing = scanner.timing
+        grid = FineGrid(origin.pan_deg, origin.tilt_deg, setup.fine_step, setup.fine_step)
+        start = plan_time([window], timing, mode).end
+        timed_plan = plan_sweeps(windows, grid, timing, mode, start, columns=columns)
+        timed = _fine(scanner, coarse, coarse_s, timed_plan.windows)
+    finally:
+        scanner.close()
+    fc = [
+        svu.score(k, a, truth).feature_completeness
+        for k, a in (("dense", dense), ("today", today), ("timed", timed))
+    ]
+    bound = lower_bound([window, *timed_plan.windows], timing, mode)
+    dp = timing.pan.step_pos(setup.fine_step)
+    wanted = grid.cells(windows).shape[0]
+    floor = coarse_s + wanted * dp / min(timing.pan.speed_pos_s, dp / timing.measure_s)
+    extra: dict[str, float | None] = {}
+    share = sum(w.n_points for w in timed_plan.windows if w.by_columns) / max(
+        timed_plan.n_points, 1
+    )
+    if shapes:
+        st = shape_times(grid.cells(windows), grid, timing, mode, start)
+        extra = {
+            "columns_s": coarse_s + st.columns_s,
+            "segmented_s": coarse_s + st.segmented_s,
+            "segmented_bound_s": coarse_s + st.segmented_bound_s,
+            "model_column_share": st.column_share,
+        }
+    name, head, planner = label
+    print(
+        f"#   {name} {head} {planner}: dense {dense.seconds:.0f} s, today {today.seconds:.0f} s, "
+        f"time-aware {timed.seconds:.0f} s ({timed_plan.shape})",
+        file=sys.stderr,
+        flush=True,
+    )
+    return HeadRow(
+        name,
+        head,
+        planner,
+        dense.seconds,
+        today.seconds,
+        timed.seconds,
+        coarse_s + timed_plan.seconds,
+        timed_plan.shape,
+        timed_plan.extra_poses,
+        (dense.rays, today.rays, timed.rays),
+        (fc[0], fc[1], fc[2]),
+        bound.seconds,
+        coarse_s,
+        floor,
+        column_share=share,
+        **extra,
+    )
+
+
+def _share(r: HeadRow) -> str:
+    return f", {100 * r.column_share:.0f} % of rays by columns" if r.column_share else ""
+
+
+def head_table(rows: Sequence[HeadRow]) -> list[str]:
+    """Per object and head: device seconds over dense of today's plan and the time-aware one."""
+
+    def pct(x: float | None, dense: float) -> str:
+        return "" if x is None else f"{100 * x / dense:.0f} %"
+
+    shapes = any(r.columns_s is not None for r in rows)
+    head = (
+        "| object | head | planner | dense s | coarse / dense | today / dense | time-aware / dense "
+        "| time-aware: model / device | shape, extra poses | feature compl. dense, today, "
+        "time-aware % | time-aware / bound | floor / dense |"
+    )
+    rule = "|---|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"
+    if shapes:
+        head += " columns (model) / dense | segmented rows (model) / dense, bound |"
+        rule += "---:|---:|"
+    lines = [head, rule]
+    for r in rows:
+        line = (
+            f"| {r.object} | {r.head} | {r.planner} | {r.dense_s:.1f} | "
+            f"{pct(r.coarse_s, r.dense_s)} | "
+            f"{pct(r.today_s, r.dense_s)} | **{pct(r.timed_s, r.dense_s)}** | "
+            f"{r.timed_model_s / r.timed_s:.4f} | {r.shape}, {r.extra_poses:,}"
+            f"{_share(r)} | "
+            f"{r.completeness[0]:.1f}, {r.completeness[1]:.1f}, {r.completeness[2]:.1f} | "
+            f"{r.timed_s / r.bound_s:.1f} | {pct(r.floor_s, r.dense_s)} |"
+        )
+        if shapes and r.columns_s is not None:
+            line += (
+                f" {pct(r.columns_s, r.dense_s)} ({100 * r.model_column_share:.0f} % of poses "
+                f"as columns) | {pct(r.segmented_s, r.dense_s)}, "
+                f"{pct(r.segmented_bound_s, r.dense_s)} |"
+            )
+        elif shapes:
+            line += " | |"
+        lines.append(line)
+    return lines
 
 
 #: The door session of issue 11, as a new user runs it (``selscan run --pan=-22:24 --tilt=-22:22
@@ -289,6 +524,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=svu.MESH_DIR,
         help=f"folder of shared meshes, skipped when missing (default {svu.MESH_DIR})",
     )
+    parser.add_argument(
+        "--shapes",
+        action="store_true",
+        help="also price columns and segmented rows with the model (sweep_shapes; slower)",
+    )
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
     parser.add_argument("--no-write", action="store_true", help="do not write docs/results.md")
     args = parser.parse_args(argv)
@@ -297,18 +537,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     default_meshes, svu.MESH_DIR = svu.MESH_DIR, args.meshes  # where svu.objects looks
     started = time.perf_counter()
     pairs: list[tuple[Measured, Measured]] = []
+    by_head: list[HeadRow] = []
     only = [o for o in args.objects.split(",") if o]
     for name, mesh, source in svu.objects(args.quick, only):
         t0 = time.perf_counter()
         truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=setup.max_samples)
         for mode in MODES:
             pairs.append(measure(name, mesh, source, truth, mode, setup))
+        by_head += measure_heads(name, mesh, source, truth, setup, args.shapes)
         print(f"# {name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     issue = [] if args.quick else issue_table()
     rows = [r for pair in pairs for r in pair]
     command = "python benchmarks/scan_time.py" + (" --quick" if args.quick else "")
     if args.objects:
         command += f" --objects {args.objects}"
+    if args.shapes:
+        command += " --shapes"
     if args.meshes != default_meshes:
         command += f" --meshes {args.meshes}"
     body = "\n".join(
@@ -322,6 +566,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "Every acquisition:",
             "",
             *table(rows),
+            "",
+            "### The time-aware fine plan (issue 11 section 2)",
+            "",
+            heads_intro(by_head),
+            "",
+            *head_table(by_head),
             *(
                 [
                     "",
@@ -342,6 +592,58 @@ def main(argv: Sequence[str] | None = None) -> int:
         replace_section(svu.RESULTS, SECTION, body)
         print(f"wrote {svu.RESULTS}", file=sys.stderr)
     return 0
+
+
+def heads_intro(rows: Sequence[HeadRow]) -> str:
+    """What the time-aware table holds, and what it says."""
+    heads = ", ".join(f"{k} ({v[0]} positions/s, {v[1]} positions/s^2)" for k, v in HEADS.items())
+    text = (
+        "Continuous serpentine only, on four heads set with `PS`/`TS` and `PA`/`TA` through "
+        f"the driver's link before anything moves: {heads}. Today: the default session's "
+        "fine windows as the strategy plans them; time-aware: the same wanted poses planned "
+        "by `selscan.fine_sweeps.plan_sweeps` for that head, with row windows only (planner "
+        "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 4, "
+        "docs/protocol.md 6.1); shape: the candidate the model chose; extra poses: fine poses "
+        "swept through besides the wanted ones. All include the coarse raster, measured on "
+        "the emulator's clock; model / device is the time-aware plan's prediction over its "
+        "measurement. Bound: `lower_bound` of the session's rasters (coarse and fine). Floor: "
+        "the coarse raster plus every wanted fine pose at the fine sweep's speed "
+        "(`min(PS, step / 1 ms)`), no ramp, turn or move: what no plan of these poses beats."
+    )
+    if any(r.columns_s is not None for r in rows):
+        text += (
+            " Columns (model) and segmented rows are the model's prices of `--shapes` "
+            "(`selscan.sweep_shapes`); segmented rows have no command: estimate, and bound "
+            "with every gap free."
+        )
+    for planner in PLANNERS:
+        mine = [r for r in rows if r.planner == planner]
+        if not mine:
+            continue
+        timed = [100 * r.timed_s / r.dense_s for r in mine]
+        gain = [r.completeness[2] - r.completeness[1] for r in mine]
+        met = [
+            f"{r.object} ({r.head})"
+            for r in mine
+            if r.timed_s <= 0.4 * r.dense_s and r.completeness[2] >= r.completeness[0] - 3
+        ]
+        text += (
+            f" **{planner}**: {min(timed):.0f}-{max(timed):.0f} % of dense, feature "
+            f"completeness {min(gain):+.1f} to {max(gain):+.1f} points against today's; the "
+            f"target (at most 40 % of dense within 3 points) met on {len(met)} of {len(mine)} "
+            "object-head pairs" + (f": {', '.join(met)}" if met else "") + "."
+        )
+    today = [100 * r.today_s / r.dense_s for r in rows]
+    floor = [100 * r.floor_s / r.dense_s for r in rows]
+    bound = [r.timed_s / r.bound_s for r in rows]
+    if rows:
+        text += (
+            f" Today's plan: {min(today):.0f}-{max(today):.0f} % of dense. The time-aware "
+            f"session takes {min(bound):.1f}-{max(bound):.1f}x its lower bound. The floor lies "
+            f"at {min(floor):.0f}-{max(floor):.0f} % of dense: where it is above 40 %, the "
+            "regions want too many fine poses for the target, whatever the sweeps."
+        )
+    return text
 
 
 def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measured]) -> str:

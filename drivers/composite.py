@@ -43,7 +43,7 @@ from drivers.lifecycle import ContextManagedDriver
 from drivers.ptu_head import PtuHead
 from drivers.raster_rows import AxisUnits, plan_raster
 from drivers.serial_link import DeviceEvent, SerialLink, Timeouts, open_port
-from selscan.windows import ScanWindow
+from selscan.windows import ColumnWindow, ScanWindow
 
 log = logging.getLogger(__name__)
 
@@ -352,6 +352,8 @@ class CompositeScannerDriver(ContextManagedDriver):
         """
         _, _, pan, tilt = self._require()
         mode = p.RasterMode.SERPENTINE if self.serpentine else p.RasterMode.STOP_AND_SHOOT
+        if isinstance(window, ColumnWindow):  # point by point, rows scan the same poses
+            window = window.as_rows()
         command = plan_raster(window, pan, tilt, mode, start_row)
         self._abort.clear()
         return self._rows(command, pan, tilt)
