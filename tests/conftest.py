@@ -9,9 +9,16 @@
 from __future__ import annotations
 
 import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, settings
+
+#: Debian's Chromium, which the browser tests drive (``playwright install`` cannot download).
+CHROMIUM = os.environ.get("SELSCAN_CHROMIUM", "/usr/bin/chromium")
 
 settings.register_profile("ci", max_examples=100, deadline=None)
 settings.register_profile(
@@ -39,3 +46,21 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def playwright_api() -> Iterator[Any]:
+    """One Playwright (sync API) for the whole run, shared by every browser test.
+
+    Playwright's sync API runs its event loop in the calling thread, so a second
+    ``sync_playwright()`` while the first is alive fails ("using Playwright Sync API inside the
+    asyncio loop"); the console's and the report's browser tests therefore share this one.
+    """
+    if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).is_file():
+        pytest.skip(f"no Chromium at {CHROMIUM}: apt-get install -y chromium (CI does)")
+    sync_api = pytest.importorskip(
+        "playwright.sync_api",
+        reason="Playwright for Python is not installed (pip install playwright)",
+    )
+    with sync_api.sync_playwright() as p:
+        yield p

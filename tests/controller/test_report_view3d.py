@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -119,34 +121,32 @@ def test_decimation_is_a_repeatable_ordered_sample():
     np.testing.assert_array_equal(decimate(50, 100), np.arange(50))
 
 
-CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM = Path(os.environ.get("SELSCAN_CHROMIUM", "/usr/bin/chromium"))
 
 
 @pytest.mark.slow
-def test_the_view_renders_offline_in_a_real_browser(session: Path, tmp_path: Path):
-    sync_api = pytest.importorskip("playwright.sync_api")
-    if not CHROMIUM.exists():
-        pytest.skip("no system Chromium (apt-get install -y chromium)")
+def test_the_view_renders_offline_in_a_real_browser(
+    session: Path, tmp_path: Path, playwright_api: Any
+):
     from matplotlib.image import imread
 
     html = write_report(session, tmp_path, "matplotlib").html
     shot = tmp_path / "view.png"
     fetched: list[str] = []
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(
-            executable_path=str(CHROMIUM),
-            args=["--use-gl=angle", "--use-angle=swiftshader", "--no-sandbox"],
-        )
-        try:
-            context = browser.new_context(viewport={"width": 1000, "height": 800}, offline=True)
-            page = context.new_page()
-            page.on("request", lambda r: fetched.append(r.url))
-            page.goto(html.as_uri(), wait_until="load", timeout=120_000)
-            page.wait_for_selector("#view3d canvas", timeout=60_000)
-            legend = page.locator("#view3d .legendtext").all_text_contents()
-            page.locator("#view3d").screenshot(path=str(shot))
-        finally:
-            browser.close()
+    browser = playwright_api.chromium.launch(
+        executable_path=str(CHROMIUM),
+        args=["--use-gl=angle", "--use-angle=swiftshader", "--no-sandbox"],
+    )
+    try:
+        context = browser.new_context(viewport={"width": 1000, "height": 800}, offline=True)
+        page = context.new_page()
+        page.on("request", lambda r: fetched.append(r.url))
+        page.goto(html.as_uri(), wait_until="load", timeout=120_000)
+        page.wait_for_selector("#view3d canvas", timeout=60_000)
+        legend = page.locator("#view3d .legendtext").all_text_contents()
+        page.locator("#view3d").screenshot(path=str(shot))
+    finally:
+        browser.close()
     assert [u for u in fetched if not u.startswith(("file:", "data:", "blob:"))] == []
     assert [t.split(":")[0] for t in legend] == ["coarse (level 0)", "fine level 1", "GNG map"]
     pixels = imread(shot)[:, :, :3]
