@@ -2,7 +2,8 @@
 
 The oracle for `selscan.gng.train_gng`: the same steps, the same tie rules (lower index wins),
 the same swap-remove of isolated nodes (descending index order), the same use of ``rng`` (two
-start points, then one permutation per epoch) and the same stopping rules, written the obvious
+start points, then one permutation per epoch), the same stopping rules and the same insertion
+guard (no split of q and f closer than `selscan.gng.coincidence_tolerance`), written the obvious
 way: a linear scan for the two nearest nodes, ``E *= d`` over every node on every signal,
 ``argmax`` for the max-error node and a dict of dicts ``{i: {j: age}}`` for the edges. A seeded
 run must give the same graph as the compiled one.
@@ -15,7 +16,7 @@ import time
 import numpy as np
 import numpy.typing as npt
 
-from selscan.gng import GNGParams, as_training_points
+from selscan.gng import GNGParams, as_training_points, coincidence_tolerance
 from selscan.neural_map import NeuralMap
 from selscan.quantization import quantization_error
 
@@ -23,8 +24,11 @@ from selscan.quantization import quantization_error
 class ReferenceGNG:
     """State of a plain GNG run (nodes, errors, edges)."""
 
-    def __init__(self, params: GNGParams, start_points: npt.NDArray[np.float64]) -> None:
+    def __init__(
+        self, params: GNGParams, start_points: npt.NDArray[np.float64], min_split: float = 0.0
+    ) -> None:
         self.p = params
+        self.min_split = min_split
         self.w = [np.array(start_points[0]), np.array(start_points[1])]
         self.W = np.array(self.w)
         self.E = np.zeros(2)
@@ -72,8 +76,8 @@ class ReferenceGNG:
         full = False
         if self.t % p.lam == 0:
             q = int(np.argmax(self.E))
-            if self.adj[q]:
-                f = min(self.adj[q], key=lambda o: (-self.E[o], o))
+            f = min(self.adj[q], key=lambda o: (-self.E[o], o)) if self.adj[q] else -1
+            if f >= 0 and ((self.W[q] - self.W[f]) ** 2).sum() >= self.min_split**2:
                 r = len(self.adj)
                 self.W = np.vstack([self.W, 0.5 * (self.W[q] + self.W[f])])
                 del self.adj[q][f]
@@ -115,7 +119,7 @@ def reference_train_gng(
     budget = params.signal_budget(n_points)
     check_every = params.checks_every(n_points) if params.target_error is not None else 0
     start = rng.choice(n_points, size=2, replace=False)
-    net = ReferenceGNG(params, pts[start])
+    net = ReferenceGNG(params, pts[start], coincidence_tolerance(pts))
     t0 = time.perf_counter()
     signals = 0
     reason = ""

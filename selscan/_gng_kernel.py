@@ -32,6 +32,11 @@ again: nothing is dropped and the run is the same as with unbounded storage.
 Degenerate clouds (most points on one spot) pile coincident nodes into one cell. The grid
 cannot split them, so each cell's chain is kept in ascending node order and a walk stops once
 two nodes sit exactly on the signal: the nearest two are then known without visiting the rest.
+Nodes a rounding error apart (near-coincident spots) defeat that stop, so step 8 inserts no node
+between q and f when they are closer than ``min_split`` (a 1e-9 fraction of the cloud's extent,
+:func:`selscan._gng_state.coincidence_tolerance`): they already stand for one location at machine
+precision, and a map that kept splitting them would grow a chain the search must walk in full.
+The plain reference applies the same rule, and no ordinary cloud brings two nodes that close.
 """
 
 from __future__ import annotations
@@ -424,13 +429,14 @@ def _node_remove(k, w, es, wins, pn, pa, off, rcap, deg, heap, hpos, head, nxt, 
 @nb.njit(cache=True)
 def _insert(  # type: ignore[no-untyped-def]
     w, es, wins, pn, pa, off, deg, heap, hpos,
-    glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
+    glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean, min_split_sq,
 ):  # fmt: skip
     """Step 8: a node r halfway between the max-error node q and q's max-error neighbour f.
 
-    Returns the new node count (unchanged when q has no neighbour, which only the two
-    unconnected start nodes can lack). No row grows: q and f each lose the q-f edge before
-    gaining one to r, and r's slot has a row of its own.
+    Returns the new node count, unchanged (and nothing else changed) when q has no neighbour,
+    which only the two unconnected start nodes can lack, or when q and f are closer than the
+    coincidence tolerance (squared distance < ``min_split_sq``). No row grows: q and f each
+    lose the q-f edge before gaining one to r, and r's slot has a row of its own.
     """
     n = istate[I_N]
     q = heap[0]
@@ -442,6 +448,12 @@ def _insert(  # type: ignore[no-untyped-def]
             f = o
             jf = j
     if f < 0:
+        return n
+    dd = 0.0
+    for a in range(3):
+        g = w[q, a] - w[f, a]
+        dd += g * g
+    if dd < min_split_sq:
         return n
     r = n
     for a in range(3):
@@ -474,7 +486,7 @@ def run_gng(  # type: ignore[no-untyped-def]  # noqa: C901 (the compiled trainin
     heap, hpos,
     glo, gh, gdim, head, nxt, prv, ncell, grid_max_cells, grid_density,
     istate, fstate,
-    eps_b, eps_n, alpha, decay, lam, a_max, max_nodes, variant_mean,
+    eps_b, eps_n, alpha, decay, lam, a_max, max_nodes, variant_mean, min_split_sq,
 ):  # fmt: skip
     """Process signals points[order[pos:end]]; returns (status, next pos)."""
     cap = w.shape[0]
@@ -560,6 +572,7 @@ def run_gng(  # type: ignore[no-untyped-def]  # noqa: C901 (the compiled trainin
             n_new = _insert(
                 w, es, wins, pn, pa, off, deg, heap, hpos,
                 glo, inv_h, gdim, head, nxt, prv, ncell, istate, alpha, variant_mean,
+                min_split_sq,
             )  # fmt: skip
             hit_max = max_nodes > 0 and n_new >= max_nodes
         # Step 9: decay every error by d, as one factor.

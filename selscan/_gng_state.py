@@ -25,6 +25,22 @@ MIN_CAPACITY = 1024
 NO_INSERTION = 2**62
 
 
+COINCIDENT_RELATIVE = 1e-9
+
+
+def coincidence_tolerance(pts: FloatArray) -> float:
+    """Below this distance two nodes stand for one location: step 8 does not split them.
+
+    A ``COINCIDENT_RELATIVE`` fraction of the cloud's largest bounding-box side, far below any
+    spacing an ordinary cloud's map reaches, and at least 16 units in the last place of the
+    largest coordinate, so a cloud far smaller than its distance from the origin (unnormalised
+    near-duplicates) is covered too: nodes that close differ by rounding alone.
+    """
+    extent = float((pts.max(axis=0) - pts.min(axis=0)).max())
+    ulp = float(np.spacing(np.abs(pts).max()))
+    return max(COINCIDENT_RELATIVE * extent, 16.0 * ulp)
+
+
 class GNGState:
     """Node, edge, heap and grid arrays of one run (capacity >= live nodes)."""
 
@@ -56,6 +72,8 @@ class GNGState:
         self.extent = (hi - lo) + 2.0 * pad
         self.gh = float(self.extent.max())
         self._allocate_grid()
+        # Step 8 splits no pair of nodes closer than this (squared; see coincidence_tolerance).
+        self.min_split_sq = coincidence_tolerance(pts) ** 2
 
     @classmethod
     def start(cls, pts: FloatArray, start: IntArray, params: GNGParams, budget: int) -> GNGState:
@@ -111,6 +129,7 @@ class GNGState:
             self.max_cells, k.GRID_DENSITY, self.istate, self.fstate,
             p.eps_b, p.eps_n, p.alpha, p.d, lam, p.a_max,
             0 if p.max_nodes is None else p.max_nodes, p.insertion == "tutorial1997",
+            self.min_split_sq,
         )  # fmt: skip
         return int(status), int(new_pos)
 

@@ -8,7 +8,10 @@ without an edge; (8) every lambda-th signal insert r = (w_q + w_f) / 2 between t
 and q's max-error neighbour f, replace the q-f edge by q-r and r-f, multiply E_q and E_f by alpha,
 and set E_r (``insertion="nips1995"``: E_r = the new E_q, as in the NIPS paper;
 ``"tutorial1997"``: E_r = (E_q + E_f) / 2 as in Fritzke's 1997 tutorial, after the same alpha);
-(9) multiply every error by d. Ties (equal distances or errors) go to the lower node index.
+(9) multiply every error by d. Step 8 inserts nothing when q and f are closer than
+:func:`coincidence_tolerance` (1e-9 of the cloud's extent): such nodes stand for one location at
+machine precision, and splitting them only grows a cluster on a near-duplicate spot. Ties
+(equal distances or errors) go to the lower node index.
 
 Defaults are the paper's lambda = 3 and a_max = 20 and Fritzke's 1995 values for the rest
 (eps_b = 0.2, eps_n = 0.006, alpha = 0.5, d = 0.995).
@@ -32,16 +35,19 @@ import numpy.typing as npt
 
 from selscan import _gng_state
 from selscan._gng_kernel import DONE, MAX_NODES, NEED_GRID, NEED_NODES, NEED_WIDTH
+from selscan._gng_state import COINCIDENT_RELATIVE, coincidence_tolerance
 from selscan.gng_params import SAFETY_EPOCHS, GNGParams, InsertionVariant
 from selscan.neural_map import NeuralMap
 from selscan.quantization import quantization_error
 
 __all__ = [
+    "COINCIDENT_RELATIVE",
     "SAFETY_EPOCHS",
     "ConvergedMap",
     "GNGParams",
     "InsertionVariant",
     "as_training_points",
+    "coincidence_tolerance",
     "train_converged_gng",
     "train_gng",
 ]

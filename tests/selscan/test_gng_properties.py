@@ -13,6 +13,7 @@ from hypothesis.extra.numpy import arrays
 
 from selscan import _gng_kernel, _gng_state
 from selscan.gng import GNGParams, train_gng
+from selscan.normalize import fit_normalization
 from selscan.quantization import quantization_error
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
@@ -208,6 +209,16 @@ def test_adjacency_rows_are_symmetric_and_the_grid_holds_every_node(
 # grid cannot split) and a node joined to most others (a row far wider than the rest).
 
 
+def _assert_reference_graph(pts: np.ndarray, params: GNGParams, seed: int) -> None:
+    """The compiled run is valid and grows the plain reference's graph exactly."""
+    a = train_gng(pts, params, np.random.default_rng(seed))
+    b = reference_train_gng(pts, params, np.random.default_rng(seed))
+    _assert_valid(a, params)
+    np.testing.assert_array_equal(a.nodes, b.nodes)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    np.testing.assert_array_equal(a.edge_ages, b.edge_ages)
+
+
 def _clustered(rng: np.random.Generator, n: int, spread: float) -> np.ndarray:
     centres = rng.normal(size=(int(rng.integers(1, 4)), 3))
     return centres[rng.integers(0, centres.shape[0], size=n)] + spread * rng.normal(size=(n, 3))
@@ -245,12 +256,7 @@ def test_degenerate_clouds_give_the_reference_graph(
     if np.unique(pts, axis=0).shape[0] < 2:
         pts[0] += 1.0  # training starts at two distinct points
     params = GNGParams(lam=lam, a_max=a_max, max_signals=800)
-    a = train_gng(pts, params, np.random.default_rng(seed))
-    b = reference_train_gng(pts, params, np.random.default_rng(seed))
-    _assert_valid(a, params)
-    np.testing.assert_array_equal(a.nodes, b.nodes)
-    np.testing.assert_array_equal(a.edges, b.edges)
-    np.testing.assert_array_equal(a.edge_ages, b.edge_ages)
+    _assert_reference_graph(pts, params, seed)
 
 
 @settings(max_examples=100, deadline=None)
@@ -275,6 +281,7 @@ def test_one_spot_cloud_grows_one_wide_row_not_every_row() -> None:
     params = GNGParams()
     rng = np.random.default_rng(0)
     state = _gng_state.GNGState.start(pts, rng.choice(pts.shape[0], 2, replace=False), params, 6001)
+    state.min_split_sq = 0.0  # without the insertion guard the spot keeps growing nodes
     _run_until(state, pts, rng.permutation(pts.shape[0]), pts.shape[0])
     edges, _ = state.edges()
     degree = np.bincount(edges.ravel())
@@ -285,3 +292,70 @@ def test_one_spot_cloud_grows_one_wide_row_not_every_row() -> None:
     b = reference_train_gng(pts, params, np.random.default_rng(0))
     np.testing.assert_array_equal(m.nodes, b.nodes)
     np.testing.assert_array_equal(m.edges, b.edges)
+
+
+# Near-coincident clouds (issue 13, item 2): spots a rounding error apart, in a cluster or on a
+# line. Nodes drawn to them end a few units in the last place apart, so the early stop on exact
+# coincidence never fires; step 8's guard must keep the map from growing a cluster per spot.
+
+
+def _near_spots(rng: np.random.Generator, n: int, kind: str, k: int) -> np.ndarray:
+    base = rng.normal(size=3) * 3.0
+    step = 1e-12 * float(np.abs(base).max())
+    if kind == "collinear":
+        spots = base + step * np.arange(k)[:, None] * rng.normal(size=3)
+    else:
+        spots = base + step * rng.normal(size=(k, 3))
+    return np.ascontiguousarray(spots[rng.integers(0, k, size=n)])
+
+
+near_kinds = st.sampled_from(["clustered", "collinear"])
+
+
+@settings(max_examples=30, deadline=None)
+@given(near_kinds, seeds, st.integers(2, 50), st.integers(1, 6), st.integers(0, 20))
+def test_near_coincident_clouds_give_the_reference_graph(
+    kind: str, seed: int, k: int, lam: int, a_max: int
+) -> None:
+    # Unnormalised: the spots are a few units in the last place apart. (Normalised, their nodes'
+    # errors tie to rounding, and the kernel's E / S bookkeeping may break such a tie otherwise
+    # than the reference's E *= d; the growth test below covers that case.)
+    pts = _near_spots(np.random.default_rng(seed), 400, kind, k)
+    params = GNGParams(lam=lam, a_max=a_max, max_signals=1500)
+    _assert_reference_graph(pts, params, seed)
+
+
+@settings(max_examples=10, deadline=None)
+@given(near_kinds, seeds, st.integers(2, 60), st.booleans())
+def test_near_coincident_spots_stop_growing_nodes(
+    kind: str, seed: int, k: int, normalised: bool
+) -> None:
+    # One pass over 60,000 signals grows 20,000 nodes without the guard (lambda = 3), all of them
+    # in the spots' few grid cells; with it growth stalls once the spots' nodes have converged.
+    rng = np.random.default_rng(seed)
+    pts = _near_spots(rng, 60_000, kind, k)
+    if normalised:
+        pts = fit_normalization(pts).apply(pts)
+    params = GNGParams()
+    m = train_gng(pts, params, np.random.default_rng(seed))
+    _assert_valid(m, params)
+    assert m.size < 8_000
+
+
+@settings(max_examples=20, deadline=None)
+@given(seeds, st.integers(100, 3000), st.integers(1, 12), st.integers(0, 30))
+def test_insertion_guard_leaves_ordinary_clouds_alone(
+    seed: int, signals: int, lam: int, a_max: int
+) -> None:
+    pts = _blob(seed, 1000)
+    params = GNGParams(lam=lam, a_max=a_max)
+    order = np.random.default_rng(seed).permutation(pts.shape[0] * 3) % pts.shape[0]
+    runs = []
+    for guard in (True, False):
+        state = _gng_state.GNGState.start(pts, np.array([0, 1]), params, signals)
+        if not guard:
+            state.min_split_sq = 0.0
+        _run_until(state, pts, order, signals)
+        runs.append((state.nodes(), *state.edges()))
+    for got, want in zip(runs[0], runs[1], strict=True):
+        np.testing.assert_array_equal(got, want)
