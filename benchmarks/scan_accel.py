@@ -16,11 +16,11 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from scan_time import stored_windows
+
 from controller.config import validate_config
 from controller.session import start_session
-from controller.session_keys import PlanKey
 from controller.stage_time import timing_under
-from controller.store import SessionStore
 from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, ScanSettings
 from drivers.serial_driver import SerialScannerDriver
 from selscan.device_time import plan_time
@@ -48,14 +48,7 @@ def door_plan(mode: str = CONTINUOUS) -> tuple[list[ScanWindow], list[ScanWindow
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the door session ended {outcome.state}: {outcome.error}")
-        store = SessionStore.open(root)
-        grid = store.read_manifest()["grid"]["coarse"]
-        plan = store.read_plan(PlanKey(1))
-    if plan is None:
-        raise RuntimeError("the door session stored no level-1 plan")
-    (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
-    coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
-    fine = [w for roi in plan.rois for w in roi.windows]
+        coarse, fine = stored_windows(root)
     return [coarse], fine, float(outcome.result["device_seconds"])
 
 

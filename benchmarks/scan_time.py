@@ -39,6 +39,7 @@ from controller.session_keys import PlanKey
 from controller.store import SessionStore
 from drivers.protocol import Command
 from drivers.registry import create_driver
+from selscan.device_grid import SessionGrid
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
 from selscan.fine_sweeps import plan_sweeps
@@ -378,6 +379,17 @@ def head_table(rows: Sequence[HeadRow]) -> list[str]:
 ISSUE_PAN, ISSUE_TILT, ISSUE_COARSE, ISSUE_FINE = (-22.0, 24.0), (-22.0, 22.0), 1.0, 0.25
 
 
+def stored_windows(root: Path) -> tuple[ScanWindow, list[ScanWindow]]:
+    """A finished one-level session's coarse window (the manifest's snapped grid) and its fine
+    windows in scan order (the level-1 plan), read through the store."""
+    store = SessionStore.open(root)
+    coarse = SessionGrid.from_dict(store.read_manifest()["grid"]).coarse_window
+    plan = store.read_plan(PlanKey(1))
+    if plan is None:
+        raise RuntimeError(f"{root}: the session stored no level-1 plan")
+    return coarse, [w for roi in plan.rois for w in roi.windows]
+
+
 def issue_session(mode: str) -> tuple[float, float, float, float]:
     """The issue's door session through ``start_session`` (what ``selscan run`` calls).
 
@@ -398,14 +410,7 @@ def issue_session(mode: str) -> tuple[float, float, float, float]:
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the issue's door session ended {outcome.state}: {outcome.error}")
-        store = SessionStore.open(Path(tmp) / "s")
-        grid = store.read_manifest()["grid"]["coarse"]
-        plan = store.read_plan(PlanKey(1))
-    if plan is None:
-        raise RuntimeError("the issue's door session stored no level-1 plan")
-    (p0, p1), (t0, t1) = grid["pan_deg"], grid["tilt_deg"]
-    coarse = ScanWindow(p0, p1, t0, t1, grid["pan_step_deg"], grid["tilt_step_deg"])
-    fine = [w for roi in plan.rois for w in roi.windows]
+        coarse, fine = stored_windows(Path(tmp) / "s")
     scanner = TimedScanner(url, MODES[mode])
     try:
         dense = ScanWindow.square(ISSUE_PAN, ISSUE_TILT, ISSUE_FINE)
