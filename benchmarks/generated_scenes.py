@@ -77,6 +77,7 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
     scanner = Scanner(f"scansim://?scene={name}&seed={setup.seed}&noise={noise}", mode)
     try:
         coarse, coarse_s = scanner.raster(window)
+        coarse_end = scanner.pose
         model = train_maps(coarse, setup.seed)["GNG"]
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
         dense_row = score("dense", dense, truth)
@@ -87,9 +88,8 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
         ]
         cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
         for rule in rules:
-            sel: Acquired = selective(
-                scanner, coarse, (window.n_points, coarse_s), model, rule, setup, cache
-            )
+            cost = (window.n_points, coarse_s)
+            sel: Acquired = selective(scanner, coarse, cost, model, rule, setup, cache, coarse_end)
             bumps = bump_completeness(name, truth, sel.points)
             lines.append(row_text(name, rule, score(rule, sel, truth), dense_row, bumps))
     finally:

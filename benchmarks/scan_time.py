@@ -91,6 +91,7 @@ class TimedScanner(svu.Scanner):
             raise RuntimeError(f"{self.info.model} reports no timing to predict device time")
         else:
             self.timing = self.info.timing
+        self.head_timing, self.mode_bits, self.pose = self.timing, mode, (0, 0)
 
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""

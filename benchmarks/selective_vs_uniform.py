@@ -33,19 +33,23 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.config import GNGConfig
-from controller.job import limits_of
+from controller.artifacts import limits_of
+from controller.config import GNGConfig, SessionConfig, validate_config
+from controller.stage_time import session_scans, timing_under
 from drivers.registry import create_driver
+from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
+from selscan.fine_sweeps import sweep_regions
 from selscan.geometry import points_from_polar, polar_from_points
 from selscan.gng import train_gng
 from selscan.merge import merge_clouds
 from selscan.neural_gas import NGParams, train_ng
 from selscan.normalize import fit_normalization
-from selscan.planning import AngularLimits, GridOrigin
+from selscan.planning import AngularLimits, GridOrigin, Plan
 from selscan.scan_cloud import ScanCloud
 from selscan.selection import available_strategies, make_strategy
 from selscan.strategies.base import MapModel, SelectionRequest
+from selscan.sweep_plan import FineGrid
 from selscan.windows import ScanWindow
 from sim_device.generated_scenes import GENERATED
 from sim_device.placement import auto_place, export_ply
@@ -169,12 +173,30 @@ def coarse_window(mesh: Mesh, step: float) -> ScanWindow:
 
 
 class Scanner:
-    """The serial driver on an in-process emulator, counting rays and device seconds."""
+    """The serial driver on an in-process emulator, counting rays and device seconds.
 
-    def __init__(self, url: str, mode: int = 0) -> None:
+    ``scan`` is how its rasters run: ``session`` (the default) as a session with no ``[scan]``
+    table scans on this head (continuous serpentine at the top speed, the head's own
+    acceleration), or the ``$RS`` mode bits of the driver option ``mode`` (0: stop-and-shoot).
+    """
+
+    def __init__(self, url: str, scan: str | int = "session") -> None:
+        mode = scan if isinstance(scan, int) else None
         self.driver = create_driver("serial", url, {"mode": mode} if mode else None)
         self.info = self.driver.open()
         self.limits: AngularLimits = limits_of(self.info)
+        config = (
+            SessionConfig()
+            if mode is None
+            else validate_config({"driver": {"options": {"mode": mode}}})
+        )
+        settings = session_scans(config, self.info)["fine"]
+        self.driver.set_scan(settings)
+        if self.info.timing is None:
+            raise RuntimeError("the emulated head reports no timing")
+        self.head_timing = timing_under(self.info.timing, settings)
+        self.mode_bits = settings.mode_bits
+        self.pose: Pose = (0, 0)  # where the head stands after the last raster (model)
 
     def close(self) -> None:
         self.driver.close()
@@ -184,6 +206,7 @@ class Scanner:
         before = self.driver.device_seconds()
         blocks = list(self.driver.raster(window))
         seconds = self.driver.device_seconds() - before
+        self.pose = plan_time([window], self.head_timing, self.mode_bits, self.pose).end
         pan = np.concatenate([b.pan_deg for b in blocks]).astype(np.float64)
         tilt = np.concatenate([b.tilt_deg for b in blocks]).astype(np.float64)
         rng = np.concatenate([b.range_m for b in blocks]).astype(np.float64)
@@ -223,8 +246,12 @@ def selective(
     strategy: str,
     setup: Setup,
     cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]],
+    start: Pose | None = None,
 ) -> Acquired:
     """The fine levels of ``strategy`` on ``model``, merged with the coarse cloud.
+
+    ``start`` is where the coarse raster left the head (default: where the last raster did),
+    the pose a session's fine plan starts from.
 
     ``NAME`` is one fine level at the fine step; ``NAME@K`` is two: the first at ``K`` x the
     fine step on the rule's cells of the coarse scan, the second at the fine step on the
@@ -243,10 +270,12 @@ def selective(
     parts = [coarse.at_level(0, -1, ())]
     rays, seconds = coarse_cost
     source = coarse
+    pose = scanner.pose if start is None else start
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
         request = SelectionRequest(origin, scanner.limits, step, margin, 4)
         rule = rules[min(level, len(rules)) - 1]
-        windows = tuple(w.window for w in rule.select(source, model, request).plan.windows)
+        planned = rule.select(source, model, request).plan
+        windows, pose = planned_windows(planned, origin, step, scanner, pose)
         if windows not in cache:
             cache[windows] = [scanner.raster(w) for w in windows]
         fine = cache[windows]
@@ -258,6 +287,22 @@ def selective(
             break
     merged = merge_clouds(parts, "replace")
     return Acquired(merged.points, rays, seconds)
+
+
+def planned_windows(
+    plan: Plan, origin: GridOrigin, step: float, scanner: Scanner, start: Pose
+) -> tuple[tuple[ScanWindow, ...], Pose]:
+    """A level's windows in scan order, shaped by their device time as a session's are, and
+    where they leave the head.
+
+    ``[fine] planner = "time_aware"``, a session's default: the poses of the strategy's
+    ``plan`` swept by :func:`selscan.fine_sweeps.sweep_regions` on the scanner's head from
+    ``start`` (a session's first level starts where the coarse stage ended).
+    """
+    grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
+    swept = sweep_regions(plan, grid, scanner.head_timing, scanner.mode_bits, start)
+    windows = tuple(pw.window for pw in swept.plan.windows)
+    return windows, plan_time(windows, scanner.head_timing, scanner.mode_bits, start).end
 
 
 def union_cloud(clouds: Sequence[ScanCloud], step: float) -> ScanCloud:
@@ -386,6 +431,7 @@ def run_object(
     result = ObjectResult(name)
     try:
         coarse, coarse_s = scanner.raster(window)
+        coarse_end = scanner.pose
         maps = train_maps(coarse, setup.seed)
         if not math.isclose(scanner.info.pan.resolution_deg, RESOLUTION_DEG, rel_tol=1e-6):
             raise RuntimeError(f"the head's resolution is not {RESOLUTION_DEG} deg")
@@ -403,9 +449,8 @@ def run_object(
                     ("range_edges", "refine_edges", "refine_curvature", "refine_bands")
                 ):
                     continue  # it reads no map: the same windows as with GNG
-                sel = selective(
-                    scanner, coarse, (window.n_points, coarse_s), model, strategy, setup, cache
-                )
+                cost = (window.n_points, coarse_s)
+                sel = selective(scanner, coarse, cost, model, strategy, setup, cache, coarse_end)
                 label = f"{spec} ({map_name})"
                 result.rows.append(score(label, sel, truth))
                 if not flags.uniform:

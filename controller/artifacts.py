@@ -66,6 +66,8 @@ def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
         # What [scan] was checked against, so a rebuild without the head checks it the same.
         "scan_modes": list(info.scan_modes),
         "motion_bounds": None if info.motion_bounds is None else asdict(info.motion_bounds),
+        # What a time-aware plan was priced on, so a plan made again offline is the same.
+        "timing": None if info.timing is None else asdict(info.timing),
     }
 
 

@@ -179,10 +179,18 @@ class RoiConfig(_Section):
 
 
 class FineConfig(_Section):
-    """Fine rescans: the first level's step, and how much finer each further level is."""
+    """Fine rescans: the first level's step, how much finer each further level is, and who
+    shapes the windows.
+
+    ``planner = "time_aware"`` scans the poses the strategy wants by the windows the
+    device-time model finds fastest on the identified head (rows merged across gaps, bands
+    swept as one row: :mod:`selscan.fine_sweeps`); ``"strategy"`` scans the strategy's own
+    windows, as sessions did before.
+    """
 
     step_deg: PositiveFloat = 0.25
     level_step_ratio: float = Field(default=0.5, gt=0, lt=1)
+    planner: Literal["time_aware", "strategy"] = "time_aware"
 
     def step_of_level(self, level: int) -> float:
         """Raster step of fine level ``level`` (1-based)."""

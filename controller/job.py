@@ -26,13 +26,19 @@ from typing import Any, Protocol, TypeVar
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
-from controller.level_plan import PlanSource, budget_points, plan_level
+from controller.level_plan import HeadMotion, PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
 from controller.modelling import scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
-from controller.stage_time import check_stage, estimate_stage, legacy_scans, session_scans
-from controller.store import DamagedFileError, SessionStore
+from controller.stage_time import (
+    check_stage,
+    estimate_stage,
+    legacy_scans,
+    session_scans,
+    timing_under,
+)
+from controller.store import DamagedFileError, RasterData, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
@@ -359,17 +365,15 @@ class ScanJob:
         for level in range(1, self.config.levels + 1):
             models = self._model(level, sources)
             self.machine.send("modelled")
-            rois = self._select(level, sources, models).rois
-            if not rois:
+            plan = self._select(level, sources, models)
+            if not plan.rois:
                 self.machine.send("no_rois")
                 return fine
             self.machine.send("rois_selected")
-            keys = [RasterKey.fine(level, r.roi_id, i) for r in rois for i in range(len(r.windows))]
-            self._begin_stage("fine", [w for r in rois for w in r.windows], keys)
-            sources = []
-            for roi in rois:
-                sources.append(self._fine_roi(level, roi))
-                self.machine.send("roi_done")
+            order = plan.windows_in_scan_order()
+            keys = [RasterKey.fine(level, r.roi_id, i) for r, i in order]
+            self._begin_stage("fine", [r.windows[i] for r, i in order], keys)
+            sources = self._fine_level(level, plan)
             fine.extend(sources)
             if level < self.config.levels:
                 self.machine.send("next_level")
@@ -440,6 +444,8 @@ class ScanJob:
             limits_of(self._device()),
             previous.next_roi_id if previous else 0,
             budget_points(self.config, self.totals.rays, self.totals.device_seconds),
+            self._head_motion(),
+            self._seconds_left(),
         )
         self.store.write_plan(plan)
         self.totals.rois += len(plan.rois)
@@ -452,16 +458,52 @@ class ScanJob:
             rays=plan.rays,
             over_budget=list(plan.over_budget),
             next_roi_id=plan.next_roi_id,
+            **({"sweep": plan.sweep.to_json()} if plan.sweep is not None else {}),
         )
         return plan
 
-    def _fine_roi(self, level: int, roi: PlannedRoi) -> Source:
+    def _seconds_left(self) -> float | None:
+        """What is left of the device-time budget (None: no budget)."""
+        budget = self.config.budget.device_seconds
+        return None if budget is None else budget - self.totals.device_seconds
+
+    def _head_motion(self) -> HeadMotion | None:
+        """The fine stage's timing and mode, for a time-aware plan (None: no timing known)."""
+        timing = self._device().timing
+        if timing is None:
+            return None
+        settings = self.scans["fine"]
+        return HeadMotion(timing_under(timing, settings), settings.mode_bits, self._pose)
+
+    def _fine_level(self, level: int, plan: LevelPlan) -> list[Source]:
+        """Scan a level's windows in scan order; each region's cloud once its last one is in.
+
+        A time-aware plan interleaves regions (:meth:`LevelPlan.windows_in_scan_order`), so a
+        region is done, and summarised, when the last of its windows is. The sources come
+        back in the plan's region order, whatever the scan order.
+        """
+        order = plan.windows_in_scan_order()
+        data: dict[int, list[RasterData | None]] = {
+            r.roi_id: [None] * len(r.windows) for r, _ in order
+        }
+        last = {r.roi_id: k for k, (r, _) in enumerate(order)}
+        sources: list[Source] = []
+        for k, (roi, i) in enumerate(order):
+            key = RasterKey.fine(level, roi.roi_id, i)
+            data[roi.roi_id][i] = self.runner.run(
+                key, roi.windows[i], f"fine L{level} ROI {roi.roi_id}"
+            )
+            if last[roi.roi_id] == k:
+                rasters = [d for d in data[roi.roi_id] if d is not None]
+                sources.append(self._fine_roi(level, roi, rasters))
+                self.machine.send("roi_done")
+        rank = {r.roi_id: k for k, r in enumerate(plan.rois)}
+        return sorted(sources, key=lambda src: rank[src.roi_id])
+
+    def _fine_roi(self, level: int, roi: PlannedRoi, data: Sequence[RasterData]) -> Source:
+        """One region's cloud from its rasters, counted in the totals and summarised."""
         roi_id = roi.roi_id
         windows = roi.windows
-        data = [
-            self.runner.run(RasterKey.fine(level, roi_id, i), w, f"fine L{level} ROI {roi_id}")
-            for i, w in enumerate(windows)
-        ]
         step = windows[0].pan_step_deg
         steps = AxisSteps(step, windows[0].tilt_step_deg)
         scan = scan_cloud(data, steps, self._device().beam_offset_m)

@@ -16,13 +16,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from controller.config import SessionConfig
-from controller.records import LevelPlan, PlannedRoi
+from controller.records import LevelPlan, PlannedRoi, SweepSummary
 from selscan.device_grid import SessionGrid
+from selscan.device_time import HeadTiming, Pose, plan_time
+from selscan.fine_sweeps import sweep_regions
 from selscan.planning import AngularLimits, Plan, PlanParams, RoiRequest, plan_windows
 from selscan.planning import check_limits as check_window_limits
 from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
 from selscan.strategies.base import MapModel, SelectionRequest
+from selscan.sweep_plan import FineGrid
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,16 @@ class PlanSource:
     roi_id: int
     scan: ScanCloud
     model: MapModel
+
+
+@dataclass(frozen=True)
+class HeadMotion:
+    """What a time-aware plan needs of the head: its timing under the fine stage's settings,
+    the ``$RS`` mode bits the fine rasters run in, and where the head stands before them."""
+
+    timing: HeadTiming
+    mode_bits: int
+    start: Pose
 
 
 def budget_points(
@@ -68,6 +81,10 @@ def _planned_rois(
     )
 
 
+TRIM_ROUNDS = 6
+"""Times a level over its device-time budget is planned again with fewer rays."""
+
+
 def plan_level(
     config: SessionConfig,
     level: int,
@@ -76,8 +93,58 @@ def plan_level(
     limits: AngularLimits,
     first_roi_id: int,
     budget: int | None,
+    head: HeadMotion | None = None,
+    seconds_left: float | None = None,
 ) -> tuple[LevelPlan, int]:
     """Select and plan the ROIs of ``level``; returns the plan and its candidate count.
+
+    With ``head`` and ``[fine] planner = "time_aware"`` (the default) the regions' poses are
+    scanned by the windows the device-time model finds fastest
+    (:func:`selscan.fine_sweeps.sweep_regions`); otherwise by the strategy's windows.
+
+    ``budget`` (rays) is the strategy's points budget. With ``seconds_left`` (a device-time
+    budget) and ``head``, a plan the model prices over it is trimmed: planned again with the
+    rays scaled down by the overshoot, so the least valuable regions go over budget, until it
+    fits (at most :data:`TRIM_ROUNDS` times). A plan still over, or one that fits only with no
+    region left, is refused by the stage guard (:func:`controller.stage_time.check_stage`)
+    with its estimate.
+
+    Raises
+    ------
+    ValueError
+        From the strategy or the planner; also if a window leaves the limits.
+    """
+    args = (config, level, sources, grid, limits, first_roi_id)
+    first = plan, candidates = _plan_once(*args, budget, head)
+    if head is None or seconds_left is None:
+        return first
+    for _ in range(TRIM_ROUNDS):
+        seconds = level_seconds(plan, head)
+        if seconds <= seconds_left or plan.rays == 0:
+            break
+        rays = int(plan.rays * max(seconds_left, 0.0) / seconds * 0.97)
+        plan, candidates = _plan_once(*args, rays, head)
+    # Trimmed to nothing: the untrimmed plan goes to the guard, which names its estimate.
+    return first if plan.rays == 0 and first[0].rays > 0 else (plan, candidates)
+
+
+def level_seconds(plan: LevelPlan, head: HeadMotion) -> float:
+    """The device-time model's seconds for a level's windows in scan order."""
+    windows = [r.windows[i] for r, i in plan.windows_in_scan_order()]
+    return plan_time(windows, head.timing, head.mode_bits, head.start).seconds
+
+
+def _plan_once(
+    config: SessionConfig,
+    level: int,
+    sources: Sequence[PlanSource],
+    grid: SessionGrid,
+    limits: AngularLimits,
+    first_roi_id: int,
+    budget: int | None,
+    head: HeadMotion | None,
+) -> tuple[LevelPlan, int]:
+    """One selection and plan of ``level`` within ``budget`` rays (see :func:`plan_level`).
 
     Raises
     ------
@@ -125,6 +192,17 @@ def plan_level(
             fine_tilt_step_deg=step.tilt_deg,
         )
         plan = plan_windows(requests, origin, params, limits)
+    sweep: SweepSummary | None = None
+    scan_order: tuple[tuple[int, int], ...] = ()
+    if head is not None and config.fine.planner == "time_aware" and plan.windows:
+        fine_grid = FineGrid(origin.pan_deg, origin.tilt_deg, step.pan_deg, step.tilt_deg)
+        swept = sweep_regions(
+            plan, fine_grid, head.timing, head.mode_bits, head.start, max_rays=budget
+        )
+        plan = swept.plan
+        chosen = swept.sweep
+        sweep = SweepSummary(chosen.shape, chosen.seconds, chosen.given_seconds, chosen.extra_poses)
+        scan_order = _scan_order(plan)
     check_window_limits([w.window for w in plan.windows], limits)
     level_plan = LevelPlan(
         level=level,
@@ -138,5 +216,18 @@ def plan_level(
         nominal_step_deg=config.fine.step_of_level(level),
         next_roi_id=next_id,
         rays=plan.n_points,
+        scan_order=scan_order,
+        sweep=sweep,
     )
     return level_plan, len(requests)
+
+
+def _scan_order(plan: Plan) -> tuple[tuple[int, int], ...]:
+    """``(roi_id, index among the region's windows)`` of each window, in the plan's order."""
+    seen: dict[int, int] = {}
+    order: list[tuple[int, int]] = []
+    for pw in plan.windows:
+        index = seen.get(pw.roi_id, 0)
+        seen[pw.roi_id] = index + 1
+        order.append((pw.roi_id, index))
+    return tuple(order)

@@ -26,6 +26,7 @@ from drivers.interface import (
     SampleBlock,
     ScanSettings,
 )
+from selscan.device_time import AxisTiming, HeadTiming
 from selscan.windows import ScanWindow
 
 
@@ -55,6 +56,29 @@ def device_from_dict(device: dict[str, Any]) -> DeviceInfo:
         beam_offset_m=(offset[0], offset[1], offset[2]),
         motion_bounds=_motion_bounds(device.get("motion_bounds")),
         scan_modes=tuple(str(m) for m in device.get("scan_modes", [STOP_AND_SHOOT])),
+        timing=_timing(device.get("timing")),
+    )
+
+
+def _timing(recorded: Any) -> HeadTiming | None:
+    """The head timing the manifest records (None for sessions that recorded none)."""
+    if recorded is None:
+        return None
+
+    def axis(d: dict[str, Any]) -> AxisTiming:
+        top = d.get("top_speed_pos_s")
+        return AxisTiming(
+            float(d["speed_pos_s"]),
+            float(d["accel_pos_s2"]),
+            float(d["deg_per_pos"]),
+            None if top is None else float(top),
+        )
+
+    return HeadTiming(
+        axis(recorded["pan"]),
+        axis(recorded["tilt"]),
+        float(recorded["settle_s"]),
+        float(recorded["measure_s"]),
     )
 
 

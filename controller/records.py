@@ -79,6 +79,43 @@ class LevelPlan:
     nominal_step_deg: float
     next_roi_id: int
     rays: int
+    scan_order: tuple[tuple[int, int], ...] = ()
+    sweep: SweepSummary | None = None
+
+    def windows_in_scan_order(self) -> list[tuple[PlannedRoi, int]]:
+        """Each region's windows as the head scans them: ``(roi, index in roi.windows)``.
+
+        A time-aware plan (``scan_order``) interleaves regions; a plan without one scans each
+        region's windows in turn.
+        """
+        if not self.scan_order:
+            return [(r, i) for r in self.rois for i in range(len(r.windows))]
+        by_id = {r.roi_id: r for r in self.rois}
+        return [(by_id[rid], i) for rid, i in self.scan_order]
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """How a time-aware plan was shaped (:func:`selscan.fine_sweeps.plan_sweeps`).
+
+    ``shape`` is the candidate the device-time model chose, ``model_seconds`` its estimate,
+    ``strategy_model_seconds`` the estimate of the strategy's own windows and
+    ``extra_poses`` the fine poses swept through besides the wanted ones.
+    """
+
+    shape: str
+    model_seconds: float
+    strategy_model_seconds: float
+    extra_poses: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON form (key order fixed)."""
+        return {
+            "shape": self.shape,
+            "model_seconds": self.model_seconds,
+            "strategy_model_seconds": self.strategy_model_seconds,
+            "extra_poses": self.extra_poses,
+        }
 
 
 def plan_to_json(plan: LevelPlan) -> dict[str, Any]:
@@ -104,6 +141,8 @@ def plan_to_json(plan: LevelPlan) -> dict[str, Any]:
         "nominal_step_deg": plan.nominal_step_deg,
         "next_roi_id": plan.next_roi_id,
         "rays": plan.rays,
+        **({"scan_order": [list(p) for p in plan.scan_order]} if plan.scan_order else {}),
+        **({"sweep": plan.sweep.to_json()} if plan.sweep is not None else {}),
     }
 
 
@@ -132,6 +171,44 @@ def plan_from_json(data: Any) -> LevelPlan:
         nominal_step_deg=_number(data, "nominal_step_deg"),
         next_roi_id=_integer(data, "next_roi_id"),
         rays=_integer(data, "rays"),
+        scan_order=_scan_order(data, rois),
+        sweep=_sweep(data.get("sweep")),
+    )
+
+
+def _scan_order(data: dict[str, Any], rois: list[Any]) -> tuple[tuple[int, int], ...]:
+    """The optional ``scan_order``: pairs naming each window of every region exactly once."""
+    if "scan_order" not in data:
+        return ()
+    pairs = data["scan_order"]
+    if not isinstance(pairs, list) or any(
+        not isinstance(p, list)
+        or len(p) != 2
+        or any(isinstance(v, bool) or not isinstance(v, int) for v in p)
+        for p in pairs
+    ):
+        raise ValueError("'scan_order' is not a list of [roi_id, window] pairs")
+    want = sorted(
+        (r.get("roi_id"), i)
+        for r in rois
+        if isinstance(r, dict)
+        for i in range(len(r.get("windows") or []))
+    )
+    if sorted(tuple(p) for p in pairs) != want:
+        raise ValueError("'scan_order' does not name every window of every region once")
+    return tuple((int(a), int(b)) for a, b in pairs)
+
+
+def _sweep(data: Any) -> SweepSummary | None:
+    if data is None:
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("shape"), str):
+        raise ValueError("'sweep' is not a sweep summary (want shape, model_seconds, ...)")
+    return SweepSummary(
+        shape=data["shape"],
+        model_seconds=float(_number(data, "model_seconds")),
+        strategy_model_seconds=float(_number(data, "strategy_model_seconds")),
+        extra_poses=_integer(data, "extra_poses"),
     )
 
 

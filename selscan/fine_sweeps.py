@@ -18,11 +18,13 @@ too (fine poses at the level's step, so the merged model's points stay the same 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from selscan.device_time import HeadTiming, Pose, plan_time, window_time
+from selscan.planning import Plan, PlannedWindow
 from selscan.sweep_plan import BRIDGES, FineGrid, shape_boxes
 from selscan.sweep_shapes import mixed_plans
 from selscan.windows import ScanWindow
@@ -118,3 +120,90 @@ def plan_sweeps(
     chosen = tuple(candidates[shape])
     extra = sum(w.n_points for w in chosen) - int(cells.shape[0])
     return SweepPlan(chosen, priced[shape], given_s, shape, extra)
+
+
+@dataclass(frozen=True)
+class RegionSweeps:
+    """A level's plan with its windows replaced by the fastest sweeps, each given an owner.
+
+    ``plan`` keeps the strategy's decisions (order, budget, empty, small) and lists the swept
+    windows in scan order, each owned by the region that wanted most of its poses; ``sweep``
+    is what :func:`plan_sweeps` chose and what it says the plan costs.
+    """
+
+    plan: Plan
+    sweep: SweepPlan
+
+
+def _pose_keys(cells: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """One integer per (pan, tilt) grid index pair, for lookups."""
+    return (cells[:, 0] << 32) + (cells[:, 1] & 0xFFFFFFFF)
+
+
+def window_owners(plan: Plan, swept: Sequence[ScanWindow], grid: FineGrid) -> list[int]:
+    """The region each of ``swept`` belongs to: the one that wanted most of its poses.
+
+    A pose wanted by two regions counts for the first in the plan's scan order. On a tie the
+    region first in the plan's scan order wins, so the result is the same on every run.
+
+    Raises
+    ------
+    ValueError
+        If a swept window holds no pose of any region (it would scan nothing wanted).
+    """
+    rank: dict[int, int] = {}
+    keys: list[npt.NDArray[np.int64]] = []
+    owners: list[npt.NDArray[np.int64]] = []
+    for pw in plan.windows:
+        rank.setdefault(pw.roi_id, len(rank))
+        k = _pose_keys(grid.cells([pw.window]))
+        keys.append(k)
+        owners.append(np.full(k.size, rank[pw.roi_id], dtype=np.int64))
+    by_rank = list(rank)
+    if not keys:
+        if swept:
+            raise ValueError("swept windows for a plan that wants no pose")
+        return []
+    all_keys, first = np.unique(np.concatenate(keys), return_index=True)
+    all_owners = np.concatenate(owners)[first]
+    result: list[int] = []
+    for w in swept:
+        k = _pose_keys(grid.cells([w]))
+        at = np.clip(np.searchsorted(all_keys, k), 0, all_keys.size - 1)
+        hit = all_keys[at] == k
+        if not hit.any():
+            raise ValueError(f"swept window {w} holds no wanted pose")
+        counts = np.bincount(all_owners[at[hit]], minlength=len(by_rank))
+        result.append(by_rank[int(np.argmax(counts))])
+    return result
+
+
+def sweep_regions(
+    plan: Plan,
+    grid: FineGrid,
+    timing: HeadTiming,
+    mode: int,
+    start: Pose = (0, 0),
+    *,
+    columns: bool = False,
+    max_rays: int | None = None,
+) -> RegionSweeps:
+    """The strategy's ``plan`` scanned by the fastest sweeps of its poses (:func:`plan_sweeps`).
+
+    Every pose a region wanted is scanned once, in windows owned by regions (the merged model
+    keeps its levels, region ids and steps); poses swept through between them are fine poses
+    of the level too. A sweep plan firing more than ``max_rays`` (a points budget) is not
+    used: the strategy's windows are kept, in the strategy's order.
+    """
+    given = [pw.window for pw in plan.windows]
+    sweep = plan_sweeps(given, grid, timing, mode, start, columns=columns)
+    if sweep.shape == "given" or (max_rays is not None and sweep.n_points > max_rays):
+        kept = SweepPlan(tuple(given), sweep.given_seconds, sweep.given_seconds, "given", 0)
+        return RegionSweeps(plan, kept)
+    owners = window_owners(plan, sweep.windows, grid)
+    windows = tuple(PlannedWindow(o, w) for o, w in zip(owners, sweep.windows, strict=True))
+    roi_points: dict[int, int] = {}
+    for pw in windows:
+        roi_points[pw.roi_id] = roi_points.get(pw.roi_id, 0) + pw.window.n_points
+    swept = replace(plan, windows=windows, roi_points=roi_points)
+    return RegionSweeps(swept, sweep)

@@ -25,7 +25,8 @@ def test_demo_runs_a_complete_session(capsys: pytest.CaptureFixture[str], tmp_pa
     assert result["state"] == "done"
     assert result["rois"] > 0
     merged = read_cloud(result["merged"])
-    assert set(np.unique(merged.attributes["level"])) == {0, 1}
+    # Coarse points survive only outside the fine windows; the time-aware plan may cover all.
+    assert {1} <= set(np.unique(merged.attributes["level"]).tolist()) <= {0, 1}
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["config"]["driver"]["url"].startswith("/dev/")
     assert manifest["device"]["model"]

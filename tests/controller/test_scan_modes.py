@@ -211,6 +211,35 @@ def test_a_fine_stage_over_what_is_left_is_refused(tmp_path: Path):
     assert outcome.result["points_coarse"] > 0
 
 
+def test_a_fine_stage_over_what_is_left_is_trimmed_to_the_regions_that_fit(tmp_path: Path):
+    # Six regions, the first (by value) the largest. At the points the coarse stage's time per
+    # ray allows, the stop-and-shoot plan is over what is left; planned again with fewer rays,
+    # the largest goes over budget, the others are scanned, and the session ends in budget.
+    budget = 170.0
+    out = tmp_path / "s"
+    stop_and_shoot = {"fine": {"mode": "stop_and_shoot"}}
+    config = small_config(
+        out, budget={"device_seconds": budget}, scan=stop_and_shoot, coarse__step_deg=1.0
+    )
+    outcome = start_session(config)
+    assert outcome.state == "done", outcome.error
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["device_seconds"] <= budget
+    plan = json.loads((out / "plans" / "level-1.json").read_text())
+    free_out = tmp_path / "free"
+    assert (
+        start_session(small_config(free_out, scan=stop_and_shoot, coarse__step_deg=1.0)).state
+        == "done"
+    )
+    free = json.loads((free_out / "plans" / "level-1.json").read_text())
+    assert len(free["rois"]) > len(plan["rois"]) > 0
+    assert plan["over_budget"] == [free["rois"][0]["roi_id"]]
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    fine = [e for e in events if e["kind"] == "estimate" and e.get("stage") == "fine"]
+    coarse_s = manifest["stages"]["coarse"]["device_seconds"]
+    assert fine[0]["device_seconds_estimate"] <= budget - coarse_s
+
+
 def test_window_estimate_shrinks_with_the_rows_already_stored():
     info = _head_info()
     window = ScanWindow(-10.0, 10.0, -5.0, 5.0, 1.0, 1.0)

@@ -139,6 +139,26 @@ def test_a_stored_plan_reads_back_and_writes_the_same_bytes(tmp_path: Path):
     assert plan_to_json(plan_from_json(plan_to_json(plan))) == json.loads(STORED_PLAN)
 
 
+def test_a_time_aware_plan_keeps_its_scan_order_and_sweep_byte_for_byte(tmp_path: Path):
+    data = json.loads(STORED_PLAN)
+    windows = [(r["roi_id"], i) for r in data["rois"] for i in range(len(r["windows"]))]
+    data["scan_order"] = [list(p) for p in reversed(windows)]
+    data["sweep"] = {
+        "shape": "rows-banded",
+        "model_seconds": 12.5,
+        "strategy_model_seconds": 20.25,
+        "extra_poses": 7,
+    }
+    text = json.dumps(data, indent=2) + "\n"
+    plan = plan_from_json(json.loads(text))
+    assert [(r.roi_id, i) for r, i in plan.windows_in_scan_order()] == list(reversed(windows))
+    assert plan.sweep is not None
+    assert plan.sweep.extra_poses == 7
+    store = SessionStore.create(tmp_path / "s", {})
+    store.write_plan(plan)
+    assert plan_to_json(store.read_plan(PlanKey(plan.level))) == json.loads(text)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -147,6 +167,9 @@ def test_a_stored_plan_reads_back_and_writes_the_same_bytes(tmp_path: Path):
         (lambda d: d["rois"][1].update(value="big"), r"rois\[1\]: 'value' is not a number"),
         (lambda d: d["rois"][0]["windows"][0].pop("pan_step_deg"), r"rois\[0\]: not a scan window"),
         (lambda d: d.update(rois={}), "'rois' is not a list"),
+        (lambda d: d.update(scan_order=[[9, 0]]), "'scan_order' does not name every window"),
+        (lambda d: d.update(scan_order=[[9, "0"]]), "'scan_order' is not a list of"),
+        (lambda d: d.update(sweep={"shape": 3}), "'sweep' is not a sweep summary"),
     ],
 )
 def test_a_wrong_plan_is_refused_naming_the_file_and_the_field(tmp_path: Path, change, message):

@@ -246,17 +246,29 @@ def test_point_budget_is_honoured_most_valuable_first(tmp_path: Path, reference:
     assert manifest["rays"] == budget
 
 
+@pytest.fixture(scope="module")
+def strategy_reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The reference session with the strategy's own windows (``[fine] planner``)."""
+    out = tmp_path_factory.mktemp("ref-strategy") / "session"
+    outcome = start_session(small_config(out, fine__planner="strategy"))
+    assert outcome.error is None, outcome.error
+    return out
+
+
 @pytest.mark.parametrize("slack", [1.01, 0.99])
 def test_device_time_budget_admits_an_roi_only_if_it_fits(
-    tmp_path: Path, reference: Path, slack: float
+    tmp_path: Path, strategy_reference: Path, slack: float
 ):
+    """The strategy's rule: a device-time budget is rays at the coarse scan's time per ray."""
+    reference = strategy_reference
     ref = json.loads((reference / "manifest.json").read_text())
     best = json.loads((reference / "plans" / "level-1.json").read_text())["rois"][0]
     coarse_s = ref["stages"]["coarse"]["device_seconds"]
     per_ray = coarse_s / coarse_rays(reference)  # the planner's estimate: coarse time per ray
     budget_s = coarse_s + per_ray * best["points"] * slack
     out = tmp_path / "s"
-    outcome = start_session(small_config(out, budget={"device_seconds": budget_s}))
+    config = small_config(out, budget={"device_seconds": budget_s}, fine__planner="strategy")
+    outcome = start_session(config)
     assert outcome.state == "done", outcome.error
     plan = json.loads((out / "plans" / "level-1.json").read_text())
     scanned = {r["roi_id"] for r in plan["rois"]}

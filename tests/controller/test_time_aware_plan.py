@@ -1,0 +1,85 @@
+"""Sessions scan their regions' poses by the fastest sweeps (``[fine] planner``), emulated."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from controller.records import plan_from_json, plan_to_json, window_from_dict
+from controller.session import start_session
+from selscan.sweep_plan import FineGrid
+from tests.controller.session_helpers import small_config
+
+
+def _session(out: Path, planner: str) -> dict[str, Any]:
+    config = small_config(out, coarse__step_deg=1.0, fine__planner=planner)
+    outcome = start_session(config)
+    assert outcome.state == "done", outcome.error
+    return json.loads((out / "manifest.json").read_text())
+
+
+def _plan(out: Path) -> dict[str, Any]:
+    return json.loads((out / "plans" / "level-1.json").read_text())
+
+
+def _fine_seconds(manifest: dict[str, Any]) -> float:
+    return float(manifest["device_seconds"] - manifest["stages"]["coarse"]["device_seconds"])
+
+
+def _poses(session: Path) -> set[tuple[int, int]]:
+    """Every fine pose the session's level-1 plan scans, as grid indices."""
+    grid = json.loads((session / "manifest.json").read_text())["grid"]
+    plan = _plan(session)
+    fine = FineGrid(
+        grid["coarse"]["pan_deg"][0],
+        grid["coarse"]["tilt_deg"][0],
+        plan["step_deg"],
+        plan["tilt_step_deg"],
+    )
+    windows = [window_from_dict(w) for r in plan["rois"] for w in r["windows"]]
+    return {(int(p), int(t)) for p, t in fine.cells(windows)}
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("planners")
+    for planner in ("time_aware", "strategy"):
+        _session(root / planner, planner)
+    return {p: root / p for p in ("time_aware", "strategy")}
+
+
+def test_the_time_aware_plan_scans_every_wanted_pose_in_fewer_device_seconds(
+    sessions: dict[str, Path],
+) -> None:
+    timed, given = _plan(sessions["time_aware"]), _plan(sessions["strategy"])
+    assert "sweep" not in given
+    assert "scan_order" not in given
+    sweep = timed["sweep"]
+    assert sweep["shape"] != "given"
+    assert sweep["model_seconds"] < sweep["strategy_model_seconds"]
+    assert _poses(sessions["time_aware"]) >= _poses(sessions["strategy"])
+    assert timed["rays"] == given["rays"] + sweep["extra_poses"]
+    m_timed = json.loads((sessions["time_aware"] / "manifest.json").read_text())
+    m_given = json.loads((sessions["strategy"] / "manifest.json").read_text())
+    assert m_timed["stages"]["coarse"] == m_given["stages"]["coarse"]  # the same coarse scan
+    # What the head measured is what the model priced (within 5 %), and less than today's.
+    assert _fine_seconds(m_timed) == pytest.approx(sweep["model_seconds"], rel=0.05)
+    assert _fine_seconds(m_given) == pytest.approx(sweep["strategy_model_seconds"], rel=0.05)
+    assert _fine_seconds(m_timed) < _fine_seconds(m_given)
+
+
+def test_regions_keep_their_ids_and_the_scan_order_names_each_window_once(
+    sessions: dict[str, Path],
+) -> None:
+    timed, given = _plan(sessions["time_aware"]), _plan(sessions["strategy"])
+    assert {r["roi_id"] for r in timed["rois"]} <= {r["roi_id"] for r in given["rois"]}
+    pairs = [tuple(p) for p in timed["scan_order"]]
+    assert sorted(pairs) == sorted(
+        (r["roi_id"], i) for r in timed["rois"] for i in range(len(r["windows"]))
+    )
+    assert plan_to_json(plan_from_json(timed)) == timed  # stored and read back unchanged
+    rasters = sorted(p.name for p in (sessions["time_aware"] / "rasters").iterdir())
+    assert rasters == sorted(["coarse", *(f"L1-R{r:04d}-W{i:03d}" for r, i in pairs)])
