@@ -300,7 +300,10 @@ def planned_windows(
     ``start`` (a session's first level starts where the coarse stage ended).
     """
     grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
-    swept = sweep_regions(plan, grid, scanner.head_timing, scanner.mode_bits, start)
+    columns = scanner.info.scans_columns  # as a session's [fine] columns = true
+    swept = sweep_regions(
+        plan, grid, scanner.head_timing, scanner.mode_bits, start, columns=columns
+    )
     windows = tuple(pw.window for pw in swept.plan.windows)
     return windows, plan_time(windows, scanner.head_timing, scanner.mode_bits, start).end
 

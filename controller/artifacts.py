@@ -65,6 +65,7 @@ def device_to_dict(info: DeviceInfo) -> dict[str, Any]:
         "beam_offset_m": [float(v) for v in info.beam_offset_m],
         # What [scan] was checked against, so a rebuild without the head checks it the same.
         "scan_modes": list(info.scan_modes),
+        "scans_columns": info.scans_columns,
         "motion_bounds": None if info.motion_bounds is None else asdict(info.motion_bounds),
         # What a time-aware plan was priced on, so a plan made again offline is the same.
         "timing": None if info.timing is None else asdict(info.timing),

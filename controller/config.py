@@ -185,12 +185,15 @@ class FineConfig(_Section):
     ``planner = "time_aware"`` scans the poses the strategy wants by the windows the
     device-time model finds fastest on the identified head (rows merged across gaps, bands
     swept as one row: :mod:`selscan.fine_sweeps`); ``"strategy"`` scans the strategy's own
-    windows, as sessions did before.
+    windows, as sessions did before. ``columns``: the time-aware plan may sweep poses along
+    tilt-running edges by columns where the model says it pays, on a head that scans by
+    columns (:attr:`drivers.interface.DeviceInfo.scans_columns`).
     """
 
     step_deg: PositiveFloat = 0.25
     level_step_ratio: float = Field(default=0.5, gt=0, lt=1)
     planner: Literal["time_aware", "strategy"] = "time_aware"
+    columns: bool = True
 
     def step_of_level(self, level: int) -> float:
         """Raster step of fine level ``level`` (1-based)."""

@@ -473,7 +473,8 @@ class ScanJob:
         if timing is None:
             return None
         settings = self.scans["fine"]
-        return HeadMotion(timing_under(timing, settings), settings.mode_bits, self._pose)
+        columns = self.config.fine.columns and self._device().scans_columns
+        return HeadMotion(timing_under(timing, settings), settings.mode_bits, self._pose, columns)
 
     def _fine_level(self, level: int, plan: LevelPlan) -> list[Source]:
         """Scan a level's windows in scan order; each region's cloud once its last one is in.

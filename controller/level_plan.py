@@ -40,11 +40,13 @@ class PlanSource:
 @dataclass(frozen=True)
 class HeadMotion:
     """What a time-aware plan needs of the head: its timing under the fine stage's settings,
-    the ``$RS`` mode bits the fine rasters run in, and where the head stands before them."""
+    the ``$RS`` mode bits the fine rasters run in, where the head stands before them, and
+    whether the plan may sweep by columns."""
 
     timing: HeadTiming
     mode_bits: int
     start: Pose
+    columns: bool = False
 
 
 def budget_points(
@@ -197,7 +199,13 @@ def _plan_once(
     if head is not None and config.fine.planner == "time_aware" and plan.windows:
         fine_grid = FineGrid(origin.pan_deg, origin.tilt_deg, step.pan_deg, step.tilt_deg)
         swept = sweep_regions(
-            plan, fine_grid, head.timing, head.mode_bits, head.start, max_rays=budget
+            plan,
+            fine_grid,
+            head.timing,
+            head.mode_bits,
+            head.start,
+            columns=head.columns,
+            max_rays=budget,
         )
         plan = swept.plan
         chosen = swept.sweep

@@ -57,6 +57,7 @@ def device_from_dict(device: dict[str, Any]) -> DeviceInfo:
         motion_bounds=_motion_bounds(device.get("motion_bounds")),
         scan_modes=tuple(str(m) for m in device.get("scan_modes", [STOP_AND_SHOOT])),
         timing=_timing(device.get("timing")),
+        scans_columns=bool(device.get("scans_columns", False)),
     )
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from selscan.windows import ScanWindow
+from selscan.windows import ColumnWindow, ScanWindow
 
 _WINDOW_FIELDS = (
     "pan_min_deg",
@@ -24,9 +24,12 @@ _WINDOW_FIELDS = (
 )
 
 
-def window_to_dict(w: ScanWindow) -> dict[str, float]:
-    """The JSON form of a window."""
-    return {name: getattr(w, name) for name in _WINDOW_FIELDS}
+def window_to_dict(w: ScanWindow) -> dict[str, Any]:
+    """The JSON form of a window; a :class:`ColumnWindow` adds ``"by_columns": true``."""
+    fields: dict[str, Any] = {name: getattr(w, name) for name in _WINDOW_FIELDS}
+    if w.by_columns:
+        fields["by_columns"] = True
+    return fields
 
 
 def window_from_dict(d: Any) -> ScanWindow:
@@ -37,9 +40,13 @@ def window_from_dict(d: Any) -> ScanWindow:
     ValueError
         When ``d`` is not a window's JSON form.
     """
-    if not isinstance(d, dict) or set(d) != set(_WINDOW_FIELDS):
+    if not isinstance(d, dict) or set(d) - {"by_columns"} != set(_WINDOW_FIELDS):
         raise ValueError(f"not a scan window (want the keys {', '.join(_WINDOW_FIELDS)})")
-    return ScanWindow(**{k: float(_number(d, k)) for k in _WINDOW_FIELDS})
+    by_columns = d.get("by_columns", False)
+    if not isinstance(by_columns, bool):
+        raise ValueError("'by_columns' is not true or false")
+    kind = ColumnWindow if by_columns else ScanWindow
+    return kind(**{k: float(_number(d, k)) for k in _WINDOW_FIELDS})
 
 
 @dataclass(frozen=True)

@@ -97,12 +97,14 @@ def estimate_stage(
     a window's time is scaled to the rows it still lacks.
     """
     done = list(done_rows) if done_rows is not None else [0] * len(windows)
-    rays = sum(w.n_points - d * w.n_cols for w, d in zip(windows, done, strict=True))
+    rays = sum(
+        w.n_points - d * (w.n_points // w.n_lines) for w, d in zip(windows, done, strict=True)
+    )
     if info.timing is None or not windows:
         return StageEstimate(stage, rays, None if info.timing is None else 0.0, settings, start)
     plan = plan_time(windows, timing_under(info.timing, settings), settings.mode_bits, start)
     seconds = sum(
-        w.seconds * (1 - d / w.window.n_rows) for w, d in zip(plan.windows, done, strict=True)
+        w.seconds * (1 - d / w.window.n_lines) for w, d in zip(plan.windows, done, strict=True)
     )
     return StageEstimate(stage, rays, float(seconds), settings, plan.end)
 

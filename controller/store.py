@@ -96,7 +96,7 @@ class RasterData(SampleBlock):
     @property
     def complete(self) -> bool:
         """Every row of the window is on disk."""
-        return self.next_row >= self.window.n_rows
+        return self.next_row >= self.window.n_lines
 
 
 @dataclass(frozen=True)
@@ -350,10 +350,11 @@ class SessionStore:
         write_json_atomic(path, window_to_dict(window))
 
     def write_chunk(self, key: RasterKey, block: SampleBlock) -> Path:
-        """Store a block of whole rows as one complete file."""
+        """Store a block of whole lines (rows; columns of a column window) as one file."""
         if len(block) == 0:
             raise ValueError("an empty block has no rows to store")
-        first, last = int(block.row.min()), int(block.row.max())
+        lines = self._read_window(key).line_of(block.row, block.col)
+        first, last = int(lines.min()), int(lines.max())
         path = self.raster_dir(key) / f"rows-{first:05d}-{last:05d}.npz"
         arrays: dict[str, Any] = {name: np.asarray(getattr(block, name)) for name in _BLOCK_FIELDS}
         with atomic_file(path) as f:

@@ -88,7 +88,7 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         rays[key.is_coarse] += len(data)
         points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
         seconds += data.device_seconds
-        progress.append(RasterProgress(key.name, data.next_row, data.window.n_rows))
+        progress.append(RasterProgress(key.name, data.next_row, data.window.n_lines))
     rois, levels, windows = 0, 0, 0
     for plan_key in store.plans():
         try:

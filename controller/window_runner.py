@@ -175,18 +175,18 @@ class WindowRunner:
             "raster_begin",
             key=key.name,
             stage=stage,
-            rows=window.n_rows,
+            rows=window.n_lines,
             rays=window.n_points,
             done_rows=data.next_row,
             done_rays=len(data),
             done_points=int(np.isfinite(data.range_m).sum()),
         )
         self.next_row = data.next_row
-        if self.next_row < window.n_rows:
+        if self.next_row < window.n_lines:
             self.retry(
                 key.name,
                 lambda: self._stream(key, window, self.next_row),
-                done=lambda _: self.next_row >= window.n_rows,
+                done=lambda _: self.next_row >= window.n_lines,
                 progress=lambda: self.next_row,
             )
         data = self.store.read_raster(key)
@@ -200,7 +200,7 @@ class WindowRunner:
         try:
             for block in blocks:
                 self.store.write_chunk(key, block)
-                self.next_row = int(block.row.max()) + 1
+                self.next_row = int(window.line_of(block.row, block.col).max()) + 1
                 points = int(np.isfinite(block.range_m).sum())
                 self.emit(
                     "block", key=key.name, rays=len(block), points=points, next_row=self.next_row

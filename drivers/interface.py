@@ -150,6 +150,9 @@ class DeviceInfo:
     what :mod:`selscan.device_time` predicts device seconds from; None for a head that cannot
     report it. ``motion_bounds`` is what :meth:`ScannerDriver.set_scan` accepts (None: the
     driver changes no speed), ``scan_modes`` the modes its rasters can run in.
+    ``scans_columns``: its rasters can sweep a :class:`~selscan.windows.ColumnWindow` by
+    columns (each a sweep of the tilt; ``$RS`` mode bit 2), streaming each column as one
+    line (a block's ``col`` is the line), so a planner may use column windows.
     """
 
     model: str
@@ -163,6 +166,7 @@ class DeviceInfo:
     timing: HeadTiming | None = None
     motion_bounds: MotionBounds | None = None
     scan_modes: tuple[str, ...] = (STOP_AND_SHOOT,)
+    scans_columns: bool = False
 
     @property
     def supports_continuous(self) -> bool:

@@ -220,6 +220,7 @@ class SerialScannerDriver(ContextManagedDriver):
             timing=head.timing(p.HOST_ASSUMES.settle_s, p.HOST_ASSUMES.measure_s),
             motion_bounds=head.motion_bounds(),
             scan_modes=(STOP_AND_SHOOT, CONTINUOUS),
+            scans_columns=True,  # every protocol 1.0 head takes $RS modes 0..7
         )
         log.info("connected to %s %s", identity.model, identity.serial)
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import astuple, dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -90,6 +90,20 @@ class ScanWindow:
     def n_points(self) -> int:
         """Rays the window fires."""
         return self.n_rows * self.n_cols
+
+    @property
+    def n_lines(self) -> int:
+        """Sweeps it is scanned in: its rows, or its columns for a :class:`ColumnWindow`.
+
+        A resume continues at a line, and a stored chunk holds whole lines.
+        """
+        return self.n_cols if self.by_columns else self.n_rows
+
+    def line_of(
+        self, row: npt.NDArray[np.integer[Any]], col: npt.NDArray[np.integer[Any]]
+    ) -> npt.NDArray[np.integer[Any]]:
+        """The line (sweep) each sample of a block belongs to, from its row and column."""
+        return col if self.by_columns else row
 
 
 @dataclass(frozen=True)

@@ -180,3 +180,20 @@ def test_a_wrong_plan_is_refused_naming_the_file_and_the_field(tmp_path: Path, c
     (store.root / PlanKey(2).relpath).write_text(json.dumps(data))
     with pytest.raises(SessionStorageError, match=f"level-2.json: damaged level plan: {message}"):
         store.read_plan(PlanKey(2))
+
+
+def test_a_column_window_keeps_its_kind_in_json_and_a_row_window_its_old_form():
+    from controller.records import window_from_dict, window_to_dict
+    from selscan.windows import ColumnWindow
+
+    rows = _window(0.0)
+    columns = ColumnWindow(0.0, 1.0, 0.0, 1.5, 0.5, 0.5)
+    assert "by_columns" not in window_to_dict(rows)  # stored sessions keep their bytes
+    assert window_to_dict(columns)["by_columns"] is True
+    back = window_from_dict(json.loads(json.dumps(window_to_dict(columns))))
+    assert isinstance(back, ColumnWindow)
+    assert back == columns
+    assert (back.n_lines, rows.n_lines) == (3, 3)
+    assert type(window_from_dict(window_to_dict(rows))) is ScanWindow
+    with pytest.raises(ValueError, match="'by_columns' is not true or false"):
+        window_from_dict({**window_to_dict(columns), "by_columns": 1})

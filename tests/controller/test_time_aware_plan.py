@@ -9,9 +9,9 @@ from typing import Any
 import pytest
 
 from controller.records import plan_from_json, plan_to_json, window_from_dict
-from controller.session import start_session
+from controller.session import resume_session, start_session
 from selscan.sweep_plan import FineGrid
-from tests.controller.session_helpers import small_config
+from tests.controller.session_helpers import assert_same_model, small_config
 
 
 def _session(out: Path, planner: str) -> dict[str, Any]:
@@ -83,3 +83,43 @@ def test_regions_keep_their_ids_and_the_scan_order_names_each_window_once(
     assert plan_to_json(plan_from_json(timed)) == timed  # stored and read back unchanged
     rasters = sorted(p.name for p in (sessions["time_aware"] / "rasters").iterdir())
     assert rasters == sorted(["coarse", *(f"L1-R{r:04d}-W{i:03d}" for r, i in pairs)])
+
+
+class _AbortInColumnWindow:
+    """Aborts the job at the second block of the first column window of level 1."""
+
+    def __init__(self) -> None:
+        self.job: Any = None
+        self.blocks = 0
+
+    def attach(self, job: Any) -> None:
+        self.job = job
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] != "block" or not event["key"].startswith("L1-"):
+            return
+        store = self.job.store
+        window = json.loads((store.root / "rasters" / event["key"] / "window.json").read_text())
+        if window.get("by_columns"):
+            self.blocks += 1
+            if self.blocks == 2:
+                self.job.request_abort()
+
+
+def test_a_session_aborted_inside_a_column_window_resumes_to_the_same_model(
+    tmp_path: Path,
+) -> None:
+    config = {"coarse__step_deg": 1.0}
+    whole = tmp_path / "whole"
+    assert start_session(small_config(whole, **config)).state == "done"
+    plan = _plan(whole)
+    assert any(w.get("by_columns") for r in plan["rois"] for w in r["windows"])
+    cut = tmp_path / "cut"
+    trigger = _AbortInColumnWindow()
+    outcome = start_session(small_config(cut, **config), listeners=[trigger], on_job=trigger.attach)
+    assert outcome.state == "aborted"
+    assert trigger.blocks == 2
+    again = resume_session(cut)
+    assert again.state == "done", again.error
+    assert_same_model(cut, whole)
+    assert _plan(cut) == plan
