@@ -1,14 +1,14 @@
-"""How a session's device seconds depend on the acceleration: the device-time model on a plan.
+"""How a session's device seconds depend on the acceleration, measured on the emulator.
 
-Runs the door session of issue 11 once on the emulator (``selscan run --pan=-22:24
---tilt=-22:22 --coarse-step 1 --fine-step 0.25``, default settings), reads its rasters back
-(the snapped coarse window, the fine windows in scan order) and predicts, with
-:func:`selscan.device_time.plan_time` fed the head's reported timing, the seconds of the same
-plan at other accelerations (both axes), in stop-and-shoot and continuous serpentine mode at
-the top speed. The emulator does not model a stalled motor: these are what the head would take
-if it held the acceleration.
+Runs the door session of issue 11 (``selscan run --pan=-22:24 --tilt=-22:22 --coarse-step 1
+--fine-step 0.25``, default settings but ``[scan] mode`` and ``accel_deg_s2``) at each
+acceleration, in stop-and-shoot and continuous serpentine mode at the top speed, beside the
+dense raster of the same window at the fine step with the same settings (the head's clock,
+``$CK``). Each session plans its fine level for the acceleration it runs at (the time-aware
+plan). The emulator does not model a stalled motor: these are what the head would take if it
+held the acceleration (README, "Scan modes").
 
-Run ``python benchmarks/scan_accel.py`` (about a minute).
+Run ``python benchmarks/scan_accel.py`` (a few minutes).
 """
 
 from __future__ import annotations
@@ -16,52 +16,50 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from scan_time import stored_windows
-
 from controller.config import validate_config
 from controller.session import start_session
-from controller.stage_time import timing_under
 from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, ScanSettings
 from drivers.serial_driver import SerialScannerDriver
-from selscan.device_time import plan_time
 from selscan.windows import ScanWindow
 from sim_device.urlhandler import register_url_handler
 
 URL = "scansim://?scene=door"
+PAN, TILT, COARSE, FINE = (-22.0, 24.0), (-22.0, 22.0), 1.0, 0.25
 ACCELS_POS_S2 = (2000, 5000, 10000, 20000, 50000, 100000)
 
 
-def door_plan(mode: str = CONTINUOUS) -> tuple[list[ScanWindow], list[ScanWindow], float]:
-    """The coarse window and the fine windows of the door session, as it scanned them, and
-    its device seconds on the emulated head's clock (``mode``, the other settings default)."""
+def door_session(mode: str, accel_deg_s2: float) -> tuple[float, float]:
+    """The door session's coarse and fine device seconds on the emulated head's clock."""
     with tempfile.TemporaryDirectory(prefix="selscan-accel-") as tmp:
-        root = Path(tmp) / "s"
         config = validate_config(
             {
                 "driver": {"url": URL},
-                "coarse": {"pan_deg": [-22, 24], "tilt_deg": [-22, 22], "step_deg": 1.0},
-                "fine": {"step_deg": 0.25},
-                "scan": {"mode": mode},
-                "output": {"dir": str(root)},
+                "coarse": {"pan_deg": list(PAN), "tilt_deg": list(TILT), "step_deg": COARSE},
+                "fine": {"step_deg": FINE},
+                "scan": {"mode": mode, "accel_deg_s2": accel_deg_s2},
+                "output": {"dir": str(Path(tmp) / "s")},
             }
         )
         outcome = start_session(config)
         if outcome.state != "done":
             raise RuntimeError(f"the door session ended {outcome.state}: {outcome.error}")
-        coarse, fine = stored_windows(root)
-    return [coarse], fine, float(outcome.result["device_seconds"])
+        total = float(outcome.result["device_seconds"])
+        coarse = float(outcome.store.read_manifest()["stages"]["coarse"]["device_seconds"])
+    return coarse, total - coarse
+
+
+def dense_seconds(settings: ScanSettings) -> float:
+    """The dense raster of the door window at the fine step, with ``settings``."""
+    with SerialScannerDriver(URL) as driver:
+        driver.set_scan(settings)
+        before = driver.device_seconds()
+        for _ in driver.raster(ScanWindow.square(PAN, TILT, FINE)):
+            pass
+        return driver.device_seconds() - before
 
 
 def main() -> int:
     register_url_handler()
-    coarse, fine, continuous_s = door_plan()
-    _, stop_fine, stop_s = door_plan(STOP_AND_SHOOT)
-    same = "the same" if stop_fine == fine else "another"
-    print(
-        f"door session, measured on the emulated head ($CK): stop-and-shoot {stop_s:.1f} s, "
-        f"continuous serpentine {continuous_s:.1f} s ({stop_s / continuous_s:.1f}x faster; "
-        f"{same} fine plan)"
-    )
     with SerialScannerDriver(URL) as driver:
         info = driver.identify()
     if info.timing is None or info.motion_bounds is None:
@@ -69,23 +67,24 @@ def main() -> int:
     top = info.motion_bounds.top_speed_deg_s
     dpp = info.timing.pan.deg_per_pos
     print(
-        "| acceleration, positions/s^2 (deg/s^2) | stop-and-shoot: coarse + fine s | "
-        "continuous serpentine: coarse + fine s | continuous vs stop-and-shoot |"
+        "| acceleration, positions/s^2 (deg/s^2) | stop-and-shoot: coarse + fine = session s "
+        "(dense s, share) | continuous serpentine: coarse + fine = session s (dense s, share) "
+        "| continuous vs stop-and-shoot |"
     )
     print("|---|---:|---:|---:|")
     for accel in ACCELS_POS_S2:
-        cells = []
-        totals = []
+        cells, totals = [], []
         for mode, serpentine in ((STOP_AND_SHOOT, False), (CONTINUOUS, True)):
-            settings = ScanSettings(mode, serpentine, top, accel * dpp)
-            timing = timing_under(info.timing, settings)
-            c = plan_time(coarse, timing, settings.mode_bits).seconds
-            f = plan_time(fine, timing, settings.mode_bits, (0, 0)).seconds
-            cells.append(f"{c:.0f} + {f:.0f} = {c + f:.0f}")
-            totals.append(c + f)
+            coarse, fine = door_session(mode, accel * dpp)
+            dense = dense_seconds(ScanSettings(mode, serpentine, top, accel * dpp))
+            total = coarse + fine
+            share = 100 * total / dense
+            cells.append(f"{coarse:.0f} + {fine:.0f} = {total:.0f} ({dense:.0f}, {share:.0f} %)")
+            totals.append(total)
+        label = f"{accel} ({accel * dpp:.0f})" + (", factory" if accel == 2000 else "")
         print(
-            f"| {accel} ({accel * dpp:.0f}) | {cells[0]} | {cells[1]} | "
-            f"{totals[0] / totals[1]:.1f}x faster |"
+            f"| {label} | {cells[0]} | {cells[1]} | {totals[0] / totals[1]:.1f}x faster |",
+            flush=True,
         )
     return 0
 

@@ -36,6 +36,7 @@ from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
 from controller.session_keys import PlanKey
+from controller.stage_time import session_scans, timing_under
 from controller.store import SessionStore
 from drivers.protocol import Command
 from drivers.registry import create_driver
@@ -388,7 +389,7 @@ def stored_windows(root: Path) -> tuple[ScanWindow, list[ScanWindow]]:
     plan = store.read_plan(PlanKey(1))
     if plan is None:
         raise RuntimeError(f"{root}: the session stored no level-1 plan")
-    return coarse, [w for roi in plan.rois for w in roi.windows]
+    return coarse, [roi.windows[i] for roi, i in plan.windows_in_scan_order()]
 
 
 def issue_session(mode: str) -> tuple[float, float, float, float]:
@@ -413,14 +414,17 @@ def issue_session(mode: str) -> tuple[float, float, float, float]:
             raise RuntimeError(f"the issue's door session ended {outcome.state}: {outcome.error}")
         coarse, fine = stored_windows(Path(tmp) / "s")
     scanner = TimedScanner(url, MODES[mode])
-    try:
+    try:  # the dense raster with the session's scan settings (the top speed, its mode)
+        settings = session_scans(config, scanner.info)["fine"]
+        scanner.driver.set_scan(settings)
+        timing = timing_under(scanner.timing, settings)
         dense = ScanWindow.square(ISSUE_PAN, ISSUE_TILT, ISSUE_FINE)
         _, dense_s = scanner.raster(dense)
     finally:
         scanner.close()
-    model = plan_time([coarse, *fine], scanner.timing, MODES[mode]).seconds
+    model = plan_time([coarse, *fine], timing, MODES[mode]).seconds
     session_s = float(outcome.result["device_seconds"])
-    return session_s, model, dense_s, plan_time([dense], scanner.timing, MODES[mode]).seconds
+    return session_s, model, dense_s, plan_time([dense], timing, MODES[mode]).seconds
 
 
 def issue_table() -> list[str]:

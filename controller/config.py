@@ -595,6 +595,10 @@ min_window_points = 4        # smaller windows are skipped
 [fine]
 step_deg = 0.25              # must be smaller than coarse.step_deg
 level_step_ratio = 0.5       # each further level's step = previous step x this
+# planner = "time_aware"     # scan the wanted poses by the windows the device-time model
+#                            # finds fastest on this head; "strategy": the rule's own windows
+# columns = true             # the time-aware plan may sweep tilt-running edges by columns
+#                            # (on a head that scans by columns: the selscan head)
 
 [scan]                       # how rasters run; every key defaults to what the head allows
 # mode = "continuous"        # default: continuous where the head supports it (the selscan

@@ -80,6 +80,18 @@ class OperatorInterrupts:
         return bool(line) and line.strip().lower() not in ("a", "abort", "q", "quit")
 
 
+class EstimatePrinter:
+    """Prints each stage's estimate to stderr before the stage moves the head."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        """Print ``estimate`` events."""
+        if event.get("kind") == "estimate":
+            print(f"selscan {self.command}: {event['summary']}", file=sys.stderr, flush=True)
+
+
 @contextlib.contextmanager
 def sigint_handler(handler: OperatorInterrupts) -> Iterator[None]:
     """Install ``handler`` for SIGINT, and an abort for SIGTERM, for the duration of the block.

@@ -144,7 +144,7 @@ def demo_config(scene: str, url: str, out: Path) -> dict[str, Any]:
 def handle(args: argparse.Namespace) -> int:
     """Start the emulator, run the session, stop the emulator, report."""
     # lazy: the session stack (pydantic, numba, statemachine) costs ~1 s at start-up
-    from controller.commands._session_cli import execute
+    from controller.commands._session_cli import EstimatePrinter, execute
     from controller.config import validate_config
     from controller.session import SessionOutcome, start_session
 
@@ -156,7 +156,9 @@ def handle(args: argparse.Namespace) -> int:
             print(f"emulator    {url}")
 
         def starter(**kwargs: Any) -> SessionOutcome:
-            return start_session(validate_config(demo_config(args.scene, url, out)), **kwargs)
+            config = validate_config(demo_config(args.scene, url, out))
+            listeners = [*kwargs.pop("listeners", ()), EstimatePrinter("demo")]
+            return start_session(config, listeners=listeners, **kwargs)
 
         code = execute("demo", starter, args.json)
     if not args.json and code == 0:

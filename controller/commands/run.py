@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -96,19 +95,10 @@ def overrides_from(args: argparse.Namespace) -> dict[str, object]:
     }
 
 
-class EstimatePrinter:
-    """Prints each stage's estimate to stderr before the stage moves the head."""
-
-    def on_job_event(self, event: dict[str, Any]) -> None:
-        """Print ``estimate`` events."""
-        if event.get("kind") == "estimate":
-            print(f"selscan run: {event['summary']}", file=sys.stderr, flush=True)
-
-
 def handle(args: argparse.Namespace) -> int:
     """Load the config, then run the session."""
     # lazy: the session stack (pydantic, numba, statemachine) costs ~1 s at start-up
-    from controller.commands._session_cli import execute
+    from controller.commands._session_cli import EstimatePrinter, execute
     from controller.config import load_config
     from controller.session import SessionOutcome, start_session
 
@@ -117,7 +107,7 @@ def handle(args: argparse.Namespace) -> int:
 
     def starter(**kwargs: Any) -> SessionOutcome:
         config = load_config(args.config, overrides_from(args))
-        listeners = [*kwargs.pop("listeners", ()), EstimatePrinter()]
+        listeners = [*kwargs.pop("listeners", ()), EstimatePrinter("run")]
         return start_session(config, listeners=listeners, **kwargs)
 
     if args.ui is not None:

@@ -19,8 +19,11 @@ pytestmark = pytest.mark.pty
 def test_demo_runs_a_complete_session(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "demo"
     assert main(["demo", "--scene", "figurine", "--out", str(out), "--json"]) == 0
-    stdout, _ = capsys.readouterr()
+    stdout, stderr = capsys.readouterr()
     result = json.loads(stdout)
+    # Each stage's estimate is printed before it moves the head.
+    assert "selscan demo: coarse stage: " in stderr
+    assert "selscan demo: fine stage: " in stderr
     assert tuple(result) == RESULT_KEYS
     assert result["state"] == "done"
     assert result["rois"] > 0
