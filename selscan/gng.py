@@ -28,7 +28,7 @@ paper reports. With only ``max_nodes`` and/or ``target_error`` given, ``SAFETY_E
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -37,13 +37,14 @@ from selscan import _gng_state
 from selscan._gng_kernel import DONE, MAX_NODES, NEED_GRID, NEED_NODES, NEED_WIDTH
 from selscan._gng_state import COINCIDENT_RELATIVE, coincidence_tolerance
 from selscan.gng_params import SAFETY_EPOCHS, GNGParams, InsertionVariant
-from selscan.neural_map import NeuralMap
+from selscan.neural_map import Convergence, NeuralMap
 from selscan.quantization import quantization_error
 
 __all__ = [
     "COINCIDENT_RELATIVE",
     "SAFETY_EPOCHS",
     "ConvergedMap",
+    "Convergence",
     "GNGParams",
     "InsertionVariant",
     "as_training_points",
@@ -160,7 +161,8 @@ class ConvergedMap:
     """A map grown, then adapted without insertion; the quantisation errors around that.
 
     ``error_grown`` and ``error_converged`` are the mean Euclidean quantisation errors over all
-    points (in the space trained in) when growth stopped and after the adaptation epochs.
+    points (in the space trained in) when growth stopped and after the adaptation epochs;
+    ``neural_map.convergence`` holds the same figures, so they travel (and are stored) with it.
     """
 
     neural_map: NeuralMap
@@ -184,7 +186,8 @@ def train_converged_gng(
     stops, whole passes continue steps 2-7 and 9 without insertion (step 8), for at most
     ``max_adapt_epochs`` epochs or until an epoch lowers the quantisation error by less than
     ``plateau`` (relative). The node count can only fall (step 7 still drops nodes left without
-    an edge).
+    an edge). With ``max_adapt_epochs=0`` the map is :func:`train_gng`'s, node for node, with
+    its stop reason; otherwise the reason gains ``+adapted``.
 
     Raises
     ------
@@ -214,6 +217,8 @@ def train_converged_gng(
         error = now
         if settled:
             break
-    seconds += time.perf_counter() - t0
-    grown = state.to_map(signals, signals / n_points, seconds, f"{reason}+adapted")
-    return ConvergedMap(grown, before, error, epochs)
+    adapt_seconds = time.perf_counter() - t0
+    reason = f"{reason}+adapted" if epochs else reason
+    grown = state.to_map(signals, signals / n_points, seconds + adapt_seconds, reason)
+    record = Convergence(before, error, epochs, adapt_seconds)
+    return ConvergedMap(replace(grown, convergence=record), before, error, epochs)

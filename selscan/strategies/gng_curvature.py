@@ -1,14 +1,17 @@
 """``gng_curvature``: ``refine_edges`` plus a curvature cue of a converged GNG map, spread over
 the coarse cells of each node's Voronoi region, isolated from the edge cues.
 
-The session's map stops growing when it reaches its size cap, before one pass over the coarse
-cloud ends, so its nodes still sit in the chains growth left and a node cue flagged on the
-node's own cell reaches 1 in 4 cells (about 4 coarse cells per node). This rule takes a map of
-the same size and lets it converge: grown again on the same normalised cloud, then adapted
+A map stopped by its size cap before one pass over the coarse cloud ends has its nodes still in
+the chains growth left, and a node cue flagged on the node's own cell reaches 1 in 4 cells
+(about 4 coarse cells per node). A session's map converges by default (``[gng] adapt_epochs``;
+its record, ``neural_map.convergence``, says so), and this rule then reads it as it is. A map
+that has not converged (``adapt_epochs = 0``, or a model stored before convergence) is replaced
+by one of the same size that converges: grown again on the same normalised cloud, then adapted
 without insertion until the quantisation error plateaus (:func:`selscan.gng.train_converged_gng`;
-``adapt_epochs`` at most, ``plateau`` relative gain). Each node's **1-ring surface variation**
-(the PCA ``l0 / (l0 + l1 + l2)`` of the node and its map neighbours, in metres) is then given to
-every coarse sample whose nearest node it is (its Voronoi region). A cell is a curvature cell
+``adapt_epochs`` at most, ``plateau`` relative gain), unless ``converge`` is false. Each
+node's **1-ring surface variation** (the PCA ``l0 / (l0 + l1 + l2)`` of the node and its map
+neighbours, in metres) is then given to every coarse sample whose nearest node it is (its
+Voronoi region). A cell is a curvature cell
 when that variation exceeds ``min_variation`` and is **local**: over the 2-ring it grows by
 less than ``max_growth`` (on a sphere or a cylinder it grows about 4 times, on a bump it does
 not; see :mod:`selscan.strategies.curvature_cues`). As in ``refine_curvature``, a curvature
@@ -69,8 +72,9 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
 
     Extra options: ``min_variation`` (1-ring surface variation floor), ``max_growth`` (2-ring
     over 1-ring variation below which a bend is local; ``inf`` turns the test off),
-    ``isolation_cells``, ``adapt_epochs`` and ``plateau`` (convergence), ``converge`` (false:
-    use the session's map as it is) and ``seed`` (of the converged map's training order).
+    ``isolation_cells``, ``adapt_epochs`` and ``plateau`` (convergence of a map that has not
+    converged), ``converge`` (false: use such a map as it is) and ``seed`` (of the regrown map's
+    training order). A map whose record says it converged is used as it is.
     """
 
     min_variation: float = 0.0002
@@ -95,7 +99,15 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
         """Nodes (metres), edges and convergence figures of the map the cue reads."""
         nmap = model.neural_map
         info: dict[str, float] = {"nodes": float(nmap.size)}
-        if self.converge and nmap.size >= 3 and model.trained_on.size > nmap.size:
+        record = nmap.convergence
+        if record is not None and record.converged:  # the session's map: converged already
+            info |= {
+                "error_grown": record.error_grown,
+                "error_converged": record.error_converged,
+                "adapt_epochs": float(record.epochs),
+                "regrown": 0.0,
+            }
+        elif self.converge and nmap.size >= 3 and model.trained_on.size > nmap.size:
             pts = model.normalization.apply(scan.points[model.trained_on])
             params = GNGParams(lam=3, a_max=20, max_nodes=nmap.size, max_epochs=20)
             conv = train_converged_gng(
@@ -110,6 +122,7 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
                 "error_grown": conv.error_grown,
                 "error_converged": conv.error_converged,
                 "adapt_epochs": float(conv.adapt_epochs),
+                "regrown": 1.0,
             }
         nodes = model.normalization.invert(nmap.nodes)
         return nodes, np.asarray(nmap.edges, dtype=np.int64), info

@@ -75,3 +75,48 @@ def test_a_low_bump_gets_curvature_cells_and_a_flat_wall_none() -> None:
     assert found["map"]["error_converged"] < found["map"]["error_grown"]
     flat = grid_scan(bumpy_wall([], 0.0002, seed=1), COARSE, half=8.0)
     assert rule.select(flat, session_map(flat), request(flat)).info["cues"]["curvature"] == 0
+
+
+def test_the_record_travels_with_the_map_and_zero_epochs_keep_the_stop_reason() -> None:
+    params = GNGParams(lam=3, a_max=20, max_nodes=150)
+    conv = train_converged_gng(plane_cloud(), params, np.random.default_rng(1))
+    record = conv.neural_map.convergence
+    assert record is not None
+    assert record.converged
+    assert (record.error_grown, record.error_converged) == (conv.error_grown, conv.error_converged)
+    assert record.epochs == conv.adapt_epochs
+    assert record.seconds > 0
+    grown = train_gng(plane_cloud(), params, np.random.default_rng(1))
+    faithful = train_converged_gng(
+        plane_cloud(), params, np.random.default_rng(1), max_adapt_epochs=0
+    ).neural_map
+    assert faithful.stop_reason == grown.stop_reason == "max_nodes"
+    assert faithful.convergence is not None
+    assert not faithful.convergence.converged
+    assert grown.convergence is None
+
+
+def converged_session_map(scan: ScanCloud, seed: int = 0) -> MapModel:
+    """The session's map as a session now trains it: grown, then converged (recorded)."""
+    valid = np.flatnonzero(scan.valid).astype(np.int64)
+    norm = fit_normalization(scan.points[valid])
+    params = GNGParams(lam=3, a_max=20, max_nodes=valid.size // 4)
+    conv = train_converged_gng(norm.apply(scan.points[valid]), params, np.random.default_rng(seed))
+    return MapModel(conv.neural_map, norm, valid)
+
+
+def test_a_converged_session_map_is_read_as_it_is_and_a_grown_one_is_regrown() -> None:
+    rule = make_strategy("gng_curvature", {"range_noise_m": 0.0002})
+    scan = grid_scan(bumpy_wall([(0.03, -0.02, 0.006, 0.015)], 0.0002, seed=2), COARSE, half=8.0)
+    model = converged_session_map(scan)
+    nodes, edges, info = rule.node_map(scan, model)
+    np.testing.assert_allclose(nodes, model.normalization.invert(model.neural_map.nodes))
+    np.testing.assert_array_equal(edges, model.neural_map.edges)
+    assert info["regrown"] == 0.0
+    assert info["adapt_epochs"] >= 1
+    grown = session_map(scan)
+    nodes, _, info = rule.node_map(scan, grown)
+    assert info["regrown"] == 1.0
+    assert not np.array_equal(nodes, grown.normalization.invert(grown.neural_map.nodes))
+    as_is = make_strategy("gng_curvature", {"range_noise_m": 0.0002, "converge": False})
+    assert "regrown" not in as_is.node_map(scan, grown)[2]
