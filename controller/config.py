@@ -105,6 +105,13 @@ class GNGConfig(_Section):
     own: the library's default (one pass) suits a single cloud, a session wants a bound.
     ``target_error`` is in the cloud's own units (metres), as ``selscan model --target-error``:
     :meth:`params` converts it with the cloud's normalisation before training.
+
+    ``adapt_epochs`` and ``adapt_plateau`` let the map converge once growth stops (the size
+    cap stops it before one pass ends, with the nodes still in the chains growth left): at
+    most ``adapt_epochs`` whole passes of adaptation without insertion, ending early once a
+    pass lowers the mean quantisation error by less than ``adapt_plateau`` (relative).
+    ``adapt_epochs = 0`` is the paper's form, the grown map as it is
+    (:func:`selscan.gng.train_converged_gng`).
     """
 
     eps_b: float = Field(default=_GNG_DEFAULTS.eps_b, gt=0, le=1)
@@ -117,6 +124,8 @@ class GNGConfig(_Section):
     max_nodes: int | None = Field(default=None, ge=3)
     target_error: PositiveFloat | None = None
     max_epochs: int | None = Field(default=20, ge=1)
+    adapt_epochs: int = Field(default=10, ge=0)
+    adapt_plateau: float = Field(default=0.01, ge=0, lt=1, allow_inf_nan=False)
 
     def params(self, n_points: int, normalization: Normalization | None = None) -> GNGParams:
         """The :class:`GNGParams` for a cloud of ``n_points`` (the size rule made absolute).
@@ -572,6 +581,11 @@ max_nodes_fraction = 0.25    # stop growing at this share of the coarse points .
 # max_nodes = 500            # ... or at this many nodes (the smaller cap wins)
 # target_error = 0.002       # ... or at this mean quantisation error, in metres (cloud units)
 max_epochs = 20              # safety bound on passes over the cloud
+adapt_epochs = 10            # then adapt without insertion for at most this many passes
+#                            # (0: the paper's form, the grown map as it is, which `selscan
+#                            # model` trains unless given --adapt-epochs) ...
+adapt_plateau = 0.01         # ... ending once a pass lowers the quantisation error by less
+#                            # than this share
 
 [roi]
 strategy = "refine_edges"    # ROI rule: refine_edges (default), range_edges, gng_edges, paper

@@ -28,7 +28,7 @@ from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import PlanSource, budget_points, plan_level
 from controller.machine import ScanMachine
-from controller.modelling import scan_cloud, train_source_map
+from controller.modelling import convergence_fields, scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
 from controller.stage_time import check_stage, estimate_stage, legacy_scans, session_scans
@@ -403,6 +403,7 @@ class ScanJob:
                 edges=int(m.neural_map.edges.shape[0]),
                 stop_reason=m.neural_map.stop_reason,
                 wall_seconds=trained.wall_seconds,
+                **convergence_fields(m),
             )
         return models
 

@@ -58,7 +58,7 @@ from controller.store_io import load_arrays, load_json, move_aside
 from controller.store_io import write_json_atomic as write_json_atomic
 from drivers.interface import SampleBlock
 from selscan.cloud_io import CloudFormatError, PointCloud, read_cloud
-from selscan.neural_map import NeuralMap
+from selscan.neural_map import Convergence, NeuralMap
 from selscan.normalize import Normalization
 from selscan.windows import ScanWindow
 
@@ -485,7 +485,12 @@ class SessionStore:
         norm: Normalization,
         trained_on: npt.NDArray[Any],
     ) -> None:
-        """Store a trained map, its normalisation and the sample ids it was trained on."""
+        """Store a trained map, its normalisation and the sample ids it was trained on.
+
+        The metadata holds the map's training record, its convergence (quantisation errors
+        before and after the adaptation, epochs, seconds) included; a model stored before
+        convergence was recorded reads back with ``convergence`` None.
+        """
         meta = json.dumps(
             {
                 "signals": neural_map.signals,
@@ -493,6 +498,7 @@ class SessionStore:
                 "train_seconds": neural_map.train_seconds,
                 "stop_reason": neural_map.stop_reason,
                 "mode": norm.mode,
+                "convergence": _convergence_json(neural_map.convergence),
             }
         )
         with atomic_file(self.root / key.relpath) as f:
@@ -527,6 +533,7 @@ class SessionStore:
                 float(meta["epochs"]),
                 float(meta["train_seconds"]),
                 str(meta["stop_reason"]),
+                _convergence_from_json(meta.get("convergence")),
             )
             norm = Normalization(d["mean"], d["scale"], meta["mode"])
         except (ValueError, KeyError, TypeError) as err:
@@ -586,3 +593,27 @@ class SessionStore:
     def manifest_path(self) -> Path:
         """The session's manifest (``manifest.json``)."""
         return self.root / MANIFEST
+
+
+def _convergence_json(record: Convergence | None) -> dict[str, float | int] | None:
+    """A map's convergence record as the model metadata holds it."""
+    if record is None:
+        return None
+    return {
+        "error_grown": record.error_grown,
+        "error_converged": record.error_converged,
+        "epochs": record.epochs,
+        "seconds": record.seconds,
+    }
+
+
+def _convergence_from_json(data: Any) -> Convergence | None:
+    """The record back from the metadata (absent in models stored before it was recorded)."""
+    if data is None:
+        return None
+    return Convergence(
+        float(data["error_grown"]),
+        float(data["error_converged"]),
+        int(data["epochs"]),
+        float(data["seconds"]),
+    )

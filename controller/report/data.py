@@ -21,6 +21,7 @@ from controller.session_keys import ModelKey, RasterKey
 from controller.store import DamagedFileError, SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
+from selscan.normalize import Normalization
 from selscan.roi import RoiDetection, detect_regions
 
 FloatArray = npt.NDArray[np.float64]
@@ -39,6 +40,20 @@ class MapView:
     edges: IntArray
     detection: RoiDetection
     neural_map: NeuralMap
+    normalization: Normalization
+
+    def convergence_text(self) -> str:
+        """The map's convergence in words: ``QE 1.2 mm -> 0.9 mm, 4 epochs`` when adapted."""
+        record = self.neural_map.convergence
+        if record is None:
+            return "convergence not recorded (a model stored before it was)"
+        before, after = (
+            float(self.normalization.scale_length(e)) * 1e3
+            for e in (record.error_grown, record.error_converged)
+        )
+        if not record.converged:
+            return f"QE {before:.3g} mm, not adapted after growth (adapt_epochs = 0)"
+        return f"QE {before:.3g} mm -> {after:.3g} mm, {record.epochs} epochs"
 
 
 @dataclass(frozen=True)
@@ -165,7 +180,7 @@ def _map_view(
         return None
     neural_map, norm, _ = stored
     detection = detect_regions(neural_map, coarse, factor=_roi_factor(manifest), normalization=norm)
-    return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map)
+    return MapView(norm.invert(neural_map.nodes), neural_map.edges, detection, neural_map, norm)
 
 
 def _plans(store: SessionStore, damaged: list[DamagedFileError]) -> dict[int, LevelPlan]:

@@ -81,7 +81,7 @@ def map_figure(view: SessionView) -> FigureSpec | None:
         "GNG map",
         f"{m.nodes_m.shape[0]} nodes and {m.edges.shape[0]} edges, trained on "
         f"{view.coarse.shape[0]} points ({nm.signals} signals, {nm.train_seconds * 1e3:.1f} ms, "
-        f"stopped by {nm.stop_reason}).",
+        f"stopped by {nm.stop_reason}); {m.convergence_text()}.",
         (
             PointLayer(view.coarse, _solid(view.coarse.shape[0], GREY), scale=0.6),
             LineLayer(seg, _solid(seg.shape[0], DARK), width_px=0.8),

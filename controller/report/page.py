@@ -83,6 +83,7 @@ def session_numbers(view: SessionView) -> list[tuple[str, object]]:
             ("GNG signals", nm.signals),
             ("GNG training (s)", nm.train_seconds),
             ("GNG stop reason", nm.stop_reason),
+            ("GNG convergence", view.map.convergence_text()),
             ("high-density areas", len(det.regions)),
         ]
     last_error = runs[-1].get("error") if runs else None
