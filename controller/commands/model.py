@@ -47,7 +47,20 @@ if TYPE_CHECKING:
     from selscan.roi import RoiDetection
 
 # Options that only one algorithm reads: passing them to the other one is an error, not a no-op.
-_GNG_ONLY = ("lam", "a_max", "eps_b", "eps_n", "alpha", "decay", "max_nodes", "target_error")
+_GNG_ONLY = (
+    "lam",
+    "a_max",
+    "eps_b",
+    "eps_n",
+    "alpha",
+    "decay",
+    "max_nodes",
+    "target_error",
+    "adapt_epochs",
+    "adapt_plateau",
+)
+# Convergence after growth (train_converged_gng's), not GNGParams fields.
+_ADAPT = ("adapt_epochs", "adapt_plateau")
 _NG_ONLY = ("nodes",)
 _FLAG_OF = {
     "lam": "--lambda",
@@ -58,6 +71,8 @@ _FLAG_OF = {
     "decay": "--decay",
     "max_nodes": "--max-nodes",
     "target_error": "--target-error",
+    "adapt_epochs": "--adapt-epochs",
+    "adapt_plateau": "--adapt-plateau",
     "nodes": "--nodes",
 }
 # Library parameter names (GNGParams, NGParams) as the operator typed them, for error messages.
@@ -133,6 +148,21 @@ def add_model_options(p: argparse.ArgumentParser) -> None:
         metavar="E",
         help="stop at this mean quantisation error, in cloud units (GNG)",
     )
+    conv = p.add_argument_group(
+        "convergence after growth (GNG; default none: the paper's form, the grown map)"
+    )
+    conv.add_argument(
+        "--adapt-epochs",
+        type=int,
+        metavar="N",
+        help="then adapt without insertion for at most N passes ([gng] adapt_epochs; 0)",
+    )
+    conv.add_argument(
+        "--adapt-plateau",
+        type=float,
+        metavar="F",
+        help="stop adapting once a pass lowers the error by less than F, relative (0.01)",
+    )
     ng = p.add_argument_group("Neural Gas")
     ng.add_argument("--nodes", type=int, metavar="N", help="NG map size (required for ng)")
     roi = p.add_argument_group("regions of interest")
@@ -199,6 +229,7 @@ class ModelRun:
             "dropped_nonfinite": self.dropped_nonfinite,
             "stop_reason": self.neural_map.stop_reason,
             "epochs": self.neural_map.epochs,
+            "convergence": self._convergence(),
             "params": self.params,
             "normalization": {
                 "mode": self.normalization.mode,
@@ -210,6 +241,19 @@ class ModelRun:
             "roi_threshold": _finite_or_none(self.rois.threshold * scale),
             "mean_edge_length": _finite_or_none(self.rois.mean_edge_length * scale),
             "small_regions_dropped": self.rois.small_regions,
+        }
+
+    def _convergence(self) -> dict[str, float | int] | None:
+        """QE before and after the adaptation (cloud units), its epochs; None without it."""
+        record = self.neural_map.convergence
+        if record is None:
+            return None
+        scale = float(self.normalization.scale[0])
+        return {
+            "quantization_error_grown": record.error_grown * scale,
+            "quantization_error_converged": record.error_converged * scale,
+            "adapt_epochs": record.epochs,
+            "adapt_seconds": record.seconds,
         }
 
 
@@ -267,6 +311,12 @@ def training_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     if args.algo == "ng" and "nodes" not in given:
         raise CliError("--algo ng needs --nodes N, the map size")
     keys = (*_GNG_ONLY, *_NG_ONLY, "max_signals", "max_epochs")
+    if given.get("adapt_epochs", 0) < 0:
+        raise CliError(
+            f"--adapt-epochs must be a non-negative integer; got {given['adapt_epochs']}"
+        )
+    if not 0.0 <= given.get("adapt_plateau", 0.0) < 1.0:
+        raise CliError(f"--adapt-plateau must lie in [0, 1); got {given['adapt_plateau']}")
     return args.algo, {k: given[k] for k in keys if k in given}
 
 
@@ -290,7 +340,7 @@ def run_model(
     """
     import numpy as np
 
-    from selscan.gng import train_gng
+    from selscan.gng import train_converged_gng, train_gng
     from selscan.metrics import map_metrics
     from selscan.neural_gas import train_ng
     from selscan.normalize import fit_normalization
@@ -305,10 +355,21 @@ def run_model(
     except ValueError as err:
         raise CliError(f"{cloud}: {err}{_overflow_hint(points)}", ExitCode.INPUT) from err
     normalized = normalization.apply(points)
-    params = _make_params(algo, options, normalization)
+    adapt = {k: options[k] for k in _ADAPT if k in options}
+    params = _make_params(
+        algo, {k: v for k, v in options.items() if k not in _ADAPT}, normalization
+    )
     rng = np.random.default_rng(seed)
     try:
-        if algo == "gng":
+        if algo == "gng" and adapt.get("adapt_epochs", 0) > 0:
+            neural_map = train_converged_gng(
+                normalized,
+                params,
+                rng,
+                max_adapt_epochs=adapt["adapt_epochs"],
+                plateau=adapt.get("adapt_plateau", 0.01),
+            ).neural_map
+        elif algo == "gng":
             neural_map = train_gng(normalized, params, rng)
         else:
             neural_map = train_ng(normalized, params, rng)
@@ -330,7 +391,7 @@ def run_model(
     return ModelRun(
         cloud,
         algo,
-        {"seed": seed, **_jsonable(asdict(params))},
+        {"seed": seed, **_jsonable(asdict(params)), **adapt},
         points,
         dropped_nonfinite,
         normalization,
@@ -460,6 +521,13 @@ def print_summary(run: ModelRun, written: list[Path]) -> None:
         f"{s['quantization_error_normalized']:.4g} (normalised)"
     )
     print(f"training    {s['train_seconds']:.3f} s, {s['signals']} signals")
+    conv = run._convergence()
+    if conv is not None:
+        print(
+            f"converged   QE {conv['quantization_error_grown']:.4g} -> "
+            f"{conv['quantization_error_converged']:.4g} (cloud units), "
+            f"{conv['adapt_epochs']} epochs without insertion"
+        )
     print(
         f"regions     {len(s['rois'])} (edges <= {run.rois.threshold * scale:.4g} = "
         f"{run.roi_factor:g} x mean edge; {run.rois.small_regions} under "

@@ -258,6 +258,10 @@ def test_bad_clouds(
         (["--algo", "ng"], "--algo ng needs --nodes N"),
         (["--algo", "ng", "--nodes", "20", "--lambda", "5"], "--lambda do(es) not apply"),
         (["--algo", "ng", "--nodes", "20", "--a-max", "5"], "--a-max do(es) not apply"),
+        (["--adapt-epochs", "-1"], "--adapt-epochs must be a non-negative integer; got -1"),
+        (["--adapt-plateau", "1"], "--adapt-plateau must lie in [0, 1); got 1.0"),
+        (["--adapt-plateau", "nan"], "--adapt-plateau must lie in [0, 1)"),
+        (["--algo", "ng", "--nodes", "20", "--adapt-epochs", "3"], "--adapt-epochs do(es) not"),
         (["--roi-factor", "0"], "--roi-factor must be positive"),
         (["--roi-factor", "nan"], "--roi-factor must be positive"),
         (["--min-roi-nodes", "1"], "--min-roi-nodes must be at least 2"),
@@ -354,3 +358,26 @@ def test_ng_more_nodes_than_points(capsys: pytest.CaptureFixture[str], cloud_pat
     code, err = run_error(capsys, str(cloud_path), "--algo", "ng", "--nodes", "2000")
     assert code == ExitCode.USAGE
     assert "exceeds the 1500 points" in err
+
+
+def test_adapt_epochs_converge_the_map_and_the_default_is_the_papers(
+    capsys: pytest.CaptureFixture[str], cloud_path: Path, tmp_path: Path
+) -> None:
+    capped = [str(cloud_path), "--max-nodes", "200", "--seed", "3"]
+    faithful = run_json(capsys, *capped, "--out", str(tmp_path / "a"))
+    zero = run_json(capsys, *capped, "--adapt-epochs", "0")
+    assert zero == {**faithful, "train_seconds": zero["train_seconds"]}
+    converged = run_json(capsys, *capped, "--adapt-epochs", "5", "--out", str(tmp_path / "b"))
+    assert converged["map_size"] <= faithful["map_size"]
+    assert converged["quantization_error"] < faithful["quantization_error"]
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["convergence"] is None
+    details = json.loads((tmp_path / "b" / "summary.json").read_text())
+    record = details["convergence"]
+    assert 1 <= record["adapt_epochs"] <= 5
+    assert record["quantization_error_grown"] == pytest.approx(faithful["quantization_error"])
+    assert record["quantization_error_converged"] == pytest.approx(converged["quantization_error"])
+    assert details["stop_reason"] == "max_nodes+adapted"
+    assert details["params"]["adapt_epochs"] == 5
+    assert main(["model", *capped, "--adapt-epochs", "5"]) == 0
+    out = capsys.readouterr()[0]
+    assert f"{record['adapt_epochs']} epochs without insertion" in out
