@@ -35,13 +35,12 @@ import numpy as np
 
 from controller.config import GNGConfig
 from controller.job import limits_of
+from controller.modelling import train_scan_map
 from drivers.registry import create_driver
 from selscan.evaluation import GroundTruth, evaluate_cloud
 from selscan.geometry import points_from_polar, polar_from_points
-from selscan.gng import train_gng
 from selscan.merge import merge_clouds
 from selscan.neural_gas import NGParams, train_ng
-from selscan.normalize import fit_normalization
 from selscan.planning import AngularLimits, GridOrigin
 from selscan.scan_cloud import ScanCloud
 from selscan.selection import available_strategies, make_strategy
@@ -205,14 +204,15 @@ class Acquired:
 
 def train_maps(scan: ScanCloud, seed: int) -> dict[str, MapModel]:
     """The GNG map (the session's settings) and an NG map of the same size."""
-    valid = np.flatnonzero(scan.valid).astype(np.int64)
-    pts = scan.points[valid]
-    norm = fit_normalization(pts)
-    gng = train_gng(
-        norm.apply(pts), GNGConfig().params(int(valid.size)), np.random.default_rng([seed, 1])
-    )
-    ng = train_ng(norm.apply(pts), NGParams(n_nodes=gng.size), np.random.default_rng([seed, 2]))
-    return {"GNG": MapModel(gng, norm, valid), "NG": MapModel(ng, norm, valid)}
+    # The session's own function and stream: train_source_map seeds (seed, level 1, roi -1 + 1),
+    # and a trailing 0 leaves numpy's seed sequence as (seed, 1).
+    trained = train_scan_map(GNGConfig(), scan, np.random.default_rng([seed, 1]))
+    if trained is None:
+        raise ValueError(f"the coarse scan has too few returns for a map ({int(scan.valid.sum())})")
+    gng = trained.model
+    pts = gng.normalization.apply(scan.points[gng.trained_on])
+    ng = train_ng(pts, NGParams(n_nodes=gng.neural_map.size), np.random.default_rng([seed, 2]))
+    return {"GNG": gng, "NG": MapModel(ng, gng.normalization, gng.trained_on)}
 
 
 def selective(
