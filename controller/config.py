@@ -93,9 +93,10 @@ _GNG_DEFAULTS = GNGParams()
 class GNGConfig(_Section):
     """GNG parameters and the stopping rule; defaults from :class:`selscan.gng.GNGParams`.
 
-    One source of defaults, so a session and ``selscan model`` train the same map on the same
-    cloud. Provenance, stated as it is: the paper (Cretu, Petriu, Payeur 2008) gives only
-    lambda = 3 and a_max = 20. eps_b = 0.2, eps_n = 0.006, alpha = 0.5 and d = 0.995 are the
+    One source of defaults, so a session and ``selscan model`` grow the same map on the same
+    cloud (a session then lets it converge, ``selscan model`` with ``--adapt-epochs``).
+    Provenance, stated as it is: the paper (Cretu, Petriu, Payeur 2008) gives only lambda = 3
+    and a_max = 20. eps_b = 0.2, eps_n = 0.006, alpha = 0.5 and d = 0.995 are the
     library's defaults: ``notes/gng.md`` records eps_b and eps_n as MDP's
     ``GrowingNeuralGasNode`` defaults, and :mod:`selscan.gng` attributes the set to Fritzke
     (1995); they are not the paper's. The earlier prototype (``notes/selection.md``) used

@@ -15,7 +15,8 @@ Files written with ``--out DIR`` (atomically, each via a temporary file and a re
 - ``rois.json``: the threshold used and every region with its node ids, counts, box, centroid;
 - ``roi_nodes.ply``: the nodes inside regions, with ``roi_id`` and ``node_id`` (the row in
   ``map_nodes.ply``);
-- ``summary.json``: the ``--json`` object plus the stop reason, parameters and normalisation.
+- ``summary.json``: the ``--json`` object plus the stop reason, parameters, normalisation and
+  convergence (``--adapt-epochs``: QE before and after in cloud units, epochs; else null).
 
 Module imports stay light (numpy and the trainers load inside the handler) because
 ``controller.cli`` imports every command module to build its parser.
