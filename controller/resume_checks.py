@@ -51,6 +51,30 @@ def check_same_config(manifest: dict[str, Any], config: dict[str, Any], where: s
         )
 
 
+#: Settings added after sessions were first stored, with the value that reproduces what a
+#: session started before them did. A manifest keeps the whole validated config, so a key
+#: missing from its section means the session began before the key existed.
+STARTED_WITHOUT: tuple[tuple[str, str, Any], ...] = (
+    ("gng", "adapt_epochs", 0),  # its maps were grown only
+    ("fine", "planner", "strategy"),  # its levels scanned the rule's own windows
+    ("fine", "columns", False),
+)
+
+
+def as_it_started(config: dict[str, Any]) -> dict[str, Any]:
+    """The recorded config with the settings added since it was stored set as it ran then.
+
+    A resumed session must go on as it began: an older session's remaining levels are then
+    modelled and planned as its first ones were, not by newer defaults.
+    """
+    data = dict(config)
+    for section, key, value in STARTED_WITHOUT:
+        recorded = data.get(section)
+        if isinstance(recorded, dict) and key not in recorded:
+            data[section] = {**recorded, key: value}
+    return data
+
+
 class SameDeviceCheck:
     """A job listener: on ``connected``, refuse a head other than the one recorded."""
 

@@ -24,7 +24,12 @@ from controller.errors import (
 from controller.exit_codes import ExitCode
 from controller.job import JobListener, ScanJob
 from controller.recorder import SessionRecorder, now_iso
-from controller.resume_checks import SameDeviceCheck, check_same_config, config_digests
+from controller.resume_checks import (
+    SameDeviceCheck,
+    as_it_started,
+    check_same_config,
+    config_digests,
+)
 from controller.session_keys import MERGED
 from controller.session_result import merged_damage, result_from_store
 from controller.store import DamagedFileError, SessionStore
@@ -256,6 +261,7 @@ def resume_session(
     data = dict(manifest["config"])
     where = str(store.manifest_path)
     check_same_config(manifest, data, where)
+    data = as_it_started(data)
     if device_url:
         data["driver"] = {**data.get("driver", {}), "url": device_url}
     config = validate_config(data, where)
@@ -271,8 +277,10 @@ def resume_session(
             f"model; finish this one on the head with `selscan resume {store.root}`"
         )
     driver = _driver(config, hooks)
-    if device_url:
-        manifest["config"] = config.model_dump(mode="json")
+    if device_url:  # only the URL changes: the rest stays as recorded (and as digested)
+        recorded = dict(manifest["config"])
+        recorded["driver"] = {**recorded.get("driver", {}), "url": config.driver.url}
+        manifest["config"] = recorded
         store.write_manifest(manifest)
     return _execute(config, store, driver, hooks)
 

@@ -123,3 +123,41 @@ def test_a_session_aborted_inside_a_column_window_resumes_to_the_same_model(
     assert again.state == "done", again.error
     assert_same_model(cut, whole)
     assert _plan(cut) == plan
+
+
+def test_a_session_stored_before_the_new_settings_resumes_as_it_began(tmp_path: Path) -> None:
+    """An older manifest lacks [gng] adapt_epochs and [fine] planner/columns: its remaining
+    levels are modelled and planned as its first were (grown map, the rule's own windows)."""
+    from controller.resume_checks import config_digests
+    from controller.store import SessionStore
+
+    old_ways = {"gng__adapt_epochs": 0, "fine__planner": "strategy", "fine__columns": False}
+    whole = tmp_path / "whole"
+    assert start_session(small_config(whole, coarse__step_deg=1.0, **old_ways)).state == "done"
+    cut = tmp_path / "cut"
+
+    class AbortAfterCoarse:
+        job: Any = None
+
+        def attach(self, job: Any) -> None:
+            self.job = job
+
+        def on_job_event(self, event: dict[str, Any]) -> None:
+            if event["kind"] == "stage_summary" and event.get("stage") == "coarse":
+                self.job.request_abort()
+
+    trigger = AbortAfterCoarse()
+    config = small_config(cut, coarse__step_deg=1.0)  # today's defaults
+    assert start_session(config, listeners=[trigger], on_job=trigger.attach).state == "aborted"
+    store = SessionStore.open(cut)
+    manifest = store.read_manifest()
+    assert not (cut / "plans").exists()
+    for section, key in (("gng", "adapt_epochs"), ("fine", "planner"), ("fine", "columns")):
+        del manifest["config"][section][key]  # as a selscan without these keys stored it
+    manifest["config_digests"] = config_digests(manifest["config"])
+    store.write_manifest(manifest)
+    again = resume_session(cut)
+    assert again.state == "done", again.error
+    assert "sweep" not in _plan(cut)
+    assert _plan(cut) == _plan(whole)
+    assert_same_model(cut, whole)
