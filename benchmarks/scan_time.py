@@ -94,6 +94,15 @@ class TimedScanner(svu.Scanner):
             self.timing = self.info.timing
         self.head_timing, self.mode_bits, self.pose = self.timing, mode, (0, 0)
 
+    def as_a_session(self) -> None:
+        """Run the rasters as a session with no ``[scan]`` table does in this mode: the top
+        speed, the head's own acceleration (the timing follows)."""
+        settings = session_scans(
+            validate_config({"driver": {"options": {"mode": self.mode_bits}}}), self.info
+        )["fine"]
+        self.driver.set_scan(settings)
+        self.timing = self.head_timing = timing_under(self.timing, settings)
+
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """The base's raster, logged."""
         cloud, seconds = super().raster(window)
@@ -132,6 +141,7 @@ def measure(
     results: list[Measured] = []
     for cloud in ("dense", "selective"):
         scanner = TimedScanner(f"scansim://?{source}&seed={setup.seed}&noise={NOISE}", MODES[mode])
+        scanner.as_a_session()
         try:
             if cloud == "dense":
                 acquired = svu.uniform(scanner, window, setup.fine_pos, setup.fine_pos)
@@ -345,8 +355,9 @@ def head_table(rows: Sequence[HeadRow]) -> list[str]:
 
     shapes = any(r.columns_s is not None for r in rows)
     head = (
-        "| object | head | planner | dense s | coarse / dense | today / dense | time-aware / dense "
-        "| time-aware: model / device | shape, extra poses | feature compl. dense, today, "
+        "| object | head | planner | dense s | coarse / dense | rule's windows / dense | "
+        "time-aware / dense "
+        "| time-aware: model / device | shape, extra poses | feature compl. dense, rule's, "
         "time-aware % | time-aware / bound | floor / dense |"
     )
     rule = "|---|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"
@@ -609,9 +620,10 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
     heads = ", ".join(f"{k} ({v[0]} positions/s, {v[1]} positions/s^2)" for k, v in HEADS.items())
     text = (
         "Continuous serpentine only, on four heads set with `PS`/`TS` and `PA`/`TA` through "
-        f"the driver's link before anything moves: {heads}. Today: the default session's "
-        "fine windows as the strategy plans them; time-aware: the same wanted poses planned "
-        "by `selscan.fine_sweeps.plan_sweeps` for that head, with row windows only (planner "
+        f"the driver's link before anything moves: {heads}. Rule's windows: the fine windows "
+        'as the strategy plans them (`[fine] planner = "strategy"`); time-aware: the same '
+        "wanted poses planned by `selscan.fine_sweeps.plan_sweeps` for that head (a "
+        "session's default), with row windows only (planner "
         "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 4, "
         "docs/protocol.md 6.1); shape: the candidate the model chose; extra poses: fine poses "
         "swept through besides the wanted ones. All include the coarse raster, measured on "
@@ -639,7 +651,8 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
         ]
         text += (
             f" **{planner}**: {min(timed):.0f}-{max(timed):.0f} % of dense, feature "
-            f"completeness {min(gain):+.1f} to {max(gain):+.1f} points against today's; the "
+            f"completeness {min(gain):+.1f} to {max(gain):+.1f} points against the rule's "
+            "windows'; the "
             f"target (at most 40 % of dense within 3 points) met on {len(met)} of {len(mine)} "
             "object-head pairs" + (f": {', '.join(met)}" if met else "") + "."
         )
@@ -648,7 +661,7 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
     bound = [r.timed_s / r.bound_s for r in rows]
     if rows:
         text += (
-            f" Today's plan: {min(today):.0f}-{max(today):.0f} % of dense. The time-aware "
+            f" The rule's windows: {min(today):.0f}-{max(today):.0f} % of dense. The time-aware "
             f"session takes {min(bound):.1f}-{max(bound):.1f}x its lower bound. The floor lies "
             f"at {min(floor):.0f}-{max(floor):.0f} % of dense: where it is above 40 %, the "
             "regions want too many fine poses for the target, whatever the sweeps."
@@ -665,12 +678,12 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"`selective_vs_uniform.py`: coarse {setup.coarse_step:.4f} deg, fine and dense "
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
-        f"Selective: the default session (`{STRATEGY}`, one level, GNG map), coarse raster "
-        "included. Stop-and-shoot is `$RS` mode 0 (what a session used by default before "
-        "`[scan]`; it now defaults to continuous serpentine at the top speed, README "
-        '"Scan modes"), continuous '
-        "is mode 3, serpentine (`[driver] options = { mode = 3 }`). The factory head: "
-        "1000 positions/s, 2000 positions/s^2, a 1 kHz rangefinder, 5 ms settle. Device s: the "
+        f"Selective: the default session (`{STRATEGY}`, one level, converged GNG map, the "
+        "time-aware fine plan), coarse raster included. Both clouds of a row scan as a session "
+        "does: at the top speed `PU` (2900 positions/s, 149.1 deg/s) with the head's factory "
+        "acceleration (2000 positions/s^2), in stop-and-shoot (`$RS` mode 0) or continuous "
+        "serpentine (mode 3, a session's default). A 1 kHz rangefinder, 5 ms settle. "
+        "Device s: the "
         "emulated head's clock (`$CK`), summed over the rasters; model s: "
         "`selscan.device_time.plan_time` of the same rasters in the same order, from what the "
         "head reports (`PR TR PS TS PA TA PU TU`); worst raster: the largest error of the model "
