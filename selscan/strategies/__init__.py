@@ -16,6 +16,8 @@
   neighbourhood, kept where it is local and no edge cue lies near;
 - :mod:`selscan.strategies.band_plan`: fine windows drawn on the fine grid itself (sub-cell
   bands and widened cells, cut into rectangles);
+- :mod:`selscan.strategies.directed_margins`: cells widened by the margin only toward the
+  neighbour their edge cue points at (``directed_margin``);
 - :mod:`selscan.strategies.range_edges`, :mod:`selscan.strategies.gng_edges`,
   :mod:`selscan.strategies.refine_edges`, :mod:`selscan.strategies.curvature`
   (``refine_curvature``) and :mod:`selscan.strategies.bands` (``refine_bands``): the range-cue

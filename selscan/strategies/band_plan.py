@@ -18,7 +18,8 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from selscan.planning import Plan, PlannedWindow, mask_rectangles
-from selscan.strategies.base import SelectionRequest
+from selscan.strategies.base import SelectedRoi, SelectionRequest
+from selscan.strategies.range_image import RangeImage
 from selscan.windows import ScanWindow
 
 FloatArray = npt.NDArray[np.float64]
@@ -109,6 +110,45 @@ def mask_parts(mask: npt.NDArray[np.bool_]) -> tuple[IntArray, int]:
     """8-connected labels of the mask (0 = unmarked) and their count."""
     labels, count = ndimage.label(mask, structure=_EIGHT)
     return np.asarray(labels, dtype=np.int64), int(count)
+
+
+def cell_poses(image: RangeImage) -> tuple[FloatArray, FloatArray]:
+    """Pan and tilt (degrees) of every cell of the grid."""
+    h, w = image.shape
+    pan = image.pan0_deg + np.arange(w) * image.pan_step_deg
+    tilt = image.tilt0_deg + np.arange(h) * image.tilt_step_deg
+    return (
+        np.asarray(np.broadcast_to(pan[None, :], (h, w)), dtype=np.float64),
+        np.asarray(np.broadcast_to(tilt[:, None], (h, w)), dtype=np.float64),
+    )
+
+
+def mask_rois(
+    image: RangeImage, fine: FineMask, labels: IntArray, count: int, first_roi_id: int
+) -> tuple[SelectedRoi, ...]:
+    """One region per part of the mask, largest first, with the coarse samples inside."""
+    if count == 0:
+        return ()
+    pan, tilt = cell_poses(image)
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
+    measured = image.measured
+    rows, cols = fine.pose_index(pan[measured], tilt[measured])
+    h, w = labels.shape
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    owner = np.zeros(rows.shape, dtype=np.int64)
+    owner[inside] = labels[rows[inside], cols[inside]]
+    ids = image.sample_id[measured]
+    rois: list[SelectedRoi] = []
+    for part in sorted(range(1, count + 1), key=lambda p: (-sizes[p - 1], p)):
+        rois.append(
+            SelectedRoi(
+                roi_id=first_roi_id + len(rois),
+                value=float(sizes[part - 1]),
+                sample_ids=np.asarray(ids[owner == part], dtype=np.int64),
+                info={"part": part, "fine_positions": int(sizes[part - 1])},
+            )
+        )
+    return tuple(rois)
 
 
 def plan_mask(

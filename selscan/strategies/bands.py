@@ -22,8 +22,8 @@ import numpy as np
 import numpy.typing as npt
 
 from selscan.scan_cloud import ScanCloud
-from selscan.strategies.band_plan import FineMask, mask_parts, plan_mask
-from selscan.strategies.base import MapModel, SelectedRoi, Selection, SelectionRequest
+from selscan.strategies.band_plan import FineMask, cell_poses, mask_parts, mask_rois, plan_mask
+from selscan.strategies.base import MapModel, Selection, SelectionRequest
 from selscan.strategies.cell_regions import grow
 from selscan.strategies.curvature import RefineCurvatureStrategy
 from selscan.strategies.curvature_cues import curvature_cells
@@ -52,6 +52,11 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         super().__post_init__()
         if min(self.band_along, self.band_across, self.cell_fine_steps) < 0:
             raise ValueError("band_along, band_across and cell_fine_steps must be >= 0")
+        if self.directed_margin:
+            raise ValueError(
+                "refine_bands widens its bands in fine steps and has no margin to direct; "
+                "directed_margin is an option of refine_edges, refine_curvature, gng_curvature"
+            )
 
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Bands of the pairs, cells of the creases and curvature (``model`` is not used)."""
@@ -67,13 +72,13 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
                 edges, self.isolation_cells
             )
             cells |= isolated
-        pan, tilt = _cell_poses(image)
+        pan, tilt = cell_poses(image)
         fine = FineMask(request, pan[image.measured], tilt[image.measured])
         n_pairs = self._add_pairs(fine, image, pan, tilt, request)
         self._add_cells(fine, image, cells & image.measured, pan, tilt, request)
         mask = fine.clip_to(request)
         labels, count = mask_parts(mask)
-        rois = self._rois(image, fine, labels, count, pan, tilt, request)
+        rois = mask_rois(image, fine, labels, count, request.first_roi_id)
         plan = plan_mask(fine, labels, [(r.roi_id, int(r.info["part"])) for r in rois], request)
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
@@ -137,47 +142,3 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         fine.add_boxes(
             pan[cells] - half_p, pan[cells] + half_p, tilt[cells] - half_t, tilt[cells] + half_t
         )
-
-    def _rois(
-        self,
-        image: RangeImage,
-        fine: FineMask,
-        labels: npt.NDArray[np.int64],
-        count: int,
-        pan: FloatArray,
-        tilt: FloatArray,
-        request: SelectionRequest,
-    ) -> tuple[SelectedRoi, ...]:
-        """One region per part of the mask, largest first, with the coarse samples inside."""
-        if count == 0:
-            return ()
-        sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
-        measured = image.measured
-        rows, cols = fine.pose_index(pan[measured], tilt[measured])
-        h, w = labels.shape
-        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-        owner = np.zeros(rows.shape, dtype=np.int64)
-        owner[inside] = labels[rows[inside], cols[inside]]
-        ids = image.sample_id[measured]
-        rois: list[SelectedRoi] = []
-        for part in sorted(range(1, count + 1), key=lambda p: (-sizes[p - 1], p)):
-            rois.append(
-                SelectedRoi(
-                    roi_id=request.first_roi_id + len(rois),
-                    value=float(sizes[part - 1]),
-                    sample_ids=np.asarray(ids[owner == part], dtype=np.int64),
-                    info={"part": part, "fine_positions": int(sizes[part - 1])},
-                )
-            )
-        return tuple(rois)
-
-
-def _cell_poses(image: RangeImage) -> tuple[FloatArray, FloatArray]:
-    """Pan and tilt (degrees) of every cell of the grid."""
-    h, w = image.shape
-    pan = image.pan0_deg + np.arange(w) * image.pan_step_deg
-    tilt = image.tilt0_deg + np.arange(h) * image.tilt_step_deg
-    return (
-        np.asarray(np.broadcast_to(pan[None, :], (h, w)), dtype=np.float64),
-        np.asarray(np.broadcast_to(tilt[:, None], (h, w)), dtype=np.float64),
-    )

@@ -32,6 +32,22 @@ def grow(cells: BoolArray, by: int) -> BoolArray:
     return np.asarray(ndimage.binary_dilation(cells, _EIGHT, iterations=by), dtype=bool)
 
 
+def kept_cells(
+    image: RangeImage, flagged: BoolArray, *, grow_cells: int = 0, min_cells: int = 1
+) -> BoolArray:
+    """The measured cells of the regions :func:`regions_of_cells` keeps: the flagged cells
+    grown by ``grow_cells``, in 8-connected groups of at least ``min_cells`` cells."""
+    if min_cells < 1:
+        raise ValueError(f"min_cells must be at least 1, got {min_cells}")
+    area = grow(flagged & image.measured, grow_cells) & image.measured
+    labels, count = ndimage.label(area, structure=_EIGHT)
+    if count == 0:
+        return area
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)
+    sizes[0] = 0
+    return np.asarray(sizes[labels] >= min_cells, dtype=bool)
+
+
 def regions_of_cells(
     image: RangeImage,
     flagged: BoolArray,

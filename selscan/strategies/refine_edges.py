@@ -19,26 +19,38 @@ import numpy.typing as npt
 
 from selscan.scan_cloud import ScanCloud
 from selscan.strategies.base import MapModel, Selection, SelectionRequest
+from selscan.strategies.directed_margins import (
+    Offset,
+    crease_widening,
+    directed_selection,
+    silhouette_widening,
+)
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
-from selscan.strategies.scaled_creases import scaled_crease_cells
+from selscan.strategies.scaled_creases import crease_directions, scaled_crease_cells
 
 
 @dataclass(frozen=True)
 class RefineEdgesStrategy(RangeCueOptions):
     """``range_edges`` with noise-safe crease baselines (options as :class:`RangeCueOptions`,
-    plus ``max_scale``: the longest crease baseline, in cells, and ``peak_creases``: flag a
-    crease in one cell, at its bend's peak, not in both cells beside a step)."""
+    plus ``max_scale``: the longest crease baseline, in cells; ``peak_creases``: flag a
+    crease in one cell, the nearer, not in both cells beside a step; ``directed_margin``: widen
+    an edge cell by the margin only toward the neighbours its cue points at, and by
+    ``slack_steps`` fine steps all round, see :mod:`selscan.strategies.directed_margins`)."""
 
     max_scale: int = 4
     peak_creases: bool = False
+    directed_margin: bool = False
+    slack_steps: int = 1
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.max_scale < 1:
             raise ValueError(f"max_scale must be at least 1 cell, got {self.max_scale}")
+        if self.slack_steps < 0:
+            raise ValueError(f"slack_steps must be >= 0 fine steps, got {self.slack_steps}")
 
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
@@ -57,3 +69,48 @@ class RefineEdgesStrategy(RangeCueOptions):
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
         return flagged, {"cues": counts, "crease_baseline_cells": scale}
+
+    def edge_widening(
+        self, image: RangeImage
+    ) -> tuple[npt.NDArray[np.bool_], dict[Offset, npt.NDArray[np.bool_]]]:
+        """The edge cells of :meth:`edge_cells` and, per neighbour offset, the ones a directed
+        margin widens toward it (:mod:`selscan.strategies.directed_margins`)."""
+        params = self.cue_params()
+        cues = range_cues(image, params)
+        creased, _ = crease_directions(image, params, self.max_scale)
+        kept = creased
+        if self.peak_creases:
+            kept, _ = crease_directions(image, params, self.max_scale, peak_only=True)
+        widen = crease_widening(creased, kept)
+        edge = cues.silhouette | cues.depth_step
+        for cells in kept.values():
+            edge = edge | cells
+        for offset, toward_miss in silhouette_widening(image).items():
+            widen[offset] |= toward_miss & cues.silhouette
+        return np.asarray(edge, dtype=bool), widen
+
+    def plan_cells(
+        self,
+        scan: ScanCloud,
+        image: RangeImage,
+        flagged: npt.NDArray[np.bool_],
+        request: SelectionRequest,
+        info: dict[str, Any],
+    ) -> Selection:
+        """Plan ``flagged`` with the margin all round, or with ``directed_margin`` toward the
+        cues (cells of other cues, e.g. curvature, keep the margin all round)."""
+        if not self.directed_margin:
+            return super().plan_cells(scan, image, flagged, request, info)
+        edge, widen = self.edge_widening(image)
+        return directed_selection(
+            scan,
+            image,
+            flagged,
+            edge,
+            widen,
+            request,
+            info,
+            grow_cells=self.grow_cells,
+            min_cells=self.min_cells,
+            slack_steps=self.slack_steps,
+        )

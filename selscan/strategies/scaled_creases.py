@@ -88,14 +88,15 @@ def _nearer_side(hit: BoolArray, range_m: FloatArray, d_row: int, d_col: int) ->
     return np.asarray(hit & (near <= before) & (near <= after), dtype=bool)
 
 
-def scaled_crease_cells(
+def crease_directions(
     image: RangeImage, params: RangeCueParams, max_scale: int = 4, *, peak_only: bool = False
-) -> tuple[BoolArray, int]:
-    """Crease cells at the noise-safe baseline, and the largest baseline used (in cells).
+) -> tuple[dict[tuple[int, int], BoolArray], int]:
+    """Per line direction of :data:`DIRECTIONS`, the cells that crease along it at the
+    noise-safe baseline, and the largest baseline used (in cells).
 
     ``peak_only``: of two adjacent creased cells keep the nearer only (module docstring).
     """
-    out = np.zeros(image.shape, dtype=bool)
+    out = {d: np.zeros(image.shape, dtype=bool) for d in DIRECTIONS}
     if 0 in image.shape:
         return out, 0
     used = 0
@@ -111,6 +112,21 @@ def scaled_crease_cells(
                 hit = at_k & (bend > threshold)
             if peak_only and k == 1:
                 hit = _nearer_side(hit, image.range_m, dr, dc)
-            out |= hit
+            out[(dr, dc)] |= hit
             used = max(used, int(k))
+    return out, used
+
+
+def scaled_crease_cells(
+    image: RangeImage, params: RangeCueParams, max_scale: int = 4, *, peak_only: bool = False
+) -> tuple[BoolArray, int]:
+    """Crease cells at the noise-safe baseline (along any direction), and the largest baseline
+    used (in cells).
+
+    ``peak_only``: of two adjacent creased cells keep the nearer only (module docstring).
+    """
+    by_direction, used = crease_directions(image, params, max_scale, peak_only=peak_only)
+    out = np.zeros(image.shape, dtype=bool)
+    for cells in by_direction.values():
+        out |= cells
     return out, used
