@@ -26,7 +26,7 @@ from typing import Any, Protocol, TypeVar
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
-from controller.level_plan import HeadMotion, PlanSource, budget_points, plan_level
+from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
 from controller.machine import ScanMachine
 from controller.modelling import convergence_fields, scan_cloud, train_source_map
 from controller.records import LevelPlan, PlannedRoi
@@ -444,9 +444,8 @@ class ScanJob:
             self._grid(),
             limits_of(self._device()),
             previous.next_roi_id if previous else 0,
-            budget_points(self.config, self.totals.rays, self.totals.device_seconds),
+            level_budget(self.config, self.totals.rays, self.totals.device_seconds),
             self._head_motion(),
-            self._seconds_left(),
         )
         self.store.write_plan(plan)
         self.totals.rois += len(plan.rois)
@@ -462,11 +461,6 @@ class ScanJob:
             **({"sweep": plan.sweep.to_json()} if plan.sweep is not None else {}),
         )
         return plan
-
-    def _seconds_left(self) -> float | None:
-        """What is left of the device-time budget (None: no budget)."""
-        budget = self.config.budget.device_seconds
-        return None if budget is None else budget - self.totals.device_seconds
 
     def _head_motion(self) -> HeadMotion | None:
         """The fine stage's timing and mode, for a time-aware plan (None: no timing known)."""

@@ -49,21 +49,32 @@ class HeadMotion:
     columns: bool = False
 
 
-def budget_points(
-    config: SessionConfig, rays_so_far: int, device_seconds_so_far: float
-) -> int | None:
-    """Rays the rest of the session may spend (None: no budget).
+@dataclass(frozen=True)
+class LevelBudget:
+    """What is left of the session's budget when a level is planned (None: no limit).
 
-    A device-time budget becomes rays through the time per ray measured so far.
+    ``points`` is ``[budget] points`` less the rays fired; ``seconds`` the device seconds left
+    of ``[budget] device_seconds``; ``rays`` the strategy's budget: the smaller of ``points``
+    and ``seconds`` turned into rays at the device time per ray measured so far.
     """
+
+    rays: int | None = None
+    points: int | None = None
+    seconds: float | None = None
+
+
+def level_budget(
+    config: SessionConfig, rays_so_far: int, device_seconds_so_far: float
+) -> LevelBudget:
+    """The budget left for the next level (see :class:`LevelBudget`)."""
     b = config.budget
-    left: list[int] = []
-    if b.points is not None:
-        left.append(b.points - rays_so_far)
-    if b.device_seconds is not None and rays_so_far:
+    points = None if b.points is None else max(0, b.points - rays_so_far)
+    seconds = None if b.device_seconds is None else b.device_seconds - device_seconds_so_far
+    left = [] if points is None else [points]
+    if seconds is not None and rays_so_far:
         per_ray = max(device_seconds_so_far / rays_so_far, 1e-9)
-        left.append(int((b.device_seconds - device_seconds_so_far) / per_ray))
-    return max(0, min(left)) if left else None
+        left.append(int(seconds / per_ray))
+    return LevelBudget(max(0, min(left)) if left else None, points, seconds)
 
 
 def _planned_rois(
@@ -94,9 +105,8 @@ def plan_level(
     grid: SessionGrid,
     limits: AngularLimits,
     first_roi_id: int,
-    budget: int | None,
+    budget: LevelBudget | None = None,
     head: HeadMotion | None = None,
-    seconds_left: float | None = None,
 ) -> tuple[LevelPlan, int]:
     """Select and plan the ROIs of ``level``; returns the plan and its candidate count.
 
@@ -104,20 +114,22 @@ def plan_level(
     scanned by the windows the device-time model finds fastest
     (:func:`selscan.fine_sweeps.sweep_regions`); otherwise by the strategy's windows.
 
-    ``budget`` (rays) is the strategy's points budget. With ``seconds_left`` (a device-time
-    budget) and ``head``, a plan the model prices over it is trimmed: planned again with the
-    rays scaled down by the overshoot, so the least valuable regions go over budget, until it
-    fits (at most :data:`TRIM_ROUNDS` times). A plan still over, or one that fits only with no
-    region left, is refused by the stage guard (:func:`controller.stage_time.check_stage`)
-    with its estimate.
+    ``budget.rays`` is the strategy's budget; a swept plan never fires more than
+    ``budget.points``. With ``budget.seconds`` (a device-time budget) and ``head``, a plan the
+    model prices over it is trimmed: planned again with the rays scaled down by the overshoot,
+    so the least valuable regions go over budget, until it fits (at most :data:`TRIM_ROUNDS`
+    times). A plan still over, or one that fits only with no region left, is refused by the
+    stage guard (:func:`controller.stage_time.check_stage`) with its estimate.
 
     Raises
     ------
     ValueError
         From the strategy or the planner; also if a window leaves the limits.
     """
+    budget = budget or LevelBudget()
     args = (config, level, sources, grid, limits, first_roi_id)
-    first = plan, candidates = _plan_once(*args, budget, head)
+    first = plan, candidates = _plan_once(*args, budget.rays, budget.points, head)
+    seconds_left = budget.seconds
     if head is None or seconds_left is None:
         return first
     for _ in range(TRIM_ROUNDS):
@@ -125,7 +137,7 @@ def plan_level(
         if seconds <= seconds_left or plan.rays == 0:
             break
         rays = int(plan.rays * max(seconds_left, 0.0) / seconds * 0.97)
-        plan, candidates = _plan_once(*args, rays, head)
+        plan, candidates = _plan_once(*args, rays, budget.points, head)
     # Trimmed to nothing: the untrimmed plan goes to the guard, which names its estimate.
     return first if plan.rays == 0 and first[0].rays > 0 else (plan, candidates)
 
@@ -144,9 +156,11 @@ def _plan_once(
     limits: AngularLimits,
     first_roi_id: int,
     budget: int | None,
+    max_rays: int | None,
     head: HeadMotion | None,
 ) -> tuple[LevelPlan, int]:
-    """One selection and plan of ``level`` within ``budget`` rays (see :func:`plan_level`).
+    """One selection and plan of ``level``: the strategy within ``budget`` rays, swept within
+    ``max_rays`` (see :func:`plan_level`).
 
     Raises
     ------
@@ -205,7 +219,7 @@ def _plan_once(
             head.mode_bits,
             head.start,
             columns=head.columns,
-            max_rays=budget,
+            max_rays=max_rays,
         )
         plan = swept.plan
         chosen = swept.sweep
