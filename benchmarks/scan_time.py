@@ -185,7 +185,7 @@ class HeadRow:
 
     object: str
     head: str
-    planner: str  # "rows", or "rows + columns" (a head with $RS mode bit 4)
+    planner: str  # "rows", or "rows + columns" (a head with $RS mode value 4)
     dense_s: float
     today_s: float
     timed_s: float
@@ -624,7 +624,7 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
         'as the strategy plans them (`[fine] planner = "strategy"`); time-aware: the same '
         "wanted poses planned by `selscan.fine_sweeps.plan_sweeps` for that head (a "
         "session's default), with row windows only (planner "
-        "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 4, "
+        "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 2, value 4, "
         "docs/protocol.md 6.1); shape: the candidate the model chose; extra poses: fine poses "
         "swept through besides the wanted ones. All include the coarse raster, measured on "
         "the emulator's clock; model / device is the time-aware plan's prediction over its "
@@ -652,7 +652,7 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
         text += (
             f" **{planner}**: {min(timed):.0f}-{max(timed):.0f} % of dense, feature "
             f"completeness {min(gain):+.1f} to {max(gain):+.1f} points against the rule's "
-            "windows'; the "
+            "windows; the "
             f"target (at most 40 % of dense within 3 points) met on {len(met)} of {len(mine)} "
             "object-head pairs" + (f": {', '.join(met)}" if met else "") + "."
         )

@@ -15,7 +15,7 @@ docs/protocol.md section 7:
   cruise speed ``min(PS, dp / measure)`` (slowed to the rangefinder's rate), ramps included,
   plus one measurement for the last shot, then the move to the next row;
 * serpentine (mode bit 2): rows of odd absolute index run from the last column back;
-* a window ``by_columns`` (``$RS`` mode bit 4) follows the same rules with the axes exchanged:
+* a window ``by_columns`` (``$RS`` mode value 4) follows the same rules with the axes exchanged:
   each column is one sweep of the tilt at ``TS``/``TA``, then the pan steps to the next.
 
 A raster starts with the move from wherever the head stands to its first point, so the moves

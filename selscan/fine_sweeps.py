@@ -6,7 +6,7 @@ them fastest by :mod:`selscan.device_time`. Candidates:
 * ``given``: the strategy's windows as they are; ``given-reordered``: nearest first;
 * ``rows-never`` / ``rows-alone`` / ``rows-banded``: :func:`selscan.sweep_plan.shape_boxes` with
   each rule for sweeping through a gap in a row;
-* with ``columns`` (a head that scans by columns, ``$RS`` mode bit 4):
+* with ``columns`` (a head that scans by columns, ``$RS`` mode value 4):
   ``columns-by-run`` / ``columns-by-group`` of :func:`selscan.sweep_shapes.mixed_plans`, the
   poses along tilt-running edges swept by columns (rows first, or all nearest first).
 
@@ -91,7 +91,7 @@ def plan_sweeps(
     start
         Where the head stands (positions) when the level begins.
     columns
-        Whether the head scans by columns (``$RS`` mode bit 4, protocol 1.0 heads that
+        Whether the head scans by columns (``$RS`` mode value 4, protocol 1.0 heads that
         accept modes 0..7); without it only row windows are returned.
 
     Raises
