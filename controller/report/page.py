@@ -75,6 +75,14 @@ def session_numbers(view: SessionView) -> list[tuple[str, object]]:
             (f"level {level}", f"{lv.get('rois')} ROIs, {lv.get('rays')} rays, "
              f"{lv.get('points')} points")
         )  # fmt: skip
+    for level, plan in sorted(view.plans.items()):
+        if plan.sweep is not None:
+            sw = plan.sweep
+            pairs.append(
+                (f"level {level} plan", f"{sw.shape}: {sw.model_seconds:.1f} s by the model "
+                 f"(the rule's windows {sw.strategy_model_seconds:.1f} s), "
+                 f"{sw.extra_poses} poses swept through")
+            )  # fmt: skip
     if view.map is not None:
         nm, det = view.map.neural_map, view.map.detection
         pairs += [

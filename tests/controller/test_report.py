@@ -104,6 +104,11 @@ def test_the_page_names_the_figures_numbers_and_configuration(session: Path, rep
     for label, value in numbers.items():
         assert f"<th>{label}</th><td class='num'>{value}</td>" in page, label
     assert f"{manifest['points_coarse']} points with a return" in page
+    sweep = plan["sweep"]  # the time-aware plan: its shape and the model's price of it
+    assert (
+        f"<th>level 1 plan</th><td class='num'>{sweep['shape']}: "
+        f"{sweep['model_seconds']:.1f} s by the model" in page
+    )
     assert "&quot;step_deg&quot;: 2.0" in page  # the configuration, escaped
     assert manifest["versions"]["numpy"] in page
 
