@@ -30,7 +30,9 @@ def level_traces(page: str) -> list[dict]:
 @pytest.fixture(scope="module")
 def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("view3d") / "session"
-    outcome = start_session(small_config(out, "figurine"))
+    # The rule's own windows leave coarse points outside them, so the view has both levels
+    # (the time-aware plan sweeps this small figurine whole).
+    outcome = start_session(small_config(out, "figurine", fine__planner="strategy"))
     assert outcome.error is None, outcome.error
     return out
 
@@ -148,7 +150,10 @@ def test_the_view_renders_offline_in_a_real_browser(
     finally:
         browser.close()
     assert [u for u in fetched if not u.startswith(("file:", "data:", "blob:"))] == []
-    assert [t.split(":")[0] for t in legend] == ["coarse (level 0)", "fine level 1", "GNG map"]
+    levels = sorted(set(read_cloud(session / "merged.ply").attributes["level"].tolist()))
+    names = ["coarse (level 0)" if lv == 0 else f"fine level {lv}" for lv in levels]
+    assert levels == [0, 1]
+    assert [t.split(":")[0] for t in legend] == [*names, "GNG map"]
     pixels = imread(shot)[:, :, :3]
     orange = (pixels[:, :, 0] > 0.9) & (pixels[:, :, 1] > 0.4) & (pixels[:, :, 2] < 0.2)
     orange[:60, :300] = False  # the legend's swatch (about 100 pixels) is not a drawn point
