@@ -26,6 +26,7 @@ bridging is cheaper. Pure numpy, no device I/O.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -116,6 +117,13 @@ class FineGrid:
         return round(origin + index * step, 12) + 0.0
 
 
+@functools.lru_cache(maxsize=1 << 20)
+def _axis_move_s(axis: AxisTiming, distance_pos: int) -> float:
+    """:meth:`AxisTiming.move_s` of one distance, kept: a large level prices millions of moves
+    over a few thousand distances."""
+    return float(axis.move_s(distance_pos))
+
+
 class _Pricer:
     """Device seconds of boxes in grid indices, for one sweep axis (the model's formulas)."""
 
@@ -127,6 +135,8 @@ class _Pricer:
         self.serpentine = bool(mode & ScanMode.SERPENTINE)
         self.turn_step = float(step.move_s(self.d_step))
         self._rows: dict[int, float] = {}
+        self._sweep_moves: dict[int, float] = {}  # by distance in grid steps
+        self._step_moves: dict[int, float] = {}
 
     def row(self, cols: int) -> float:
         """Seconds of one row of ``cols`` shots (cached: a plan prices few widths often)."""
@@ -136,11 +146,19 @@ class _Pricer:
         return self._rows[cols]
 
     def move(self, a: Pose, b: Pose) -> float:
-        """A move between two grid poses (sweep index, step index), both axes at once."""
-        return max(
-            float(self.sweep.move_s((b[0] - a[0]) * self.d_sweep)),
-            float(self.step.move_s((b[1] - a[1]) * self.d_step)),
-        )
+        """A move between two grid poses (sweep index, step index), both axes at once.
+
+        Priced millions of times by a large level, so each axis's time per distance is kept
+        (the same floats :meth:`AxisTiming.move_s` gives).
+        """
+        d_sweep, d_step = abs(b[0] - a[0]), abs(b[1] - a[1])
+        along = self._sweep_moves.get(d_sweep)
+        if along is None:
+            along = self._sweep_moves[d_sweep] = _axis_move_s(self.sweep, d_sweep * self.d_sweep)
+        across = self._step_moves.get(d_step)
+        if across is None:
+            across = self._step_moves[d_step] = _axis_move_s(self.step, d_step * self.d_step)
+        return max(along, across)
 
     def box(self, lo: int, hi: int, rows: int) -> float:
         """Rows and turnarounds of a box, its approach left out."""
