@@ -161,3 +161,32 @@ def test_a_session_stored_before_the_new_settings_resumes_as_it_began(tmp_path: 
     assert "sweep" not in _plan(cut)
     assert _plan(cut) == _plan(whole)
     assert_same_model(cut, whole)
+
+
+def test_two_levels_aborted_in_the_second_resume_to_the_same_model(tmp_path: Path) -> None:
+    """Level 2 plans several regions' clouds together and sweeps them in an interleaved scan
+    order; cut inside it, a resume continues that order and gives the same model."""
+    config = {"levels": 2, "fine": {"step_deg": 1.0}}
+    whole = tmp_path / "whole"
+    assert start_session(small_config(whole, **config)).state == "done"
+    assert "sweep" in json.loads((whole / "plans" / "level-2.json").read_text())
+
+    class AbortInLevelTwo:
+        job: Any = None
+        blocks = 0
+
+        def attach(self, job: Any) -> None:
+            self.job = job
+
+        def on_job_event(self, event: dict[str, Any]) -> None:
+            if event["kind"] == "block" and event["key"].startswith("L2-"):
+                self.blocks += 1
+                if self.blocks == 3:
+                    self.job.request_abort()
+
+    cut = tmp_path / "cut"
+    trigger = AbortInLevelTwo()
+    outcome = start_session(small_config(cut, **config), listeners=[trigger], on_job=trigger.attach)
+    assert outcome.state == "aborted"
+    assert resume_session(cut).state == "done"
+    assert_same_model(cut, whole)
