@@ -78,15 +78,29 @@ def summary_line(event: dict[str, Any]) -> str | None:
     """One line for a stage that is not a raster: a map trained, ROIs chosen, the merge."""
     stage = event.get("stage")
     if stage == "modelling":
-        return (
+        line = (
             f"map {event.get('key')}: {event.get('nodes')} nodes, {event.get('edges')} edges "
             f"({event.get('stop_reason')})"
         )
+        grown, converged = event.get("qe_grown_m"), event.get("qe_converged_m")
+        if isinstance(grown, float) and isinstance(converged, float) and event.get("adapt_epochs"):
+            line += (
+                f", QE {1000 * grown:.1f} -> {1000 * converged:.1f} mm in "
+                f"{event.get('adapt_epochs')} epochs"
+            )
+        return line
     if stage == "selecting_rois":
-        return (
+        line = (
             f"ROIs L{event.get('level')}: {event.get('rois')} of {event.get('candidates')} "
             f"candidates, {event.get('rays')} rays planned"
         )
+        sweep = event.get("sweep")
+        if isinstance(sweep, dict):
+            line += (
+                f", swept as {sweep.get('shape')} in {sweep.get('model_seconds', 0.0):.0f} s "
+                f"(the rule's windows {sweep.get('strategy_model_seconds', 0.0):.0f} s)"
+            )
+        return line
     if stage == "merging":
         return f"merged: {event.get('points')} points"
     return None

@@ -100,6 +100,24 @@ def test_feed_groups_fine_rasters_by_level():
     assert feed.snapshot().results == ["ROIs L1: 2 of 3 candidates, 50 rays planned"]
 
 
+def test_feed_says_what_the_map_converged_to_and_how_the_level_was_swept():
+    feed = SessionFeed(clock=lambda: 0.0)
+    feed.on_job_event({"kind": "stage_summary", "stage": "modelling", "key": "coarse",
+                       "nodes": 344, "edges": 700, "stop_reason": "max_nodes+adapted",
+                       "qe_grown_m": 0.0269, "qe_converged_m": 0.0194,
+                       "adapt_epochs": 6})  # fmt: skip
+    feed.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,
+                       "rays": 9396, "rois": 4, "candidates": 5,
+                       "sweep": {"shape": "columns-by-run-reordered", "model_seconds": 135.5,
+                                 "strategy_model_seconds": 199.1,
+                                 "extra_poses": 775}})  # fmt: skip
+    assert feed.snapshot().results == [
+        "map coarse: 344 nodes, 700 edges (max_nodes+adapted), QE 26.9 -> 19.4 mm in 6 epochs",
+        "ROIs L1: 4 of 5 candidates, 9396 rays planned, swept as columns-by-run-reordered "
+        "in 136 s (the rule's windows 199 s)",
+    ]
+
+
 def test_decimate_keeps_at_most_the_limit_evenly():
     pts = np.arange(30_000, dtype=float).reshape(-1, 3)
     kept = decimate(pts, 4000)
