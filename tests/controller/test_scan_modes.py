@@ -295,3 +295,17 @@ def test_a_rebuild_without_the_head_checks_the_scan_settings_against_the_recorde
     device = json.loads((tmp_path / "s" / "manifest.json").read_text())["device"]
     assert device["scan_modes"] == [STOP_AND_SHOOT, CONTINUOUS]
     assert device["motion_bounds"]["pan"]["max_speed_deg_s"] == pytest.approx(TOP)
+
+
+def test_the_level_budget_keeps_points_and_seconds_apart():
+    from controller.config import validate_config
+    from controller.level_plan import level_budget
+
+    both = validate_config({"budget": {"points": 10_000, "device_seconds": 100.0}})
+    b = level_budget(both, rays_so_far=2_000, device_seconds_so_far=40.0)
+    # 60 s left at the 0.02 s per ray measured so far is 3,000 rays: the strategy's budget.
+    assert (b.rays, b.points, b.seconds) == (3_000, 8_000, 60.0)
+    spent = level_budget(both, rays_so_far=12_000, device_seconds_so_far=40.0)
+    assert (spent.rays, spent.points) == (0, 0)
+    assert level_budget(validate_config({}), 2_000, 40.0) == level_budget(validate_config({}), 0, 0)
+    assert level_budget(validate_config({}), 2_000, 40.0).rays is None

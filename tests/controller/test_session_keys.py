@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from controller.errors import SessionStorageError
 from controller.records import plan_from_json, plan_to_json
@@ -197,3 +199,28 @@ def test_a_column_window_keeps_its_kind_in_json_and_a_row_window_its_old_form():
     assert type(window_from_dict(window_to_dict(rows))) is ScanWindow
     with pytest.raises(ValueError, match="'by_columns' is not true or false"):
         window_from_dict({**window_to_dict(columns), "by_columns": 1})
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.tuples(
+        st.floats(-150, 150),
+        st.floats(0, 20),
+        st.floats(-40, 30),
+        st.floats(0, 20),
+        st.floats(0.01, 2),
+        st.floats(0.01, 2),
+    ),
+    st.booleans(),
+)
+def test_any_window_reads_back_as_the_same_kind_and_values(values, by_columns):
+    from controller.records import window_from_dict, window_to_dict
+    from selscan.windows import ColumnWindow
+
+    p0, pw, t0, tw, dp, dt = values
+    kind = ColumnWindow if by_columns else ScanWindow
+    window = kind(p0, p0 + pw, t0, t0 + tw, dp, dt)
+    back = window_from_dict(json.loads(json.dumps(window_to_dict(window))))
+    assert type(back) is kind
+    assert back == window
+    assert back.n_lines == (window.n_cols if by_columns else window.n_rows)
