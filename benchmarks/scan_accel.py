@@ -16,6 +16,8 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
+from scan_time import ISSUE_COARSE, ISSUE_FINE, ISSUE_PAN, ISSUE_TILT
+
 from controller.config import validate_config
 from controller.session import start_session
 from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, ScanSettings
@@ -24,7 +26,7 @@ from selscan.windows import ScanWindow
 from sim_device.urlhandler import register_url_handler
 
 URL = "scansim://?scene=door"
-PAN, TILT, COARSE, FINE = (-22.0, 24.0), (-22.0, 22.0), 1.0, 0.25
+PAN, TILT, COARSE, FINE = ISSUE_PAN, ISSUE_TILT, ISSUE_COARSE, ISSUE_FINE  # the issue's door
 ACCELS_POS_S2 = (2000, 5000, 10000, 20000, 50000, 100000)
 
 

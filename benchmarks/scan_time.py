@@ -97,9 +97,7 @@ class TimedScanner(svu.Scanner):
     def as_a_session(self) -> None:
         """Run the rasters as a session with no ``[scan]`` table does in this mode: the top
         speed, the head's own acceleration (the timing follows)."""
-        settings = session_scans(
-            validate_config({"driver": {"options": {"mode": self.mode_bits}}}), self.info
-        )["fine"]
+        settings = svu.session_settings(self.info, self.mode_bits)
         self.driver.set_scan(settings)
         self.timing = self.head_timing = timing_under(self.timing, settings)
 

@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from controller.artifacts import limits_of
-from controller.config import GNGConfig, SessionConfig, validate_config
+from controller.config import GNGConfig, validate_config
 from controller.modelling import train_scan_map
 from controller.stage_time import session_scans, timing_under
+from drivers.interface import DeviceInfo, ScanSettings
 from drivers.registry import create_driver
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
@@ -171,6 +172,13 @@ def coarse_window(mesh: Mesh, step: float) -> ScanWindow:
     return ScanWindow.square((lo_p, hi_p), (lo_t, hi_t), step)
 
 
+def session_settings(info: DeviceInfo, mode_bits: int | None = None) -> ScanSettings:
+    """The fine stage's scan settings of a session with no ``[scan]`` table on this head; with
+    ``mode_bits``, of one whose driver option ``mode`` is those bits (0: stop-and-shoot)."""
+    options = {} if mode_bits is None else {"driver": {"options": {"mode": mode_bits}}}
+    return session_scans(validate_config(options), info)["fine"]
+
+
 class Scanner:
     """The serial driver on an in-process emulator, counting rays and device seconds.
 
@@ -184,12 +192,7 @@ class Scanner:
         self.driver = create_driver("serial", url, {"mode": mode} if mode else None)
         self.info = self.driver.open()
         self.limits: AngularLimits = limits_of(self.info)
-        config = (
-            SessionConfig()
-            if mode is None
-            else validate_config({"driver": {"options": {"mode": mode}}})
-        )
-        settings = session_scans(config, self.info)["fine"]
+        settings = session_settings(self.info, mode)
         self.driver.set_scan(settings)
         if self.info.timing is None:
             raise RuntimeError("the emulated head reports no timing")

@@ -163,16 +163,17 @@ def plan_from_json(data: Any) -> LevelPlan:
     """
     if not isinstance(data, dict):
         raise ValueError("a level plan is a JSON object")
-    rois = data.get("rois")
-    if not isinstance(rois, list):
+    listed = data.get("rois")
+    if not isinstance(listed, list):
         raise ValueError("'rois' is not a list")
+    rois = tuple(_roi_from_json(r, i) for i, r in enumerate(listed))
     return LevelPlan(
         level=_integer(data, "level"),
         order=_integers(data, "order"),
         over_budget=_integers(data, "over_budget"),
         empty=_integers(data, "empty"),
         skipped_small=_integer(data, "skipped_small"),
-        rois=tuple(_roi_from_json(r, i) for i, r in enumerate(rois)),
+        rois=rois,
         step_deg=_number(data, "step_deg"),
         tilt_step_deg=_number(data, "tilt_step_deg"),
         nominal_step_deg=_number(data, "nominal_step_deg"),
@@ -183,7 +184,7 @@ def plan_from_json(data: Any) -> LevelPlan:
     )
 
 
-def _scan_order(data: dict[str, Any], rois: list[Any]) -> tuple[tuple[int, int], ...]:
+def _scan_order(data: dict[str, Any], rois: tuple[PlannedRoi, ...]) -> tuple[tuple[int, int], ...]:
     """The optional ``scan_order``: pairs naming each window of every region exactly once."""
     if "scan_order" not in data:
         return ()
@@ -195,12 +196,7 @@ def _scan_order(data: dict[str, Any], rois: list[Any]) -> tuple[tuple[int, int],
         for p in pairs
     ):
         raise ValueError("'scan_order' is not a list of [roi_id, window] pairs")
-    want = sorted(
-        (r.get("roi_id"), i)
-        for r in rois
-        if isinstance(r, dict)
-        for i in range(len(r.get("windows") or []))
-    )
+    want = sorted((r.roi_id, i) for r in rois for i in range(len(r.windows)))
     if sorted(tuple(p) for p in pairs) != want:
         raise ValueError("'scan_order' does not name every window of every region once")
     return tuple((int(a), int(b)) for a, b in pairs)

@@ -113,6 +113,7 @@ class SessionStore:
 
     def __init__(self, root: Path) -> None:
         self.root = Path(root)
+        self._windows: dict[RasterKey, ScanWindow] = {}  # checked by begin_raster
 
     # ----------------------------------------------------------------- create / open
     @classmethod
@@ -346,14 +347,16 @@ class SessionStore:
                     f"{path}: the stored window {stored} differs from the planned {window}; "
                     "the session directory does not match its plan"
                 )
-            return
-        write_json_atomic(path, window_to_dict(window))
+        else:
+            write_json_atomic(path, window_to_dict(window))
+        self._windows[key] = window
 
     def write_chunk(self, key: RasterKey, block: SampleBlock) -> Path:
         """Store a block of whole lines (rows; columns of a column window) as one file."""
         if len(block) == 0:
             raise ValueError("an empty block has no rows to store")
-        lines = self._read_window(key).line_of(block.row, block.col)
+        window = self._windows.get(key) or self._read_window(key)  # no read per block
+        lines = window.line_of(block.row, block.col)
         first, last = int(lines.min()), int(lines.max())
         path = self.raster_dir(key) / f"rows-{first:05d}-{last:05d}.npz"
         arrays: dict[str, Any] = {name: np.asarray(getattr(block, name)) for name in _BLOCK_FIELDS}
