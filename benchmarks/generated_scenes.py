@@ -25,7 +25,9 @@ from selective_vs_uniform import (
     Row,
     Scanner,
     Setup,
+    coarse_scan,
     coarse_window,
+    first_step,
     score,
     selective,
     train_maps,
@@ -76,9 +78,8 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
     window = coarse_window(mesh, setup.coarse_step)
     scanner = Scanner(f"scansim://?scene={name}&seed={setup.seed}&noise={noise}", mode)
     try:
-        coarse, coarse_s = scanner.raster(window)
-        coarse_end = scanner.pose
-        model = train_maps(coarse, setup.seed)["GNG"]
+        shots = {setup.fine_step: coarse_scan(scanner, window, setup)}
+        model = train_maps(shots[setup.fine_step].cloud, setup.seed)["GNG"]
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
         dense_row = score("dense", dense, truth)
         lines = [
@@ -88,8 +89,10 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
         ]
         cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
         for rule in rules:
-            cost = (window.n_points, coarse_s)
-            sel: Acquired = selective(scanner, coarse, cost, model, rule, setup, cache, coarse_end)
+            step = first_step(rule, setup)
+            if step not in shots:
+                shots[step] = coarse_scan(scanner, window, setup, step)
+            sel: Acquired = selective(scanner, shots[step], model, rule, setup, cache)
             bumps = bump_completeness(name, truth, sel.points)
             lines.append(row_text(name, rule, score(rule, sel, truth), dense_row, bumps))
     finally:

@@ -35,12 +35,11 @@ from _results_doc import replace_section
 from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
-from controller.session_keys import PlanKey
+from controller.session_keys import PlanKey, RasterKey
 from controller.stage_time import session_scans, timing_under
 from controller.store import SessionStore
 from drivers.protocol import Command
 from drivers.registry import create_driver
-from selscan.device_grid import SessionGrid
 from selscan.device_time import TIMING_QUERIES, HeadTiming, lower_bound, plan_time
 from selscan.evaluation import GroundTruth
 from selscan.fine_sweeps import plan_sweeps
@@ -144,10 +143,9 @@ def measure(
             if cloud == "dense":
                 acquired = svu.uniform(scanner, window, setup.fine_pos, setup.fine_pos)
             else:
-                coarse, coarse_s = scanner.raster(window)
-                model = svu.train_maps(coarse, setup.seed)["GNG"]
-                cost = (window.n_points, coarse_s)
-                acquired = svu.selective(scanner, coarse, cost, model, STRATEGY, setup, {})
+                shot = svu.coarse_scan(scanner, window, setup)
+                model = svu.train_maps(shot.cloud, setup.seed)["GNG"]
+                acquired = svu.selective(scanner, shot, model, STRATEGY, setup, {})
         finally:
             scanner.close()
         windows = [w for w, _ in scanner.log]
@@ -391,10 +389,11 @@ ISSUE_PAN, ISSUE_TILT, ISSUE_COARSE, ISSUE_FINE = (-22.0, 24.0), (-22.0, 22.0), 
 
 
 def stored_windows(root: Path) -> tuple[ScanWindow, list[ScanWindow]]:
-    """A finished one-level session's coarse window (the manifest's snapped grid) and its fine
-    windows in scan order (the level-1 plan), read through the store."""
+    """A finished one-level session's coarse raster (as shot: its rows at the fine pan step
+    where that was free) and its fine windows in scan order (the level-1 plan), read through
+    the store."""
     store = SessionStore.open(root)
-    coarse = SessionGrid.from_dict(store.read_manifest()["grid"]).coarse_window
+    coarse = store.read_raster(RasterKey.COARSE).window
     plan = store.read_plan(PlanKey(1))
     if plan is None:
         raise RuntimeError(f"{root}: the session stored no level-1 plan")

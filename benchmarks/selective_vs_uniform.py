@@ -34,11 +34,13 @@ from pathlib import Path
 import numpy as np
 
 from controller.artifacts import limits_of
+from controller.coarse_rows import coarse_raster, dense_row_factor
 from controller.config import GNGConfig, validate_config
 from controller.modelling import train_scan_map
 from controller.stage_time import session_scans, timing_under
 from drivers.interface import DeviceInfo, ScanSettings
 from drivers.registry import create_driver
+from selscan.device_grid import AxisSteps, SessionGrid
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
 from selscan.fine_sweeps import sweep_regions
@@ -193,6 +195,7 @@ class Scanner:
         self.info = self.driver.open()
         self.limits: AngularLimits = limits_of(self.info)
         settings = session_settings(self.info, mode)
+        self.settings = settings
         self.driver.set_scan(settings)
         if self.info.timing is None:
             raise RuntimeError("the emulated head reports no timing")
@@ -213,10 +216,50 @@ class Scanner:
         tilt = np.concatenate([b.tilt_deg for b in blocks]).astype(np.float64)
         rng = np.concatenate([b.range_m for b in blocks]).astype(np.float64)
         pts = points_from_polar(pan, tilt, rng).reshape(-1, 3)
-        return ScanCloud(window.pan_step_deg, pan, tilt, rng, pts), seconds
+        return ScanCloud(window.pan_step_deg, pan, tilt, rng, pts, window.tilt_step_deg), seconds
 
 
 # --------------------------------------------------------------------------- the runs
+
+
+@dataclass(frozen=True)
+class CoarseScan:
+    """The coarse raster as a session shoots it (:mod:`controller.coarse_rows`): ``cloud`` on
+    the coarse grid, for the map and the strategies; ``full``, every shot, for the merge (its
+    rows at the fine pan step in continuous mode); the window shot and what it cost."""
+
+    cloud: ScanCloud
+    full: ScanCloud
+    raster: ScanWindow
+    seconds: float
+    end: Pose
+
+    @property
+    def cost(self) -> tuple[int, float]:
+        """Rays and device seconds."""
+        return self.raster.n_points, self.seconds
+
+
+def first_step(strategy: str, setup: Setup) -> float:
+    """The step of a rule spec's first fine level (``NAME@K``: ``K`` x the fine step)."""
+    ratio = strategy.partition("@")[2].partition("m")[0]
+    return int(ratio) * setup.fine_step if ratio else setup.fine_step
+
+
+def coarse_scan(
+    scanner: Scanner, window: ScanWindow, setup: Setup, level_one_step: float | None = None
+) -> CoarseScan:
+    """The coarse raster of ``window`` as a session with the default config shoots it, its
+    first fine level at ``level_one_step`` (default: the fine step)."""
+    res = scanner.info.pan.resolution_deg
+    step = setup.fine_step if level_one_step is None else level_one_step
+    fine = AxisSteps(step, step)
+    grid = SessionGrid(res, scanner.info.tilt.resolution_deg, window, (fine,))
+    factor = dense_row_factor(validate_config({}), grid, scanner.settings, scanner.head_timing)
+    raster = coarse_raster(grid, factor)
+    full, seconds = scanner.raster(raster)
+    cloud = full.every_nth_column(factor, raster.pan_min_deg) if factor > 1 else full
+    return CoarseScan(cloud, full, raster, seconds, scanner.pose)
 
 
 @dataclass(frozen=True)
@@ -243,18 +286,17 @@ def train_maps(scan: ScanCloud, seed: int) -> dict[str, MapModel]:
 
 def selective(
     scanner: Scanner,
-    coarse: ScanCloud,
-    coarse_cost: tuple[int, float],
+    shot: CoarseScan,
     model: MapModel,
     strategy: str,
     setup: Setup,
     cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]],
-    start: Pose | None = None,
 ) -> Acquired:
     """The fine levels of ``strategy`` on ``model``, merged with the coarse cloud.
 
-    ``start`` is where the coarse raster left the head (default: where the last raster did),
-    the pose a session's fine plan starts from.
+    The first level starts where the coarse raster left the head, as a session's does, and
+    leaves out the poses the coarse rows shot at its step. ``shot`` must be the coarse raster
+    a session with this rule's first step shoots (:func:`coarse_scan`, :func:`first_step`).
 
     ``NAME`` is one fine level at the fine step; ``NAME@K`` is two: the first at ``K`` x the
     fine step on the rule's cells of the coarse scan, the second at the fine step on the
@@ -263,22 +305,26 @@ def selective(
     ``A|B@K`` selects with rule ``A`` on the coarse scan and ``B`` on the first level (each
     ``name`` or ``name:key=value,...``); a session uses one rule at every level.
     """
-    origin = GridOrigin(float(coarse.pan_deg.min()), float(coarse.tilt_deg.min()))
+    coarse = shot.cloud
+    origin = GridOrigin(shot.raster.pan_min_deg, shot.raster.tilt_min_deg)
     spec, _, ratio = strategy.partition("@")
     rules = [make_strategy(*parse_spec(part)) for part in spec.split("|")]
     factor, _, cells = ratio.partition("m")
     steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
     second = float(cells) * steps[0] if cells else setup.margin
     margins = [setup.margin] if not ratio else [setup.margin, second]
-    parts = [coarse.at_level(0, -1, ())]
-    rays, seconds = coarse_cost
+    parts = [shot.full.at_level(0, -1, (shot.raster,))]
+    rays, seconds = shot.cost
     source = coarse
-    pose = scanner.pose if start is None else start
+    pose = shot.end
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
         request = SelectionRequest(origin, scanner.limits, step, margin, 4)
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
-        windows, pose = planned_windows(planned, origin, step, scanner, pose)
+        grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
+        dense_rows = np.isclose(shot.raster.pan_step_deg, step)
+        measured = grid.poses_of(shot.raster) if dense_rows else None
+        windows, pose = planned_windows(planned, grid, scanner, pose, measured)
         if windows not in cache:
             cache[windows] = [scanner.raster(w) for w in windows]
         fine = cache[windows]
@@ -293,19 +339,29 @@ def selective(
 
 
 def planned_windows(
-    plan: Plan, origin: GridOrigin, step: float, scanner: Scanner, start: Pose
+    plan: Plan,
+    grid: FineGrid,
+    scanner: Scanner,
+    start: Pose,
+    measured: np.ndarray | None = None,
 ) -> tuple[tuple[ScanWindow, ...], Pose]:
     """A level's windows in scan order, shaped by their device time as a session's are, and
     where they leave the head.
 
     ``[fine] planner = "time_aware"``, a session's default: the poses of the strategy's
     ``plan`` swept by :func:`selscan.fine_sweeps.sweep_regions` on the scanner's head from
-    ``start`` (a session's first level starts where the coarse stage ended).
+    ``start`` (a session's first level starts where the coarse stage ended), less the
+    ``measured`` poses (grid indices the coarse rows shot).
     """
-    grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
     columns = scanner.info.scans_columns  # as a session's [fine] columns = true
     swept = sweep_regions(
-        plan, grid, scanner.head_timing, scanner.mode_bits, start, columns=columns
+        plan,
+        grid,
+        scanner.head_timing,
+        scanner.mode_bits,
+        start,
+        columns=columns,
+        measured=measured,
     )
     windows = tuple(pw.window for pw in swept.plan.windows)
     return windows, plan_time(windows, scanner.head_timing, scanner.mode_bits, start).end
@@ -436,9 +492,8 @@ def run_object(
     scanner = Scanner(f"scansim://?{source}&seed={setup.seed}&noise={noise}")
     result = ObjectResult(name)
     try:
-        coarse, coarse_s = scanner.raster(window)
-        coarse_end = scanner.pose
-        maps = train_maps(coarse, setup.seed)
+        shots = {setup.fine_step: coarse_scan(scanner, window, setup)}
+        maps = train_maps(shots[setup.fine_step].cloud, setup.seed)
         if not math.isclose(scanner.info.pan.resolution_deg, RESOLUTION_DEG, rel_tol=1e-6):
             raise RuntimeError(f"the head's resolution is not {RESOLUTION_DEG} deg")
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
@@ -455,8 +510,10 @@ def run_object(
                     ("range_edges", "refine_edges", "refine_curvature", "refine_bands")
                 ):
                     continue  # it reads no map: the same windows as with GNG
-                cost = (window.n_points, coarse_s)
-                sel = selective(scanner, coarse, cost, model, strategy, setup, cache, coarse_end)
+                step = first_step(strategy, setup)
+                if step not in shots:  # the cloud the map reads is the same: noise is per pose
+                    shots[step] = coarse_scan(scanner, window, setup, step)
+                sel = selective(scanner, shots[step], model, strategy, setup, cache)
                 label = f"{spec} ({map_name})"
                 result.rows.append(score(label, sel, truth))
                 if not flags.uniform:

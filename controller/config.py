@@ -72,6 +72,9 @@ class CoarseConfig(_Section):
     pan_deg: Annotated[tuple[float, float], Field(strict=False)] = (-20.0, 20.0)
     tilt_deg: Annotated[tuple[float, float], Field(strict=False)] = (-15.0, 15.0)
     step_deg: PositiveFloat = 1.0
+    #: Shoot the coarse rows at the first fine level's pan step when the coarse stage scans
+    #: continuously and that costs no head time (:mod:`controller.coarse_rows`).
+    dense_rows: bool = True
 
     @field_validator("pan_deg", "tilt_deg")
     @classmethod
@@ -581,6 +584,8 @@ url = "/dev/ttyUSB0"         # any pyserial URL: /dev/ttyUSB0, socket://127.0.0.
 pan_deg = [-20.0, 20.0]      # inclusive window, checked against the device's limits
 tilt_deg = [-15.0, 15.0]
 step_deg = 1.0               # snapped to whole head positions: 0.977 deg (19) on a PTU-D46
+dense_rows = true            # continuous: shoot the rows at the fine pan step when it is free
+#                            # (a fine step whose positions divide the coarse step's)
 
 [gng]                        # defaults of selscan.gng.GNGParams, as `selscan model` uses
 lam = 3                      # the paper's (Cretu, Petriu, Payeur 2008): signals per insertion

@@ -24,6 +24,12 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
+from controller.coarse_rows import (
+    coarse_raster,
+    coarse_raster_on,
+    dividing_note,
+    measured_poses,
+)
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import ConfigError, EmptyScanError, SessionAborted
 from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
@@ -70,10 +76,14 @@ class Source:
     roi_id: int
     scan: ScanCloud
     windows: tuple[ScanWindow, ...]
+    #: Every shot, when ``scan`` shows only some (coarse rows shot at the fine pan step,
+    #: :mod:`controller.coarse_rows`); the merge keeps them all.
+    full: ScanCloud | None = None
 
     def level_cloud(self) -> ScanCloud:
         """The cloud as the merge takes it (level 0 and ROI -1 for the coarse scan)."""
-        return self.scan.at_level(self.level, self.roi_id, self.windows)
+        cloud = self.scan if self.full is None else self.full
+        return cloud.at_level(self.level, self.roi_id, self.windows)
 
 
 @dataclass
@@ -149,6 +159,7 @@ class ScanJob:
         self._abort_cause = "the operator (Ctrl-C)"
         self.grid: SessionGrid | None = None
         self.scans: dict[str, ScanSettings] = {}
+        self._dense_rows: int | None = None  # the coarse pan step over the raster's
         self._pose = (0, 0)  # where the estimates leave the head (positions)
         self.runner = WindowRunner(
             driver,
@@ -274,6 +285,9 @@ class ScanJob:
         self.emit("connected", device=device_to_dict(info), grid=self.grid.to_dict())
         for note in step_notes(self.grid, c.coarse.step_deg, fine_steps(c)):
             self.emit("note", message=note)
+        dividing = dividing_note(c, self.grid, self.scans["coarse"])
+        if dividing is not None:
+            self.emit("note", message=dividing)
 
     def _session_grid(self, snapped: SessionGrid) -> SessionGrid:
         """The grid the session was started on (a resume never re-snaps differently)."""
@@ -305,7 +319,14 @@ class ScanJob:
         return self.grid
 
     def _coarse_window(self) -> ScanWindow:
-        return self._grid().coarse_window
+        """The coarse raster as the head shoots it (its rows at the fine pan step when that
+        costs no head time, :mod:`controller.coarse_rows`)."""
+        if self._dense_rows is None:
+            settings = self.scans["coarse"]
+            _, self._dense_rows = coarse_raster_on(
+                self.config, self._grid(), self._device(), settings
+            )
+        return coarse_raster(self._grid(), self._dense_rows)
 
     def _begin_stage(
         self, stage: str, windows: Sequence[ScanWindow], keys: Sequence[RasterKey]
@@ -336,8 +357,11 @@ class ScanJob:
         window = self._coarse_window()
         self._begin_stage("coarse", [window], [RasterKey.COARSE])
         data = self.runner.run(RasterKey.COARSE, window, "coarse")
-        scan = scan_cloud([data], self._grid().coarse_step, self._device().beam_offset_m)
-        self.totals.points_coarse = int(scan.valid.sum())
+        steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
+        full = scan_cloud([data], steps, self._device().beam_offset_m)
+        factor = self._dense_rows or 1
+        scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
+        self.totals.points_coarse = int(full.valid.sum())
         self.totals.rays += len(data)
         self.totals.device_seconds += data.device_seconds
         self.emit(
@@ -348,14 +372,14 @@ class ScanJob:
             device_seconds=data.device_seconds,
             scan=self.scans["coarse"].to_dict(),
         )
-        if self.totals.points_coarse < MIN_COARSE_POINTS:
+        if int(scan.valid.sum()) < MIN_COARSE_POINTS:
             c = self.config.coarse
             raise EmptyScanError(
                 empty_coarse_message(
                     c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, len(data)
                 )
             )
-        return Source(0, -1, scan, (window,))
+        return Source(0, -1, scan, (window,), full if factor > 1 else None)
 
     # ----------------------------------------------------------------- levels
     def _levels(self, coarse: Source) -> list[Source]:
@@ -446,6 +470,7 @@ class ScanJob:
             previous.next_roi_id if previous else 0,
             level_budget(self.config, self.totals.rays, self.totals.device_seconds),
             self._head_motion(),
+            measured_poses(self._grid(), self._coarse_window(), level),
         )
         self.store.write_plan(plan)
         self.totals.rois += len(plan.rois)

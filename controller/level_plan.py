@@ -15,6 +15,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+import numpy.typing as npt
+
 from controller.config import SessionConfig
 from controller.records import LevelPlan, PlannedRoi, SweepSummary
 from selscan.device_grid import SessionGrid
@@ -107,12 +110,15 @@ def plan_level(
     first_roi_id: int,
     budget: LevelBudget | None = None,
     head: HeadMotion | None = None,
+    measured: npt.NDArray[np.int64] | None = None,
 ) -> tuple[LevelPlan, int]:
     """Select and plan the ROIs of ``level``; returns the plan and its candidate count.
 
     With ``head`` and ``[fine] planner = "time_aware"`` (the default) the regions' poses are
     scanned by the windows the device-time model finds fastest
-    (:func:`selscan.fine_sweeps.sweep_regions`); otherwise by the strategy's windows.
+    (:func:`selscan.fine_sweeps.sweep_regions`), leaving out the ``measured`` poses (grid
+    indices the coarse raster already shot at this level's step); otherwise by the strategy's
+    windows.
 
     ``budget.rays`` is the strategy's budget; a swept plan never fires more than
     ``budget.points``. With ``budget.seconds`` (a device-time budget) and ``head``, a plan the
@@ -128,7 +134,7 @@ def plan_level(
     """
     budget = budget or LevelBudget()
     args = (config, level, sources, grid, limits, first_roi_id)
-    first = plan, candidates = _plan_once(*args, budget.rays, budget.points, head)
+    first = plan, candidates = _plan_once(*args, budget.rays, budget.points, head, measured)
     seconds_left = budget.seconds
     if head is None or seconds_left is None:
         return first
@@ -137,7 +143,7 @@ def plan_level(
         if seconds <= seconds_left or plan.rays == 0:
             break
         rays = int(plan.rays * max(seconds_left, 0.0) / seconds * 0.97)
-        plan, candidates = _plan_once(*args, rays, budget.points, head)
+        plan, candidates = _plan_once(*args, rays, budget.points, head, measured)
     # Trimmed to nothing: the untrimmed plan goes to the guard, which names its estimate.
     return first if plan.rays == 0 and first[0].rays > 0 else (plan, candidates)
 
@@ -158,6 +164,7 @@ def _plan_once(
     budget: int | None,
     max_rays: int | None,
     head: HeadMotion | None,
+    measured: npt.NDArray[np.int64] | None = None,
 ) -> tuple[LevelPlan, int]:
     """One selection and plan of ``level``: the strategy within ``budget`` rays, swept within
     ``max_rays`` (see :func:`plan_level`).
@@ -220,6 +227,7 @@ def _plan_once(
             head.start,
             columns=head.columns,
             max_rays=max_rays,
+            measured=measured,
         )
         plan = swept.plan
         chosen = swept.sweep

@@ -73,6 +73,8 @@ def _timing(recorded: Any) -> HeadTiming | None:
             float(d["accel_pos_s2"]),
             float(d["deg_per_pos"]),
             None if top is None else float(top),
+            # Sessions stored before heads reported PB/TB were timed from rest.
+            float(d.get("base_speed_pos_s", 0.0)),
         )
 
     return HeadTiming(

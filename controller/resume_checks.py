@@ -58,6 +58,7 @@ STARTED_WITHOUT: tuple[tuple[str, str, Any], ...] = (
     ("gng", "adapt_epochs", 0),  # its maps were grown only
     ("fine", "planner", "strategy"),  # its levels scanned the rule's own windows
     ("fine", "columns", False),
+    ("coarse", "dense_rows", False),  # its coarse rows were shot at the coarse step
 )
 
 

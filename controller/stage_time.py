@@ -31,7 +31,7 @@ def timing_under(timing: HeadTiming, settings: ScanSettings) -> HeadTiming:
         if settings.accel_deg_s2 is not None:
             accel = round(settings.accel_deg_s2 / a.deg_per_pos)
         top = None if a.top_speed_pos_s is None else max(a.top_speed_pos_s, speed)
-        return AxisTiming(speed, accel, a.deg_per_pos, top)
+        return dataclasses.replace(a, speed_pos_s=speed, accel_pos_s2=accel, top_speed_pos_s=top)
 
     return dataclasses.replace(timing, pan=axis(timing.pan), tilt=axis(timing.tilt))
 

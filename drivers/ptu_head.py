@@ -78,6 +78,8 @@ class PtuHead:
         self.pos = (0, 0)
         self._axes: tuple[AxisUnits, AxisUnits] | None = None
         self.speed_bounds: SpeedBounds | None = None
+        #: ``PB``/``TB`` (positions/s); 0 for a head that has no base speed command.
+        self.base_speeds = (0, 0)
 
     @property
     def link(self) -> SerialLink:
@@ -135,9 +137,20 @@ class PtuHead:
         self.motion = Motion(*(max(1, link.query_int(op)) for op in ("PS", "TS", "PA", "TA")))
         pl, pu, tl, tu = (max(1, link.query_int(op)) for op in ("PL", "PU", "TL", "TU"))
         self.speed_bounds = SpeedBounds((pl, max(pl, pu)), (tl, max(tl, tu)))
+        self.base_speeds = (self._base_speed("PB"), self._base_speed("TB"))
         self.read_position()
         self._axes = (pan, tilt)
         return pan, tilt
+
+    def _base_speed(self, op: str) -> int:
+        """``PB``/``TB``; 0 (ramps from rest, the slower assumption) if the head has none."""
+        try:
+            return max(0, self._link.query_int(op))
+        except DeviceFault as err:
+            if err.code != p.ErrorCode.UNKNOWN_COMMAND:
+                raise
+            log.info("%s does not know %s: timing its moves from rest", self.name, op)
+            return 0
 
     def _read_limits(self) -> tuple[AxisUnits, AxisUnits]:
         link = self._link
@@ -153,10 +166,13 @@ class PtuHead:
         pan, tilt = self.axes
         bounds = self._bounds()
         m = self.motion
+        pb, tb = self.base_speeds
         return HeadTiming(
-            AxisTiming(m.pan_speed, m.pan_accel, pan.deg_per_pos, max(m.pan_speed, bounds.pan[1])),
             AxisTiming(
-                m.tilt_speed, m.tilt_accel, tilt.deg_per_pos, max(m.tilt_speed, bounds.tilt[1])
+                m.pan_speed, m.pan_accel, pan.deg_per_pos, max(m.pan_speed, bounds.pan[1]), pb
+            ),
+            AxisTiming(
+                m.tilt_speed, m.tilt_accel, tilt.deg_per_pos, max(m.tilt_speed, bounds.tilt[1]), tb
             ),
             settle_s,
             measure_s,

@@ -41,7 +41,8 @@ LATE_REPLY_WAITS = 2.0
 
 # Commands whose repetition cannot change the outcome (queries, absolute settings, waits).
 IDEMPOTENT_OPS = frozenset(
-    {"PP", "TP", "PS", "TS", "PA", "TA", "PU", "PL", "TU", "TL", "PR", "TR", "PN", "PX", "TN"}
+    {"PP", "TP", "PS", "TS", "PA", "TA", "PB", "TB", "PU", "PL", "TU", "TL", "PR", "TR", "PN"}
+    | {"PX", "TN"}
     | {"TX", "I", "S", "A", "H", "V", "F", "FT", "FV", "E", "EE", "ED", "L", "LE", "LD"}
     | {"$ID", "$LM", "$LO", "$LF", "$LQ", "$CK", "$RX", "$RQ"}
 )

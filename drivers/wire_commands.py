@@ -34,7 +34,7 @@ class CommandError(ProtocolError):
 
 # Commands that take an optional signed integer argument (set) or none (query).
 SETTABLE_OPS: Final = frozenset(
-    {"PP", "TP", "PO", "TO", "PS", "TS", "PA", "TA", "PU", "PL", "TU", "TL"}
+    {"PP", "TP", "PO", "TO", "PS", "TS", "PA", "TA", "PB", "TB", "PU", "PL", "TU", "TL"}
 )
 # Commands that never take an argument: queries, mode switches and actions.
 PLAIN_OPS: Final = frozenset(

@@ -63,15 +63,25 @@ def positions_from_degrees(angle_deg: float, arcsec_per_pos: float) -> int:
     return round(angle_deg * ARCSEC_PER_DEGREE / arcsec_per_pos)
 
 
-def move_time_s(distance_pos: int, speed_pos_s: float, accel_pos_s2: float) -> float:
-    """Duration of a trapezoidal (or triangular) move profile, as the device times moves."""
+def move_time_s(
+    distance_pos: int, speed_pos_s: float, accel_pos_s2: float, base_pos_s: float = 0.0
+) -> float:
+    """Duration of a trapezoidal (or triangular) move profile, as the device times moves.
+
+    ``base_pos_s`` is the base (start-up) speed ``PB``/``TB``: the axis jumps to it at once and
+    ramps only above it (docs/protocol.md section 7); 0 ramps from rest.
+    """
     d = abs(distance_pos)
     if d == 0:
         return 0.0
-    ramp = speed_pos_s * speed_pos_s / accel_pos_s2
-    if d >= ramp:
-        return d / speed_pos_s + speed_pos_s / accel_pos_s2
-    return 2.0 * math.sqrt(d / accel_pos_s2)
+    vb = min(max(base_pos_s, 0.0), speed_pos_s)
+    if vb >= speed_pos_s:
+        return d / speed_pos_s
+    ramps = (speed_pos_s * speed_pos_s - vb * vb) / accel_pos_s2
+    if d >= ramps:
+        return d / speed_pos_s + (speed_pos_s - vb) ** 2 / (accel_pos_s2 * speed_pos_s)
+    peak = math.sqrt(vb * vb + accel_pos_s2 * d)
+    return 2.0 * d / (peak + vb)  # = 2 (peak - vb) / accel, without the cancellation
 
 
 # --------------------------------------------------------------------------------------------

@@ -2,13 +2,15 @@
 
 An operator pays for head time, not for points, so a planner needs the time of a plan in the
 head's own units. This model predicts it from what the head reports at connect (``PS``/``TS``
-speeds, ``PA``/``TA`` accelerations, ``PR``/``TR`` resolution, ``PU``/``TU`` speed bounds) and
-the two figures no command reports (settle and measurement time), with the timing rules of
-docs/protocol.md section 7:
+speeds, ``PA``/``TA`` accelerations, ``PB``/``TB`` base speeds, ``PR``/``TR`` resolution,
+``PU``/``TU`` speed bounds) and the two figures no command reports (settle and measurement
+time), with the timing rules of docs/protocol.md section 7:
 
-* a move of ``d`` positions at speed ``v`` and acceleration ``a`` takes ``d/v + v/a`` when
-  ``d >= v^2/a`` (trapezoid), else ``2 sqrt(d/a)`` (triangle); pan and tilt move at once and a
-  move ends when the slower axis stands;
+* a move of ``d`` positions at speed ``v``, acceleration ``a`` and base speed ``b`` (the axis
+  jumps to ``min(b, v)`` at once and ramps only above it) takes ``d/v + (v - b)^2/(a v)`` when
+  ``d >= (v^2 - b^2)/a`` (trapezoid), else ``2 (sqrt(b^2 + a d) - b)/a`` (triangle); with
+  ``b = 0`` these are ``d/v + v/a`` and ``2 sqrt(d/a)``; pan and tilt move at once and a move
+  ends when the slower axis stands;
 * stop-and-shoot, per point: the move of one step, the settle time, one measurement; between
   rows, the move to the next row's first point;
 * continuous: a row is one rest-to-rest sweep over its ``(cols - 1) * dp`` positions at the
@@ -40,8 +42,8 @@ from selscan.windows import ScanWindow
 FloatArray = npt.NDArray[np.float64]
 _ARCSEC_PER_DEGREE = 3600.0
 #: The queries whose replies give a head's timing (docs/protocol.md 4): resolution (arc-s per
-#: position), speed, acceleration and upper speed bound of each axis.
-TIMING_QUERIES = ("PR", "TR", "PS", "TS", "PA", "TA", "PU", "TU")
+#: position), speed, acceleration, upper speed bound and base speed of each axis.
+TIMING_QUERIES = ("PR", "TR", "PS", "TS", "PA", "TA", "PU", "TU", "PB", "TB")
 
 
 class ScanMode(enum.IntFlag):
@@ -54,22 +56,29 @@ class ScanMode(enum.IntFlag):
 
 @dataclass(frozen=True)
 class AxisTiming:
-    """One axis as the head reports it: speed ``PS``, acceleration ``PA``, resolution, bound ``PU``.
+    """One axis as the head reports it: speed ``PS``, acceleration ``PA``, resolution, bound
+    ``PU``, base speed ``PB``.
 
     ``top_speed_pos_s`` is the fastest speed the head accepts (its upper speed bound); it only
     enters the lower bound of a plan, never the prediction, which uses the speed in force.
+    ``base_speed_pos_s`` is the speed the axis starts and stops at without a ramp (a PTU's
+    start-up speed); 0, for a head that reports none, ramps from rest (the slower assumption).
     """
 
     speed_pos_s: float
     accel_pos_s2: float
     deg_per_pos: float
     top_speed_pos_s: float | None = None
+    base_speed_pos_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("speed_pos_s", "accel_pos_s2", "deg_per_pos"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"axis {name} must be a positive number, got {value}")
+        base = self.base_speed_pos_s
+        if not (math.isfinite(base) and base >= 0):
+            raise ValueError(f"axis base speed must be a number >= 0, got {base}")
         top = self.top_speed_pos_s
         if top is not None and not (math.isfinite(top) and top >= self.speed_pos_s):
             raise ValueError(
@@ -104,9 +113,12 @@ class AxisTiming:
         d = np.abs(np.asarray(distance_pos, dtype=np.float64))
         v = self.speed_pos_s if cruise_pos_s is None else min(self.speed_pos_s, cruise_pos_s)
         a = self.accel_pos_s2
-        trapezoid = d / v + v / a
-        triangle = 2.0 * np.sqrt(d / a)
-        return np.where(d >= v * v / a, trapezoid, triangle)
+        b = min(self.base_speed_pos_s, v)
+        trapezoid = d / v + (v - b) ** 2 / (a * v)
+        # 2 (sqrt(b^2 + a d) - b) / a, written so that it keeps its digits for small d
+        peak = np.sqrt(b * b + a * d)
+        triangle = np.divide(2.0 * d, peak + b, out=np.zeros_like(d), where=peak + b > 0)
+        return np.where(d >= (v * v - b * b) / a, trapezoid, triangle)
 
 
 @dataclass(frozen=True)
@@ -135,12 +147,14 @@ class HeadTiming:
     ) -> HeadTiming:
         """The timing of a head from its replies to :data:`TIMING_QUERIES` (``{"PS": 1000, ...}``).
 
-        ``PU``/``TU`` may be missing (then the speed in force is the top speed).
+        ``PU``/``TU`` may be missing (then the speed in force is the top speed), and ``PB``/``TB``
+        (then the axes ramp from rest).
 
         Raises
         ------
         ValueError
-            If a query other than ``PU``/``TU`` is missing, or a value is out of range.
+            If a query other than ``PU``/``TU``/``PB``/``TB`` is missing, or a value is out of
+            range.
         """
         missing = [op for op in TIMING_QUERIES[:6] if op not in values]
         if missing:
@@ -153,6 +167,7 @@ class HeadTiming:
                 float(values[f"{prefix}A"]),
                 float(values[f"{prefix}R"]) / _ARCSEC_PER_DEGREE,
                 None if top is None else float(top),
+                float(values.get(f"{prefix}B", 0.0)),
             )
 
         return cls(axis("P"), axis("T"), settle_s, measure_s)

@@ -12,7 +12,10 @@ them fastest by :mod:`selscan.device_time`. Candidates:
 
 The cheapest wins (``given`` on a tie), so the plan is never slower than the strategy's by
 the model, in either mode; every wanted pose is scanned once, some poses between them may be
-too (fine poses at the level's step, so the merged model's points stay the same in kind).
+too (fine poses at the level's step, so the merged model's points stay the same in kind); a
+candidate that would shoot a pose twice is dropped. Poses already ``measured`` at the level's
+step (coarse rows shot at the fine pan step) count as scanned for every candidate but
+``given``.
 """
 
 from __future__ import annotations
@@ -77,6 +80,7 @@ def plan_sweeps(
     start: Pose = (0, 0),
     *,
     columns: bool = False,
+    measured: npt.NDArray[np.int64] | None = None,
 ) -> SweepPlan:
     """The fastest windows, by the model, over every pose of ``windows`` (a level's plan).
 
@@ -93,6 +97,10 @@ def plan_sweeps(
     columns
         Whether the head scans by columns (``$RS`` mode value 4, protocol 1.0 heads that
         accept modes 0..7); without it only row windows are returned.
+    measured
+        Grid indices (n, 2) of poses already shot at this level's step (the coarse rows,
+        shot at the fine pan step): the swept candidates leave them out, the strategy's own
+        windows (``given``) keep them.
 
     Raises
     ------
@@ -102,6 +110,10 @@ def plan_sweeps(
     given = list(windows)
     given_s = plan_time(given, timing, mode, start).seconds
     cells = grid.cells(given)
+    if measured is not None and measured.size and cells.size:
+        cells = cells[~np.isin(_pose_keys(cells), _pose_keys(measured))]
+        if cells.shape[0] == 0:  # every wanted pose is shot already
+            return SweepPlan((), 0.0, given_s, "measured", 0)
     if cells.shape[0] == 0:
         return SweepPlan((), 0.0, given_s, "given", 0)
     steps = (timing.pan.step_pos(grid.pan_step_deg), timing.tilt.step_pos(grid.tilt_step_deg))
@@ -113,6 +125,8 @@ def plan_sweeps(
         candidates[f"rows-{bridge}"] = [grid.window(b) for b in boxes]
     if columns:
         for name, plan in mixed_plans(cells, grid, timing, mode, start).items():
+            if _scans_a_pose_twice(plan, grid):
+                continue  # a column swept through a gap another shape's row scans
             candidates[name] = plan
             candidates[f"{name}-reordered"] = nearest_order(plan, timing, mode, start)
     priced = {k: plan_time(v, timing, mode, start).seconds for k, v in candidates.items()}
@@ -120,6 +134,12 @@ def plan_sweeps(
     chosen = tuple(candidates[shape])
     extra = sum(w.n_points for w in chosen) - int(cells.shape[0])
     return SweepPlan(chosen, priced[shape], given_s, shape, extra)
+
+
+def _scans_a_pose_twice(windows: Sequence[ScanWindow], grid: FineGrid) -> bool:
+    """Whether two of ``windows`` share a pose (a plan must shoot each pose once)."""
+    total = sum(w.n_points for w in windows)
+    return bool(windows) and int(grid.cells(list(windows)).shape[0]) < total
 
 
 @dataclass(frozen=True)
@@ -187,16 +207,18 @@ def sweep_regions(
     *,
     columns: bool = False,
     max_rays: int | None = None,
+    measured: npt.NDArray[np.int64] | None = None,
 ) -> RegionSweeps:
     """The strategy's ``plan`` scanned by the fastest sweeps of its poses (:func:`plan_sweeps`).
 
     Every pose a region wanted is scanned once, in windows owned by regions (the merged model
     keeps its levels, region ids and steps); poses swept through between them are fine poses
     of the level too. A sweep plan firing more than ``max_rays`` (a points budget) is not
-    used: the strategy's windows are kept, in the strategy's order.
+    used: the strategy's windows are kept, in the strategy's order. ``measured`` poses (see
+    :func:`plan_sweeps`) count as scanned.
     """
     given = [pw.window for pw in plan.windows]
-    sweep = plan_sweeps(given, grid, timing, mode, start, columns=columns)
+    sweep = plan_sweeps(given, grid, timing, mode, start, columns=columns, measured=measured)
     if sweep.shape == "given" or (max_rays is not None and sweep.n_points > max_rays):
         kept = SweepPlan(tuple(given), sweep.given_seconds, sweep.given_seconds, "given", 0)
         return RegionSweeps(plan, kept)

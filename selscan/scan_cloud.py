@@ -57,6 +57,36 @@ class ScanCloud:
         """Samples with a return."""
         return np.asarray(np.isfinite(self.points).all(axis=1), dtype=bool)
 
+    def every_nth_column(self, n: int, pan_origin_deg: float) -> ScanCloud:
+        """The samples on every ``n``-th pan step from ``pan_origin_deg``, as a raster at ``n``
+        times the pan step would have shot them (same order, same tilt step).
+
+        A continuous coarse row shot at the fine pan step costs what one at the coarse step
+        does; the strategies still read the coarse grid they were designed for.
+
+        Raises
+        ------
+        ValueError
+            If ``n`` is below 1, or a sample lies between the scan's pan steps.
+        """
+        if n < 1:
+            raise ValueError(f"every {n}th column: n must be at least 1")
+        index = (self.pan_deg - pan_origin_deg) / self.step_deg
+        whole = np.rint(index)
+        if self.pan_deg.size and np.abs(index - whole).max() > 1e-6:
+            raise ValueError("a sample lies between the scan's pan steps")
+        keep = whole.astype(np.int64) % n == 0
+        tilt_step = self.step_deg if self.tilt_step_deg is None else self.tilt_step_deg
+        return replace(
+            self,
+            step_deg=self.step_deg * n,
+            pan_deg=self.pan_deg[keep],
+            tilt_deg=self.tilt_deg[keep],
+            range_m=self.range_m[keep],
+            points=self.points[keep],
+            tilt_step_deg=tilt_step,
+        )
+
     def at_level(self, level: int, roi_id: int, windows: tuple[ScanWindow, ...]) -> ScanCloud:
         """The same samples as a part of the merged model: its level, region and windows."""
         return replace(self, level=level, roi_id=roi_id, windows=windows)

@@ -90,6 +90,35 @@ class FineGrid:
             return np.zeros((0, 2), dtype=np.int64)
         return np.unique(np.concatenate(parts), axis=0)
 
+    def poses_of(self, window: ScanWindow) -> IntArray:
+        """The (pan, tilt) grid indices of every pose of a window whose steps are whole
+        multiples of the grid's (a coarse raster shot at this level's pan step), shape (n, 2).
+
+        Raises
+        ------
+        ValueError
+            If a step is not a whole multiple of the grid's, or a corner is off the grid.
+        """
+        ratios = []
+        for step, grid_step in (
+            (window.pan_step_deg, self.pan_step_deg),
+            (window.tilt_step_deg, self.tilt_step_deg),
+        ):
+            ratio = step / grid_step
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > _SNAP:
+                raise ValueError(
+                    f"step {step:g} deg is not a whole multiple of the grid's {grid_step:g} deg"
+                )
+            ratios.append(round(ratio))
+        p0 = self._index(window.pan_min_deg, self.pan_origin_deg, self.pan_step_deg)
+        t0 = self._index(window.tilt_min_deg, self.tilt_origin_deg, self.tilt_step_deg)
+        pp, tt = np.meshgrid(
+            p0 + ratios[0] * np.arange(window.n_cols),
+            t0 + ratios[1] * np.arange(window.n_rows),
+            indexing="xy",
+        )
+        return np.column_stack([pp.ravel(), tt.ravel()]).astype(np.int64)
+
     def window(self, box: Box) -> ScanWindow:
         """The row-sweep window of a box (pan lo, pan hi, tilt lo, tilt hi in indices)."""
         p_lo, p_hi, t_lo, t_hi = box

@@ -2,8 +2,10 @@
 
 Positions are PTU "positions" (integer steps of ``resolution_arcsec``). Motion follows a
 trapezoidal velocity profile from rest to rest, which is what a stepper controller with a
-constant acceleration does; the emulator's clock (see :mod:`sim_device.device`) adds the time
-this profile takes, so ``device_seconds`` is what a real head would need.
+constant acceleration does: the axis jumps to its base (start-up) speed at once and ramps at
+its acceleration only above it, as a PTU does; the emulator's clock (see
+:mod:`sim_device.device`) adds the time this profile takes, so ``device_seconds`` is what a
+real head would need.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ class AxisConfig:
     resolution_arcsec: float = FACTORY.pan_resolution_arcsec
     speed: int = FACTORY.speed_pos_s
     acceleration: int = FACTORY.accel_pos_s2
+    base_speed: int = FACTORY.base_speed_pos_s
     upper_speed: int = FACTORY.speed_upper_pos_s
     lower_speed: int = FACTORY.speed_lower_pos_s
 
@@ -68,21 +71,24 @@ TILT_D46 = AxisConfig(
 )
 
 
-def move_seconds(distance: float, speed: float, acceleration: float) -> float:
+def move_seconds(distance: float, speed: float, acceleration: float, base: float = 0.0) -> float:
     """Time of a rest-to-rest move of ``distance`` positions (trapezoidal profile).
 
-    ``speed`` is the cruise speed (positions/s), ``acceleration`` in positions/s^2. Below the
-    distance needed to reach cruise speed the profile is a triangle.
+    ``speed`` is the cruise speed (positions/s), ``acceleration`` in positions/s^2, ``base``
+    the base (start-up) speed: the axis jumps to ``min(base, speed)`` at once and ramps only
+    above it. Below the distance needed to reach cruise speed the profile is a triangle.
     """
     d = abs(distance)
     if d == 0:
         return 0.0
-    if acceleration <= 0:
+    vb = min(max(base, 0.0), speed)
+    if acceleration <= 0 or vb >= speed:
         return d / speed
-    ramp = speed * speed / acceleration
-    if d >= ramp:
-        return d / speed + speed / acceleration
-    return 2.0 * math.sqrt(d / acceleration)
+    ramps = (speed * speed - vb * vb) / acceleration
+    if d >= ramps:
+        return d / speed + (speed - vb) ** 2 / (acceleration * speed)
+    peak = math.sqrt(vb * vb + acceleration * d)
+    return 2.0 * d / (peak + vb)  # = 2 (peak - vb) / acceleration, without the cancellation
 
 
 class Axis:
@@ -102,6 +108,7 @@ class Axis:
         self.target = 0
         self.speed = self.config.speed
         self.acceleration = self.config.acceleration
+        self.base_speed = self.config.base_speed
         self.upper_speed = self.config.upper_speed
         self.lower_speed = self.config.lower_speed
         self.pending: int | None = None
@@ -121,7 +128,9 @@ class Axis:
         start = self.position_at(now_s)
         self._start_pos = start
         self._start_s = now_s
-        self._end_s = now_s + move_seconds(target - start, self.speed, self.acceleration)
+        self._end_s = now_s + move_seconds(
+            target - start, self.speed, self.acceleration, self.base_speed
+        )
         self.target = target
         return hit
 
@@ -144,6 +153,12 @@ class Axis:
         """Put the axis at rest at ``position`` at ``now_s`` (after a move timed elsewhere)."""
         self.position = self.target = self._start_pos = position
         self._start_s = self._end_s = now_s
+
+    def move_s(self, distance: float, speed: float | None = None) -> float:
+        """Time of a move of ``distance`` positions under this axis' settings (``speed``: a
+        lower cruise speed, as a continuous sweep slowed to the shot rate)."""
+        cruise = self.speed if speed is None else speed
+        return move_seconds(distance, cruise, self.acceleration, self.base_speed)
 
     def position_at(self, now_s: float) -> int:
         """Position at device time ``now_s`` (linear between start and end: good enough)."""

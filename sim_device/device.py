@@ -51,7 +51,7 @@ from drivers.protocol import (
     encode_reply,
     parse_command,
 )
-from sim_device.axis import PAN_D46, TILT_D46, Axis, AxisConfig, move_seconds
+from sim_device.axis import PAN_D46, TILT_D46, Axis, AxisConfig
 from sim_device.factory import FACTORY
 from sim_device.faults import FaultInjector
 from sim_device.raster import RasterJob, ShotSource, Timing, wire_shots
@@ -95,11 +95,12 @@ class DeviceConfig:
 class _Settings:
     """What ``DS`` saves, ``DR`` restores, ``DF`` resets and power-up applies.
 
-    Per axis (pan, tilt): speed, acceleration, lower and upper speed bound; then the modes.
+    Per axis (pan, tilt): speed, acceleration, lower and upper speed bound, base speed; then
+    the modes.
     """
 
-    pan: tuple[int, int, int, int]
-    tilt: tuple[int, int, int, int]
+    pan: tuple[int, int, int, int, int]
+    tilt: tuple[int, int, int, int, int]
     slaved: bool = False
     limits: bool = True
     echo: bool = False
@@ -111,8 +112,8 @@ class _Settings:
         return cls(_axis_factory(pan), _axis_factory(tilt))
 
 
-def _axis_factory(cfg: AxisConfig) -> tuple[int, int, int, int]:
-    return (cfg.speed, cfg.acceleration, cfg.lower_speed, cfg.upper_speed)
+def _axis_factory(cfg: AxisConfig) -> tuple[int, int, int, int, int]:
+    return (cfg.speed, cfg.acceleration, cfg.lower_speed, cfg.upper_speed, cfg.base_speed)
 
 
 _Handler = Callable[[Command], list[bytes]]
@@ -239,15 +240,22 @@ class EmulatedScanner:
 
     def _apply(self, settings: _Settings) -> None:
         for axis, values in ((self.pan, settings.pan), (self.tilt, settings.tilt)):
-            axis.speed, axis.acceleration, axis.lower_speed, axis.upper_speed = values
+            axis.speed, axis.acceleration, axis.lower_speed, axis.upper_speed = values[:4]
+            axis.base_speed = values[4]
         self._slaved = settings.slaved
         self._limits = settings.limits
         self._echo = settings.echo
         self._verbose = settings.verbose
 
     def _current(self) -> _Settings:
-        def values(axis: Axis) -> tuple[int, int, int, int]:
-            return (axis.speed, axis.acceleration, axis.lower_speed, axis.upper_speed)
+        def values(axis: Axis) -> tuple[int, int, int, int, int]:
+            return (
+                axis.speed,
+                axis.acceleration,
+                axis.lower_speed,
+                axis.upper_speed,
+                axis.base_speed,
+            )
 
         return _Settings(
             values(self.pan),
@@ -350,6 +358,8 @@ class EmulatedScanner:
             "TS": lambda c: self._speed(self.tilt, c),
             "PA": lambda c: self._accel(self.pan, c),
             "TA": lambda c: self._accel(self.tilt, c),
+            "PB": lambda c: self._base(self.pan, c),
+            "TB": lambda c: self._base(self.tilt, c),
             "PU": lambda c: self._bound(self.pan, c, upper=True),
             "TU": lambda c: self._bound(self.tilt, c, upper=True),
             "PL": lambda c: self._bound(self.pan, c, upper=False),
@@ -462,6 +472,19 @@ class EmulatedScanner:
         axis.acceleration = c.arg
         return self._ok()
 
+    def _base(self, axis: Axis, c: Command) -> list[bytes]:
+        """``PB``/``TB``: the base (start-up) speed, 0 .. the upper speed bound."""
+        name = axis.config.name
+        if c.arg is None:
+            return self._ok(axis.base_speed, f"Current {name} base speed is")
+        if not 0 <= c.arg <= axis.upper_speed:
+            raise CommandError(
+                ErrorCode.SPEED_OUT_OF_RANGE,
+                f"Allowable {name} base speed is 0 to {axis.upper_speed}",
+            )
+        axis.base_speed = c.arg
+        return self._ok()
+
     def _bound(self, axis: Axis, c: Command, upper: bool) -> list[bytes]:
         """``PU``/``PL``/``TU``/``TL``: a speed bound in 1..10000, lower <= upper."""
         name, which = axis.config.name, "upper" if upper else "lower"
@@ -483,6 +506,7 @@ class EmulatedScanner:
             axis.lower_speed = c.arg
         # A speed outside the new bounds is clamped into them.
         axis.speed = min(max(axis.speed, axis.lower_speed), axis.upper_speed)
+        axis.base_speed = min(axis.base_speed, axis.upper_speed)
         return self._ok()
 
     # modes --------------------------------------------------------------------
@@ -519,7 +543,7 @@ class EmulatedScanner:
         self._settle()
         back = 0.0
         for axis in (self.pan, self.tilt):
-            back = max(back, move_seconds(axis.position, axis.speed, axis.acceleration))
+            back = max(back, axis.move_s(axis.position))
             axis.pending = None
         self._now += self.config.homing_s + back
         for axis in (self.pan, self.tilt):

@@ -29,6 +29,9 @@ class FactorySettings:
     tilt_hard_max_pos: int = 700
     speed_pos_s: int = 1000
     accel_pos_s2: int = 2000
+    #: The base (start-up) speed: an axis starts, stops and changes speed below it at once,
+    #: and ramps only above it (PTU-D46 User's Manual v2.14, 4.4.4-4.4.5: 1000 positions/s).
+    base_speed_pos_s: int = 1000
     speed_upper_pos_s: int = 2900
     speed_lower_pos_s: int = 10
     speed_bound_max_pos_s: int = 10000

@@ -27,7 +27,7 @@ from drivers.protocol import (
     RasterMode,
     SampleFrame,
 )
-from sim_device.axis import Axis, move_seconds
+from sim_device.axis import Axis
 from sim_device.rangefinder import Shots
 
 
@@ -210,10 +210,8 @@ class RasterJob:
     def _row_seconds(self, now_s: float, pan0: int, tilt0: int, count: int) -> float:
         """Device time of one line: reach its first point, then shoot along it."""
         reach = max(
-            move_seconds(pan0 - self.pan.position_at(now_s), self.pan.speed, self.pan.acceleration),
-            move_seconds(
-                tilt0 - self.tilt.position_at(now_s), self.tilt.speed, self.tilt.acceleration
-            ),
+            self.pan.move_s(pan0 - self.pan.position_at(now_s)),
+            self.tilt.move_s(tilt0 - self.tilt.position_at(now_s)),
         )
         shot = self.timing.settle_s + self.timing.measure_s
         if self.command.by_columns:
@@ -225,9 +223,9 @@ class RasterJob:
             # passes each grid position, so the reported positions are where they were taken.
             # The cruise speed drops where shots would come faster than the rangefinder's rate.
             cruise = min(float(axis.speed), step_pos / self.timing.measure_s)
-            sweep = move_seconds((count - 1) * step_pos, cruise, axis.acceleration)
+            sweep = axis.move_s((count - 1) * step_pos, cruise)
             return reach + sweep + self.timing.measure_s
-        step = move_seconds(step_pos, axis.speed, axis.acceleration)
+        step = axis.move_s(step_pos)
         return reach + count * shot + (count - 1) * step
 
     def end_frame(self, status: EndStatus) -> EndFrame:

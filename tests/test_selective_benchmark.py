@@ -57,11 +57,9 @@ def _benchmark_points(strategy: str) -> np.ndarray:
     window = svu.coarse_window(mesh, SETUP.coarse_step)
     scanner = svu.Scanner(f"scansim://?scene={SCENE}&seed={SEED}&noise={NOISE}")
     try:
-        coarse, seconds = scanner.raster(window)
-        model = svu.train_maps(coarse, SEED)["GNG"]
-        acquired = svu.selective(
-            scanner, coarse, (window.n_points, seconds), model, strategy, SETUP, {}
-        )
+        shot = svu.coarse_scan(scanner, window, SETUP, svu.first_step(strategy, SETUP))
+        model = svu.train_maps(shot.cloud, SEED)["GNG"]
+        acquired = svu.selective(scanner, shot, model, strategy, SETUP, {})
     finally:
         scanner.close()
     return acquired.points

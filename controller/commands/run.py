@@ -121,6 +121,7 @@ def dry_run(args: argparse.Namespace) -> int:
     Exits 0 with the estimate; ``refused`` says what the budget or the 4-hour guard would
     say of it (the real run would exit 2).
     """
+    from controller.coarse_rows import coarse_raster_on
     from controller.config import check_against_device, load_config
     from controller.errors import CliError, ConfigError
     from controller.exit_codes import ExitCode
@@ -133,12 +134,14 @@ def dry_run(args: argparse.Namespace) -> int:
         driver = driver_from_config(config)
         with driver:
             info = driver.identify()
-            window = check_against_device(config, info).coarse_window
+            grid = check_against_device(config, info)
     except ConfigError as err:
         raise CliError(str(err)) from err
     except ScannerError as err:
         raise CliError(f"{config.driver.url}: {err}", ExitCode.DEVICE) from err
-    estimate = estimate_stage("coarse", [window], info, session_scans(config, info)["coarse"])
+    settings = session_scans(config, info)["coarse"]
+    window, _ = coarse_raster_on(config, grid, info, settings)
+    estimate = estimate_stage("coarse", [window], info, settings)
     refused = None
     try:
         check_stage(estimate, config, 0.0)

@@ -23,6 +23,20 @@ SCENE_WINDOWS = {
 }
 
 
+class AbortAfterCoarse:
+    """A job listener that aborts the session once its coarse stage is summarised (pass
+    ``listeners=[it]`` and ``on_job=it.attach`` to ``start_session``)."""
+
+    job: Any = None
+
+    def attach(self, job: Any) -> None:
+        self.job = job
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] == "stage_summary" and event.get("stage") == "coarse":
+            self.job.request_abort()
+
+
 def scansim_url(scene: str = "door", seed: int = 3, **options: object) -> str:
     query = "&".join([f"scene={scene}", f"seed={seed}", *(f"{k}={v}" for k, v in options.items())])
     return f"scansim://?{query}"

@@ -173,12 +173,12 @@ def test_the_issue_wide_window_is_refused_over_four_device_hours_unless_confirme
     printed = json.loads(out)
     assert code == ExitCode.OK
     assert printed["coarse_rays"] == 2_301_677
-    assert printed["coarse_device_seconds_estimate"] > 40 * 3600
+    assert printed["coarse_device_seconds_estimate"] > 4 * 3600
     assert "over the 4-hour guard" in printed["refused"]
     code, _, err = _selscan(*base, "--out", str(tmp_path / "s"))
     assert code == ExitCode.USAGE
-    assert "coarse stage: 2,301,677 rays, estimated 4" in err
-    assert "h (1" in err
+    hours = printed["coarse_device_seconds_estimate"] / 3600
+    assert f"coarse stage: 2,301,677 rays, estimated {hours:.1f} h (" in err
     assert "over the 4-hour guard; check the window and the coarse step" in err
     assert "run it anyway with --yes" in err
     manifest = json.loads((tmp_path / "s" / "manifest.json").read_text())
@@ -196,18 +196,20 @@ def test_a_stage_over_the_device_time_budget_is_refused_with_its_estimate(tmp_pa
 
 
 def test_a_fine_stage_over_what_is_left_is_refused(tmp_path: Path):
-    # The coarse stage fits. The planner turns what is left into rays at the coarse stage's
-    # seconds per ray, but stop-and-shoot fine rays cost more than continuous coarse ones, so
-    # the fine stage's estimate is more than the rest.
+    # The coarse stage (31.0 device s) fits and leaves 2 s, which the planner turns into rays
+    # at the coarse stage's seconds per ray. The fine stage crawls at 2 deg/s, stop-and-shoot:
+    # the move to any region's first point alone is over what is left, so however the level
+    # is trimmed nothing fits, and the guard refuses it with its estimate.
     config = small_config(
         tmp_path / "s",
-        budget={"device_seconds": 300.0},
-        scan={"fine": {"mode": "stop_and_shoot"}},
+        budget={"device_seconds": 33.0},
+        scan={"fine": {"mode": "stop_and_shoot", "sweep_speed_deg_s": 2.0}},
+        coarse__step_deg=1.0,
     )
     outcome = start_session(config)
     assert outcome.exit_code == ExitCode.USAGE
     assert "fine stage: " in str(outcome.error)
-    assert "left of the device-time budget (300 s" in str(outcome.error)
+    assert "left of the device-time budget (33 s" in str(outcome.error)
     assert outcome.result["points_coarse"] > 0
 
 
@@ -215,7 +217,7 @@ def test_a_fine_stage_over_what_is_left_is_trimmed_to_the_regions_that_fit(tmp_p
     # Six regions, the first (by value) the largest. At the points the coarse stage's time per
     # ray allows, the stop-and-shoot plan is over what is left; planned again with fewer rays,
     # the largest goes over budget, the others are scanned, and the session ends in budget.
-    budget = 170.0
+    budget = 50.0
     out = tmp_path / "s"
     stop_and_shoot = {"fine": {"mode": "stop_and_shoot"}}
     config = small_config(
@@ -232,7 +234,8 @@ def test_a_fine_stage_over_what_is_left_is_trimmed_to_the_regions_that_fit(tmp_p
         == "done"
     )
     free = json.loads((free_out / "plans" / "level-1.json").read_text())
-    assert len(free["rois"]) > len(plan["rois"]) > 0
+    assert len(plan["rois"]) > 0
+    assert sum(r["points"] for r in plan["rois"]) < sum(r["points"] for r in free["rois"])
     assert plan["over_budget"] == [free["rois"][0]["roi_id"]]
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     fine = [e for e in events if e["kind"] == "estimate" and e.get("stage") == "fine"]

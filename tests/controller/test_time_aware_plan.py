@@ -11,7 +11,7 @@ import pytest
 from controller.records import plan_from_json, plan_to_json, window_from_dict
 from controller.session import resume_session, start_session
 from selscan.sweep_plan import FineGrid
-from tests.controller.session_helpers import assert_same_model, small_config
+from tests.controller.session_helpers import AbortAfterCoarse, assert_same_model, small_config
 
 
 def _session(out: Path, planner: str) -> dict[str, Any]:
@@ -111,12 +111,14 @@ def test_a_session_aborted_inside_a_column_window_resumes_to_the_same_model(
 ) -> None:
     config = {"coarse__step_deg": 1.0}
     whole = tmp_path / "whole"
-    assert start_session(small_config(whole, **config)).state == "done"
+    assert start_session(small_config(whole, "figurine", **config)).state == "done"
     plan = _plan(whole)
     assert any(w.get("by_columns") for r in plan["rois"] for w in r["windows"])
     cut = tmp_path / "cut"
     trigger = _AbortInColumnWindow()
-    outcome = start_session(small_config(cut, **config), listeners=[trigger], on_job=trigger.attach)
+    outcome = start_session(
+        small_config(cut, "figurine", **config), listeners=[trigger], on_job=trigger.attach
+    )
     assert outcome.state == "aborted"
     assert trigger.blocks == 2
     again = resume_session(cut)
@@ -136,23 +138,14 @@ def test_a_session_stored_before_the_new_settings_resumes_as_it_began(tmp_path: 
     assert start_session(small_config(whole, coarse__step_deg=1.0, **old_ways)).state == "done"
     cut = tmp_path / "cut"
 
-    class AbortAfterCoarse:
-        job: Any = None
-
-        def attach(self, job: Any) -> None:
-            self.job = job
-
-        def on_job_event(self, event: dict[str, Any]) -> None:
-            if event["kind"] == "stage_summary" and event.get("stage") == "coarse":
-                self.job.request_abort()
-
     trigger = AbortAfterCoarse()
     config = small_config(cut, coarse__step_deg=1.0)  # today's defaults
     assert start_session(config, listeners=[trigger], on_job=trigger.attach).state == "aborted"
     store = SessionStore.open(cut)
     manifest = store.read_manifest()
     assert not (cut / "plans").exists()
-    for section, key in (("gng", "adapt_epochs"), ("fine", "planner"), ("fine", "columns")):
+    old_keys = (("gng", "adapt_epochs"), ("fine", "planner"), ("fine", "columns"))
+    for section, key in (*old_keys, ("coarse", "dense_rows")):
         del manifest["config"][section][key]  # as a selscan without these keys stored it
     manifest["config_digests"] = config_digests(manifest["config"])
     store.write_manifest(manifest)

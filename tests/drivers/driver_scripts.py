@@ -31,12 +31,15 @@ def frame_bytes(*indices: int) -> bytes:
     return b"".join(unhex(VECTORS["frame"][i]["hex"]) for i in indices)
 
 
-#: The speed bound queries after PS TS PA TA, with the factory bounds (10 .. 2900).
+#: The speed bound queries after PS TS PA TA, with the factory bounds (10 .. 2900), then the
+#: base speeds (factory 1000).
 SPEED_BOUNDS = [
     (b"PL ", b"* 10\r\n"),
     (b"PU ", b"* 2900\r\n"),
     (b"TL ", b"* 10\r\n"),
     (b"TU ", b"* 2900\r\n"),
+    (b"PB ", b"* 1000\r\n"),
+    (b"TB ", b"* 1000\r\n"),
 ]
 
 

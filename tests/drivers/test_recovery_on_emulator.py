@@ -61,7 +61,7 @@ def test_a_dropped_link_is_reopened_and_the_raster_resumed() -> None:
 
 
 def test_a_power_cycle_at_a_raised_baud_rate_is_recovered() -> None:
-    rows, driver = _scan(_url("power_cycle_after_s=20"), link_baud=460800)
+    rows, driver = _scan(_url("power_cycle_after_s=5"), link_baud=460800)
     assert rows == list(range(WINDOW.n_rows))
     assert driver.resumes + driver.reconnects >= 1
 

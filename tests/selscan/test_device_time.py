@@ -19,8 +19,11 @@ from selscan.device_time import (
 from selscan.windows import ScanWindow
 
 RES = 185.1428 / 3600  # degrees per position of the factory head
-#: The factory head of docs/protocol.md section 2.
+#: The factory head of docs/protocol.md section 2 with no base speed (its axes ramp from rest),
+#: the case whose figures are easiest to compute by hand.
 FACTORY = HeadTiming(AxisTiming(1000, 2000, RES, 2900), AxisTiming(1000, 2000, RES, 2900))
+#: The same head at the top speed with its factory base speed, 1000 positions/s.
+BASED = HeadTiming(AxisTiming(2900, 2000, RES, 2900, 1000), AxisTiming(2900, 2000, RES, 2900, 1000))
 SS, CONT, SERP = 0, int(ScanMode.CONTINUOUS), int(ScanMode.CONTINUOUS | ScanMode.SERPENTINE)
 
 
@@ -42,6 +45,41 @@ def test_moves_are_trapezoids_or_triangles() -> None:
     assert float(axis.move_s(2)) == pytest.approx(2 * math.sqrt(0.001))
     # Both profiles agree where they meet (v^2 / a = 500 positions).
     assert float(axis.move_s(500)) == pytest.approx(2 * math.sqrt(500 / 2000))
+
+
+def test_moves_start_at_the_base_speed_and_ramp_above_it() -> None:
+    axis = BASED.pan
+    # 40 positions: a triangle from 1000 to sqrt(1000^2 + 2000 * 40), and back.
+    assert float(axis.move_s(40)) == pytest.approx(2 * (math.sqrt(1000**2 + 80000) - 1000) / 2000)
+    # The ramps from 1000 to 2900 cover (2900^2 - 1000^2) / 2000 = 3705 positions; past that
+    # the move cruises, and what the ramps lose is (v - b)^2 / (a v).
+    assert float(axis.move_s(5000)) == pytest.approx(5000 / 2900 + 1900**2 / (2000 * 2900))
+    assert float(axis.move_s(3705)) == pytest.approx(2 * (2900 - 1000) / 2000)
+    # At or below the base speed a move needs no ramp.
+    slow = AxisTiming(800, 2000, RES, 2900, 1000)
+    assert float(slow.move_s(400)) == pytest.approx(0.5)
+    # A sweep capped at the shot rate ramps only from the base speed to that cap.
+    assert float(axis.move_s(600, 2000)) == pytest.approx(
+        2 * (math.sqrt(1000**2 + 2000 * 600) - 1000) / 2000
+    )
+
+
+@given(
+    st.floats(0, 1e5),
+    st.floats(1, 1e4),
+    st.floats(1, 1e5),
+    st.floats(0, 2e4),
+)
+def test_a_base_speed_never_slows_a_move_and_the_profiles_meet(
+    d: float, v: float, a: float, b: float
+) -> None:
+    based = AxisTiming(v, a, RES, None, b)
+    t = float(based.move_s(d))
+    assert t <= float(AxisTiming(v, a, RES).move_s(d)) * (1 + 1e-12) + 1e-12
+    assert t >= d / v * (1 - 1e-12)
+    # The trapezoid and the triangle give the same time where they meet.
+    edge = (v * v - min(b, v) ** 2) / a
+    assert float(based.move_s(edge)) == pytest.approx(float(based.move_s(edge * (1 + 1e-9))))
 
 
 def test_a_one_by_one_window_at_the_head_costs_one_shot() -> None:
@@ -159,6 +197,9 @@ def test_timing_from_the_heads_replies() -> None:
     assert (timing.tilt.speed_pos_s, timing.tilt.accel_pos_s2) == (800, 3000)
     assert timing.pan.top_speed == 2900
     assert HeadTiming.from_queries(replies).pan.top_speed == 1000
+    assert HeadTiming.from_queries(replies).pan.base_speed_pos_s == 0  # none read: from rest
+    based = HeadTiming.from_queries(replies | {"PB": 1000, "TB": 400})
+    assert (based.pan.base_speed_pos_s, based.tilt.base_speed_pos_s) == (1000, 400)
     with pytest.raises(ValueError, match="needs the replies to PA"):
         HeadTiming.from_queries({k: v for k, v in replies.items() if k != "PA"})
 
@@ -173,5 +214,7 @@ def test_bad_input_is_refused_with_the_reason() -> None:
         AxisTiming(0, 2000, RES)
     with pytest.raises(ValueError, match="top speed"):
         AxisTiming(1000, 2000, RES, 500)
+    with pytest.raises(ValueError, match="base speed"):
+        AxisTiming(1000, 2000, RES, None, -1)
     with pytest.raises(ValueError, match="measurement time"):
         HeadTiming(FACTORY.pan, FACTORY.tilt, measure_s=0)

@@ -345,8 +345,9 @@ def test_default_rule_beats_uniform_at_equal_points_on_the_door(tmp_path):
             pts = points_from_polar(*cols)
             return pts[np.isfinite(pts).all(axis=1)]
 
-        # whole positions per step: the count nearest the selective model's
-        k = 20 * math.sqrt(int(outcome.result["points_coarse"]) / selective.shape[0])
+        # whole positions per step: the count nearest the selective model's (a uniform raster
+        # at the coarse step says how the count scales; the session's coarse rows hold more)
+        k = 20 * math.sqrt(uniform(coarse).shape[0] / selective.shape[0])
         tries = [uniform(n * res) for n in {math.floor(k), math.ceil(k)}]
         same = min(tries, key=lambda c: abs(math.log(c.shape[0] / selective.shape[0])))
     finally:

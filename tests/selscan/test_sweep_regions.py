@@ -91,3 +91,60 @@ def test_every_wanted_pose_is_scanned_by_a_region_that_wanted_poses_there(
     assert seconds == pytest.approx(swept.sweep.seconds)
     assert seconds <= plan_time([w for _, w in windows], FACTORY, mode).seconds + 1e-9
     assert np.isfinite(seconds)
+
+
+#: Coarse rows every 5 grid rows, shot at the grid's own pan step (as a continuous coarse raster
+#: shoots them when that is free), over the whole area the tests plan in.
+COARSE_ROWS = ScanWindow(
+    GRID.pan_origin_deg - 20 * GRID.pan_step_deg,
+    GRID.pan_origin_deg + 100 * GRID.pan_step_deg,
+    GRID.tilt_origin_deg - 10 * GRID.tilt_step_deg,
+    GRID.tilt_origin_deg + 30 * GRID.tilt_step_deg,
+    GRID.pan_step_deg,
+    5 * GRID.tilt_step_deg,
+)
+
+
+def test_the_poses_of_a_coarser_raster_are_grid_indices() -> None:
+    poses = GRID.poses_of(COARSE_ROWS)
+    assert poses.shape == (121 * 9, 2)
+    assert set(np.unique(poses[:, 1])) == set(range(-10, 31, 5))
+    assert (poses[:, 0].min(), poses[:, 0].max()) == (-20, 100)
+    with pytest.raises(ValueError, match="whole multiple"):
+        GRID.poses_of(ScanWindow(0.0, 1.0, 0.0, 1.0, 1.5 * GRID.pan_step_deg, 0.2))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(0, 4), rects), min_size=1, max_size=8),
+    st.sampled_from([0, 1, 3]),
+)
+def test_measured_poses_are_left_out_and_every_other_wanted_pose_is_scanned(
+    windows: list[tuple[int, ScanWindow]], mode: int
+) -> None:
+    plan = _plan(windows)
+    measured = GRID.poses_of(COARSE_ROWS)
+    swept = sweep_regions(plan, GRID, FACTORY, mode, measured=measured)
+    chosen = [pw.window for pw in swept.plan.windows]
+    shot = {(int(p), int(t)) for p, t in measured}
+    wanted = _poses([w for _, w in windows])
+    assert _poses(chosen) >= wanted - shot
+    if swept.sweep.shape == "given":  # the strategy's own windows keep every pose
+        assert chosen == [w for _, w in windows]
+    elif swept.sweep.shape == "measured":  # every wanted pose was shot already
+        assert chosen == []
+        assert wanted <= shot
+    else:  # poses a sweep passes through (measured ones too) are its extra poses
+        assert swept.sweep.extra_poses == sum(w.n_points for w in chosen) - len(wanted - shot)
+    seconds = plan_time(chosen, FACTORY, mode).seconds
+    assert seconds <= plan_time([w for _, w in windows], FACTORY, mode).seconds + 1e-9
+
+
+def test_a_band_between_coarse_rows_skips_the_rows_the_coarse_scan_shot() -> None:
+    # A band over grid rows 3..12 crosses coarse rows 5 and 10; rows (not columns: the head
+    # cannot scan by columns here) sweep only the eight rows between.
+    plan = _plan([(0, _box(0, 39, 3, 12))])
+    swept = sweep_regions(plan, GRID, FACTORY, 3, measured=GRID.poses_of(COARSE_ROWS))
+    rows = {t for w in swept.plan.windows for _, t in GRID.cells([w.window])}
+    assert rows == {3, 4, 6, 7, 8, 9, 11, 12}
+    assert swept.sweep.seconds < swept.sweep.given_seconds

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from sim_helpers import ask, decode, drain_stream, end_of
 
 from drivers.protocol import (
@@ -16,6 +18,7 @@ from drivers.protocol import (
     SampleFrame,
     move_time_s,
 )
+from selscan.device_time import AxisTiming
 from selscan.geometry import beam_directions
 from sim_device.axis import move_seconds
 from sim_device.device import DeviceConfig, EmulatedScanner
@@ -78,16 +81,40 @@ def test_limits_disabled_hit_the_hard_stop_with_an_event(head: EmulatedScanner) 
 
 
 def test_move_time_follows_the_documented_profile(head: EmulatedScanner) -> None:
+    ask(head, "PS2900")
     ask(head, "PP2000")
     ask(head, "TP-500")
-    # Both axes move at once: the clock advances by the slower one.
-    expected = max(move_time_s(2000, 1000, 2000), move_time_s(500, 1000, 2000))
+    # Both axes move at once: the clock advances by the slower one. The pan ramps from its
+    # base speed (1000) toward 2900; the tilt, at its factory 1000 = its base, needs no ramp.
+    expected = max(move_time_s(2000, 2900, 2000, 1000), move_time_s(500, 1000, 2000, 1000))
     assert clock(head) == pytest.approx(expected, abs=1e-6)
+    peak = math.sqrt(1000**2 + 2000 * 2000)  # a triangle from the base speed
+    assert expected == pytest.approx(2 * (peak - 1000) / 2000)
     assert move_seconds(2000, 1000, 2000) == pytest.approx(2.5)
     assert move_seconds(100, 1000, 2000) == pytest.approx(2 * math.sqrt(100 / 2000))
+    assert move_seconds(2000, 1000, 2000, base=1000) == pytest.approx(2.0)
+    # Above the ramps' distance: cruise plus what the ramps lose, (v - b)^2 / (a v).
+    assert move_seconds(5000, 2900, 2000, base=1000) == pytest.approx(
+        5000 / 2900 + 1900**2 / (2000 * 2900)
+    )
+
+
+def test_the_base_speed_is_settable_and_times_moves(head: EmulatedScanner) -> None:
+    assert ask(head, "PB") == b"* 1000\r\n"
+    assert ask(head, "PB3000") == b"! E004 Allowable pan base speed is 0 to 2900\r\n"
+    assert ask(head, "PB0") == b"*\r\n"
+    ask(head, "PP1000")
+    assert clock(head) == pytest.approx(1000 / 1000 + 1000 / 2000, abs=1e-6)  # from rest
+    assert ask(head, "PU500") == b"*\r\n"
+    assert ask(head, "TB") == b"* 1000\r\n"
+    assert ask(head, "TU500") == b"*\r\n"
+    assert ask(head, "TB") == b"* 500\r\n"  # never above the upper speed bound
+    assert ask(head, "DF") == b"*\r\n"
+    assert ask(head, "PB") == b"* 1000\r\n"
 
 
 def test_speed_and_acceleration_change_the_timing(head: EmulatedScanner) -> None:
+    assert ask(head, "PB0") == b"*\r\n"
     assert ask(head, "PS500") == b"*\r\n"
     assert ask(head, "PA1000") == b"*\r\n"
     ask(head, "PP1000")
@@ -113,7 +140,7 @@ def test_slaved_moves_wait_for_await(head: EmulatedScanner) -> None:
     assert ask(head, "A") == b"*\r\n"
     assert ask(head, "PP") == b"* 1000\r\n"
     assert ask(head, "TP") == b"* 300\r\n"
-    assert clock(head) == pytest.approx(move_time_s(1000, 1000, 2000), abs=1e-6)
+    assert clock(head) == pytest.approx(move_time_s(1000, 1000, 2000, 1000), abs=1e-6)
 
 
 def test_offsets_add_to_the_target(head: EmulatedScanner) -> None:
@@ -203,7 +230,8 @@ def test_raster_clock_matches_the_timing_rules(head: EmulatedScanner) -> None:
     ask(head, "$LO")
     ask(head, "$RS0,100,10,0,0,1,0")
     drain_stream(head)
-    step = move_time_s(10, 1000, 2000)
+    step = move_time_s(10, 1000, 2000, 1000)  # at the base speed: no ramp
+    assert step == pytest.approx(10 / 1000)
     assert clock(head) == pytest.approx(11 * (0.005 + 0.001) + 10 * step, abs=1e-6)
 
 
@@ -215,28 +243,36 @@ def test_continuous_raster_is_faster_than_stop_and_shoot(wall_laser: Rangefinder
         ask(device, f"$RS0,200,2,0,0,1,{mode}")
         drain_stream(device)
         times.append(device.device_seconds)
-    # 200 positions at the factory 1000 positions/s with 2000 positions/s^2 ramps: reaching
-    # cruise would take 500 positions, so the sweep is a triangle, then the last shot.
-    assert times[1] == pytest.approx(2 * (200 / 2000) ** 0.5 + 0.001, abs=1e-6)
+    # 200 positions at the factory 1000 positions/s, which is the base speed: no ramp, then
+    # the last shot.
+    assert times[1] == pytest.approx(200 / 1000 + 0.001, abs=1e-6)
     assert times[1] < times[0] / 2
 
 
 def test_continuous_sweep_pays_its_ramps(wall_laser: Rangefinder) -> None:
-    """A short sweep is ramp-bound: raising the acceleration shortens it; speed is capped by the
-    rangefinder's 1 kHz (one position per shot caps the sweep at 1000 positions/s)."""
-    times = []
-    for accel in (2000, 100000):
+    """A sweep ramps from the base speed to its cruise: raising the acceleration shortens it,
+    and so does the base speed; the cruise is capped by the rangefinder's 1 kHz (two
+    positions per shot cap the sweep at 2000 positions/s)."""
+    times = {}
+    for accel, base in ((2000, 1000), (100000, 1000), (2000, 0)):
         device = EmulatedScanner(wall_laser)
         ask(device, "$LO")
         ask(device, f"PA{accel}")
+        ask(device, f"PB{base}")
         ask(device, "PS2900")
-        ask(device, "$RS0,20,1,0,0,1,1")
+        ask(device, "$RS0,600,2,0,0,1,1")
         drain_stream(device)
-        times.append(device.device_seconds)
-    # 20 positions at a cruise of 1000 positions/s (the shot rate): a triangle at 2000
-    # positions/s^2 (2 sqrt(20/2000)), a trapezoid at 100000 (20/1000 + 1000/100000).
-    assert times[0] == pytest.approx(2 * (20 / 2000) ** 0.5 + 0.001, abs=1e-6)
-    assert times[1] == pytest.approx(20 / 1000 + 1000 / 100000 + 0.001, abs=1e-6)
+        times[accel, base] = device.device_seconds
+    # 600 positions toward a cruise of 2000 positions/s: at 2000 positions/s^2 the ramps from
+    # 1000 would need 1500 positions, so a triangle; at 100000 a trapezoid; from rest (PB0) a
+    # triangle from 0. Each plus the last shot.
+    peak = math.sqrt(1000**2 + 2000 * 600)
+    assert times[2000, 1000] == pytest.approx(2 * (peak - 1000) / 2000 + 0.001, abs=1e-6)
+    assert times[100000, 1000] == pytest.approx(
+        600 / 2000 + 1000**2 / (100000 * 2000) + 0.001, abs=1e-6
+    )
+    assert times[2000, 0] == pytest.approx(2 * math.sqrt(600 / 2000) + 0.001, abs=1e-6)
+    assert times[100000, 1000] < times[2000, 1000] < times[2000, 0]
 
 
 def test_commands_during_a_stream(head: EmulatedScanner) -> None:
@@ -358,3 +394,17 @@ def test_injected_storage_fault_for_saving_commands(wall_laser: Rangefinder) -> 
     assert ask(device, "@(460800,0,F)").startswith(b"! E202")
     assert device.baud == 115200
     assert ask(device, "DS") == b"*\r\n"
+
+
+@given(
+    st.integers(-20000, 20000),
+    st.integers(1, 10000),
+    st.integers(1, 100000),
+    st.integers(0, 10000),
+)
+def test_the_head_the_host_and_the_model_time_a_move_alike(d: int, v: int, a: int, b: int) -> None:
+    """Three implementations on purpose (firmware, driver, planner): they must not drift."""
+    device = move_seconds(d, v, a, base=b)
+    assert move_time_s(d, v, a, b) == pytest.approx(device, rel=1e-12, abs=1e-12)
+    model = AxisTiming(v, a, RES_DEG, None, b).move_s(d)
+    assert float(model) == pytest.approx(device, rel=1e-12, abs=1e-12)

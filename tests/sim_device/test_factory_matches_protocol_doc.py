@@ -70,6 +70,7 @@ def documented() -> dict[str, float]:
         "tilt_hard_max_pos": hard[3],
         "speed_pos_s": _numbers(value["speed"])[0],
         "accel_pos_s2": _numbers(value["acceleration"])[0],
+        "base_speed_pos_s": _numbers(value["base speed"])[0],
         "speed_lower_pos_s": bounds[0],
         "speed_upper_pos_s": bounds[1],
         "speed_bound_max_pos_s": bound_range[1],
@@ -106,6 +107,8 @@ def test_the_host_assumes_only_documented_values(documented: dict[str, float]) -
         ("PA", "accel_pos_s2"),
         ("PU", "speed_upper_pos_s"),
         ("PL", "speed_lower_pos_s"),
+        ("PB", "base_speed_pos_s"),
+        ("TB", "base_speed_pos_s"),
     ],
 )
 def test_the_head_answers_the_documented_value(

@@ -92,8 +92,8 @@ def test_command_fault_is_a_device_fault_then_the_head_works() -> None:
 
 def test_power_cycle_mid_raster_is_recovered_or_reported(reference: list[SampleBlock]) -> None:
     """The driver may resume by itself (laser back on) or raise DeviceFault naming the row."""
-    # The window takes about 95 device seconds: the head dies a third of the way through.
-    faults = FaultConfig(power_cycle_after_s=30.0)
+    # The window takes about 7.6 device seconds: the head dies a third of the way through.
+    faults = FaultConfig(power_cycle_after_s=2.5)
     with emulator("scansim", "figurine", faults=faults, name="power-cycle") as emu:
         got: list[SampleBlock] = []
         reported = ""

@@ -1,0 +1,107 @@
+"""Continuous coarse rows shot at the fine pan step (``[coarse] dense_rows``), emulated.
+
+The shots cost no head time, the strategies see the coarse grid they always saw, the merged
+model keeps every shot, and level 1 leaves out the poses those rows measured.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controller.session import resume_session, start_session
+from tests.controller.session_helpers import (
+    AbortAfterCoarse,
+    assert_same_model,
+    merged_arrays,
+    small_config,
+)
+
+RES = 185.1428 / 3600
+#: Steps of whole positions where the fine one divides the coarse one (20 and 5 positions).
+STEPS = {"coarse__step_deg": 20 * RES, "fine__step_deg": 5 * RES}
+
+
+def _run(out: Path, **overrides: Any) -> dict[str, Any]:
+    outcome = start_session(small_config(out, **{**STEPS, **overrides}))
+    assert outcome.state == "done", outcome.error
+    return json.loads((out / "manifest.json").read_text())
+
+
+def _coarse_window(out: Path) -> dict[str, Any]:
+    return json.loads((out / "rasters" / "coarse" / "window.json").read_text())
+
+
+def _plan(out: Path) -> dict[str, Any]:
+    return json.loads((out / "plans" / "level-1.json").read_text())
+
+
+def test_dense_rows_are_free_keep_the_selection_and_skip_measured_poses(tmp_path: Path) -> None:
+    dense, plain = tmp_path / "dense", tmp_path / "plain"
+    m_dense, m_plain = _run(dense), _run(plain, coarse__dense_rows=False)
+    w_dense, w_plain = _coarse_window(dense), _coarse_window(plain)
+    assert w_plain["pan_step_deg"] == w_plain["tilt_step_deg"]
+    assert w_dense["pan_step_deg"] * 4 == w_plain["pan_step_deg"]
+    assert w_dense["tilt_step_deg"] == w_plain["tilt_step_deg"]
+    c_dense, c_plain = m_dense["stages"]["coarse"], m_plain["stages"]["coarse"]
+    # Four times the shots for at most 1 % more head time (here: none).
+    assert c_dense["rays"] > 3.9 * c_plain["rays"]
+    assert c_dense["device_seconds"] <= c_plain["device_seconds"] * 1.01
+    # The strategy saw the same coarse grid: the same regions, with the same values.
+    regions = [[(r["roi_id"], r["value"]) for r in _plan(out)["rois"]] for out in (dense, plain)]
+    assert regions[0] == regions[1]
+    # Every coarse-row shot is in the model or was shot again by a fine window.
+    model = merged_arrays(dense)
+    coarse = model["level"] == 0
+    assert int(coarse.sum()) > int((merged_arrays(plain)["level"] == 0).sum())
+    # Level 1 rescans fewer poses, and the whole session costs less head time.
+    assert sum(r["points"] for r in _plan(dense)["rois"]) < sum(
+        r["points"] for r in _plan(plain)["rois"]
+    )
+    assert m_dense["device_seconds"] < m_plain["device_seconds"]
+    tilts = np.unique(np.round(model["tilt"][coarse] / RES)).astype(int)
+    assert np.all((tilts - tilts.min()) % 20 == 0)  # coarse points lie on coarse rows only
+
+
+def test_stop_and_shoot_coarse_rows_stay_at_the_coarse_step(tmp_path: Path) -> None:
+    # Each stop-and-shoot shot costs a step and a settle: denser rows would not be free.
+    out = tmp_path / "s"
+    _run(out, scan={"coarse": {"mode": "stop_and_shoot"}})
+    window = _coarse_window(out)
+    assert window["pan_step_deg"] == window["tilt_step_deg"]
+
+
+def test_a_session_cut_after_its_dense_coarse_rows_resumes_to_the_same_model(
+    tmp_path: Path,
+) -> None:
+    whole = tmp_path / "whole"
+    _run(whole)
+
+    cut = tmp_path / "cut"
+    trigger = AbortAfterCoarse()
+    config = small_config(cut, **STEPS)
+    assert start_session(config, listeners=[trigger], on_job=trigger.attach).state == "aborted"
+    again = resume_session(cut)
+    assert again.state == "done", again.error
+    assert _coarse_window(cut) == _coarse_window(whole)
+    assert _plan(cut) == _plan(whole)
+    assert_same_model(cut, whole)
+
+
+def test_steps_that_do_not_divide_get_a_note_naming_the_coarse_step_that_would(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "s"
+    outcome = start_session(small_config(out, coarse__step_deg=1.0, fine__step_deg=0.25))
+    assert outcome.state == "done", outcome.error
+    window = _coarse_window(out)
+    assert window["pan_step_deg"] == window["tilt_step_deg"]  # 19 positions, and 5 for fine
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    notes = [e["message"] for e in events if e["kind"] == "note"]
+    assert any(
+        "does not divide the coarse one (19)" in n and "coarse step of 20 positions" in n
+        for n in notes
+    ), notes
