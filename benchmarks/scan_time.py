@@ -92,11 +92,13 @@ class TimedScanner(svu.Scanner):
         else:
             self.timing = self.info.timing
         self.head_timing, self.mode_bits, self.pose = self.timing, mode, (0, 0)
+        self.settings = svu.session_settings(self.info, mode)  # once as_a_session applies it
 
     def as_a_session(self) -> None:
         """Run the rasters as a session with no ``[scan]`` table does in this mode: the top
         speed, the head's own acceleration (the timing follows)."""
         settings = svu.session_settings(self.info, self.mode_bits)
+        self.settings = settings
         self.driver.set_scan(settings)
         self.timing = self.head_timing = timing_under(self.timing, settings)
 
@@ -623,7 +625,8 @@ def heads_intro(rows: Sequence[HeadRow]) -> str:
         "session's default), with row windows only (planner "
         "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 2, value 4, "
         "docs/protocol.md 6.1); shape: the candidate the model chose; extra poses: fine poses "
-        "swept through besides the wanted ones. All include the coarse raster, measured on "
+        "swept through besides the wanted ones. All include the coarse raster (here at the "
+        "coarse step, so that every plan is of the same wanted poses), measured on "
         "the emulator's clock; model / device is the time-aware plan's prediction over its "
         "measurement. Bound: `lower_bound` of the session's rasters (coarse and fine). Floor: "
         "the coarse raster plus every wanted fine pose at the fine sweep's speed "
@@ -676,14 +679,18 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, converged GNG map, the "
-        "time-aware fine plan), coarse raster included. Both clouds of a row scan as a session "
+        "time-aware fine plan), coarse raster included; in continuous mode its rows are shot "
+        "at the fine pan step (`[coarse] dense_rows`: free, and the fine level skips those "
+        "poses). Both clouds of a row scan as a session "
         "does: at the top speed `PU` (2900 positions/s, 149.1 deg/s) with the head's factory "
-        "acceleration (2000 positions/s^2), in stop-and-shoot (`$RS` mode 0) or continuous "
+        "acceleration (2000 positions/s^2) and base speed (1000 positions/s: an axis starts "
+        "and stops at it without a ramp), in stop-and-shoot (`$RS` mode 0) or continuous "
         "serpentine (mode 3, a session's default). A 1 kHz rangefinder, 5 ms settle. "
         "Device s: the "
         "emulated head's clock (`$CK`), summed over the rasters; model s: "
         "`selscan.device_time.plan_time` of the same rasters in the same order, from what the "
-        "head reports (`PR TR PS TS PA TA PU TU`); worst raster: the largest error of the model "
+        "head reports (`PR TR PS TS PA TA PU TU PB TB`); worst raster: the largest error of "
+        "the model "
         f"on any single raster of the row ({100 * worst:.2g} % over the whole table); moves: "
         "the model's share of the device "
         "seconds spent moving to each raster's first point and between its rows (the rest is "
