@@ -58,13 +58,14 @@ SECTION = "## Scan time"
 NOISE = svu.NOISE_LEVELS["tau"]
 STRATEGY = "refine_edges"  # the default rule of `selscan run`, one level
 MODES = {"stop-and-shoot": 0, "continuous": 3}
-#: Heads of the time-aware comparison (continuous serpentine): speed in positions/s and
-#: acceleration in positions/s^2, set on both axes (``PS``/``TS``, ``PA``/``TA``) at connect.
+#: Heads of the time-aware comparison (continuous serpentine): speed and base speed in
+#: positions/s, acceleration in positions/s^2, set on both axes (``PS``/``TS``, ``PA``/``TA``,
+#: ``PB``/``TB``) at connect. The first is a session's default on the factory head.
 HEADS = {
-    "factory": (1000, 2000),
-    "PA 20000": (1000, 20000),
-    "PA 100000": (1000, 100000),
-    "fastest: PS 2900, PA 100000": (2900, 100000),
+    "session: PS 2900, PA 2000": (2900, 2000, 1000),
+    "PA 20000": (2900, 20000, 1000),
+    "PA 100000": (2900, 100000, 1000),
+    "no base speed: PB 0, PA 2000": (2900, 2000, 0),
 }
 #: The time-aware planner with row windows only, and with column windows too.
 PLANNERS = {"rows": False, "rows + columns": True}
@@ -73,16 +74,18 @@ PLANNERS = {"rows": False, "rows + columns": True}
 class TimedScanner(svu.Scanner):
     """The benchmark's scanner in a raster mode, logging every raster and its device seconds."""
 
-    def __init__(self, url: str, mode: int, head: tuple[int, int] | None = None) -> None:
+    def __init__(self, url: str, mode: int, head: tuple[int, int, int] | None = None) -> None:
         self.log: list[tuple[ScanWindow, float]] = []
         self.driver = create_driver("serial", url, {"mode": mode})
         self.info = self.driver.open()
         self.limits = limits_of(self.info)
         if head is not None:  # the head's own commands, as an operator's tool would send them
             link = self.driver._require_link()  # type: ignore[attr-defined]
-            speed, accel = head
+            speed, accel, base = head
             for op, value in zip(
-                ("PS", "TS", "PA", "TA"), (speed, speed, accel, accel), strict=True
+                ("PS", "TS", "PA", "TA", "PB", "TB"),
+                (speed, speed, accel, accel, base, base),
+                strict=True,
             ):
                 link.exchange(Command(op, value))
             queried = {op: link.query_float(op) for op in TIMING_QUERIES}
@@ -271,7 +274,7 @@ def measure_heads(
 def _timed_row(
     label: tuple[str, str, str],
     url: str,
-    settings: tuple[int, int],
+    settings: tuple[int, int, int],
     window: ScanWindow,
     windows: tuple[ScanWindow, ...],
     origin: GridOrigin,
@@ -616,11 +619,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def heads_intro(rows: Sequence[HeadRow]) -> str:
     """What the time-aware table holds, and what it says."""
-    heads = ", ".join(f"{k} ({v[0]} positions/s, {v[1]} positions/s^2)" for k, v in HEADS.items())
+    heads = ", ".join(
+        f"{k} ({v[0]} positions/s, {v[1]} positions/s^2, base {v[2]} positions/s)"
+        for k, v in HEADS.items()
+    )
     text = (
-        "Continuous serpentine only, on four heads set with `PS`/`TS` and `PA`/`TA` through "
-        f"the driver's link before anything moves: {heads}. Rule's windows: the fine windows "
-        'as the strategy plans them (`[fine] planner = "strategy"`); time-aware: the same '
+        "Continuous serpentine only, on four heads set with `PS`/`TS`, `PA`/`TA` and `PB`/`TB` "
+        f"through the driver's link before anything moves: {heads}. Rule's windows: the fine "
+        'windows as the strategy plans them (`[fine] planner = "strategy"`); time-aware: the same '
         "wanted poses planned by `selscan.fine_sweeps.plan_sweeps` for that head (a "
         "session's default), with row windows only (planner "
         "`rows`) or with column windows too (`rows + columns`: `$RS` mode bit 2, value 4, "
