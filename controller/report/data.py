@@ -23,6 +23,7 @@ from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
 from selscan.roi import RoiDetection, detect_regions
+from selscan.windows import ScanWindow
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -83,6 +84,8 @@ class SessionView:
     merged_level: IntArray | None = None
     merged_damaged: bool = False
     damaged: list[str] = field(default_factory=list)
+    #: The coarse raster as the head shot it (its rows may be at the fine pan step).
+    coarse_window: ScanWindow | None = None
 
 
 def load_session(root: Path) -> SessionView:
@@ -128,6 +131,7 @@ def load_session(root: Path) -> SessionView:
     view = SessionView(
         root, manifest, coarse, len(raster), _map_view(store, manifest, coarse, damaged)
     )
+    view.coarse_window = raster.window
     view.plans = _plans(store, damaged)
     view.fine = _fine_clouds(store, offset, damaged)
     try:

@@ -50,6 +50,17 @@ def _segments(nodes: FloatArray, edges: np.ndarray) -> FloatArray:
     return np.stack([nodes[e[:, 0]], nodes[e[:, 1]]], axis=1)
 
 
+def _coarse_steps(view: SessionView) -> str:
+    """How the coarse raster was shot: its step, or its rows' spacing and shot spacing."""
+    w = view.coarse_window
+    if w is None:
+        step = view.manifest.get("config", {}).get("coarse", {}).get("step_deg")
+        return f", {step:g} deg step" if isinstance(step, int | float) else ""
+    if abs(w.pan_step_deg - w.tilt_step_deg) < 1e-9:
+        return f", {w.pan_step_deg:.4g} deg step"
+    return f", rows {w.tilt_step_deg:.4g} deg apart, shot every {w.pan_step_deg:.4g} deg"
+
+
 def coarse_figure(view: SessionView) -> FigureSpec:
     """The coarse cloud, coloured by range from the scanner (Fig. 2a, 4a)."""
     from matplotlib import colormaps
@@ -57,12 +68,11 @@ def coarse_figure(view: SessionView) -> FigureSpec:
     rng = np.linalg.norm(view.coarse, axis=1)
     lo, hi = float(rng.min()), float(rng.max())
     colours = colormaps["viridis_r"]((rng - lo) / max(hi - lo, 1e-12))[:, :3]
-    step = view.manifest.get("config", {}).get("coarse", {}).get("step_deg")
     return FigureSpec(
         "coarse",
         "Coarse scan",
         f"{view.coarse.shape[0]} points with a return out of {view.coarse_rays} rays"
-        + (f", {step:g} deg step" if isinstance(step, int | float) else "")
+        + _coarse_steps(view)
         + ", coloured by range.",
         (PointLayer(view.coarse, np.asarray(colours, dtype=np.float64)),),
         colorbar=ColorBar("viridis_r", lo, hi, "range (m)"),

@@ -105,3 +105,15 @@ def test_steps_that_do_not_divide_get_a_note_naming_the_coarse_step_that_would(
         "does not divide the coarse one (19)" in n and "coarse step of 20 positions" in n
         for n in notes
     ), notes
+
+
+def test_the_report_says_how_the_coarse_rows_were_shot(tmp_path: Path) -> None:
+    from controller.report.data import load_session
+    from controller.report.figures import coarse_figure
+
+    dense, plain = tmp_path / "dense", tmp_path / "plain"
+    _run(dense)
+    _run(plain, coarse__dense_rows=False)
+    caption = coarse_figure(load_session(dense)).caption
+    assert f"rows {20 * RES:.4g} deg apart, shot every {5 * RES:.4g} deg" in caption
+    assert f", {20 * RES:.4g} deg step" in coarse_figure(load_session(plain)).caption
