@@ -117,3 +117,21 @@ def test_the_report_says_how_the_coarse_rows_were_shot(tmp_path: Path) -> None:
     caption = coarse_figure(load_session(dense)).caption
     assert f"rows {20 * RES:.4g} deg apart, shot every {5 * RES:.4g} deg" in caption
     assert f", {20 * RES:.4g} deg step" in coarse_figure(load_session(plain)).caption
+
+
+def test_a_rebuild_without_the_head_remakes_the_dense_row_model_byte_for_byte(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "s"
+    _run(out)
+    merged = out / "merged.ply"
+    original = merged.read_bytes()
+    merged.unlink()
+    (out / "plans" / "level-1.json").unlink()  # planned again from the stored dense rows
+
+    def no_head(config: Any) -> Any:
+        raise AssertionError("the rebuild asked for the head's driver")
+
+    outcome = resume_session(out, rebuild=True, driver_factory=no_head)
+    assert outcome.state == "done", outcome.error
+    assert merged.read_bytes() == original
