@@ -6,8 +6,10 @@ fastest are rarely the strategy's rectangles. This planner prices every choice w
 :mod:`selscan.device_time`:
 
 1. **rows**: on each fine row the wanted runs are joined into one sweep across a gap when
-   sweeping through the gap costs less than stopping and starting again (a ramp at the factory
-   acceleration is worth hundreds of positions of cruise); the gap's poses are scanned too,
+   sweeping through the gap costs less than stopping and starting again (on a head without a
+   base speed a ramp at the factory acceleration is worth hundreds of positions of cruise;
+   with the PTU's 1000 positions/s base speed a stop and a start cost little, and gaps are
+   rarely bridged); the gap's poses are scanned too,
    fine-level poses at the same step;
 2. **bands**: a row's sweep is linked to the overlapping sweep of the row below, and each such
    chain is cut, by dynamic programming over its rows, into windows whose rows share the union
