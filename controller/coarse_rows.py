@@ -9,8 +9,9 @@ read the coarse grid they were designed for (every ``k``-th column,
 poses those rows measured (:func:`selscan.fine_sweeps.plan_sweeps`, ``measured``).
 
 ``[coarse] dense_rows = true`` (the default) asks for it; it applies when the coarse stage
-scans continuously, the fine pan step divides the coarse one, and the device-time model
-prices the denser raster within :data:`FREE_SHOTS` of the coarse one.
+scans continuously, the fine pan step divides the coarse one, the device-time model prices the
+denser raster within :data:`FREE_SHOTS` of the coarse one, and no ``[budget] points`` is set
+(a points budget counts every ray, so the free shots would spend it).
 """
 
 from __future__ import annotations
@@ -33,6 +34,18 @@ FREE_SHOTS = 0.01
 free: its shots must not slow its rows."""
 
 
+def _asked(config: SessionConfig, grid: SessionGrid, settings: ScanSettings) -> bool:
+    """Whether the session wants dense rows and could have them: asked for, a continuous coarse
+    stage, a fine level, and no points budget (which counts every ray fired, so free shots
+    would still spend it)."""
+    return bool(
+        config.coarse.dense_rows
+        and settings.mode == CONTINUOUS
+        and grid.fine_steps
+        and config.budget.points is None
+    )
+
+
 def dense_row_factor(
     config: SessionConfig,
     grid: SessionGrid,
@@ -45,9 +58,7 @@ def dense_row_factor(
     cost cannot be checked and the rows stay at the coarse step). Both rasters are priced from
     the rest pose, so the answer depends on the config and the head only.
     """
-    if not (config.coarse.dense_rows and settings.mode == CONTINUOUS and grid.fine_steps):
-        return 1
-    if timing is None:
+    if not _asked(config, grid, settings) or timing is None:
         return 1
     coarse = grid.coarse_window
     fine = grid.fine_steps[0].pan_deg
@@ -65,7 +76,7 @@ def dense_row_factor(
 def dividing_note(config: SessionConfig, grid: SessionGrid, settings: ScanSettings) -> str | None:
     """What to tell an operator whose steps keep the coarse rows at the coarse step only
     because the fine pan step does not divide the coarse one (None otherwise)."""
-    if not (config.coarse.dense_rows and settings.mode == CONTINUOUS and grid.fine_steps):
+    if not _asked(config, grid, settings):
         return None
     res = grid.pan_resolution_deg
     if res <= 0:

@@ -135,3 +135,11 @@ def test_a_rebuild_without_the_head_remakes_the_dense_row_model_byte_for_byte(
     outcome = resume_session(out, rebuild=True, driver_factory=no_head)
     assert outcome.state == "done", outcome.error
     assert merged.read_bytes() == original
+
+
+def test_a_points_budget_keeps_the_coarse_rows_at_the_coarse_step(tmp_path: Path) -> None:
+    # A points budget counts every ray fired: free shots would still spend it.
+    out = tmp_path / "s"
+    _run(out, budget={"points": 100_000})
+    window = _coarse_window(out)
+    assert window["pan_step_deg"] == window["tilt_step_deg"]
