@@ -374,6 +374,10 @@ class SessionStore:
         path = self.raster_dir(key) / f"time-{first_row:05d}-{n:03d}.json"
         write_json_atomic(path, {"first_row": first_row, "device_seconds": device_seconds})
 
+    def read_window(self, key: RasterKey) -> ScanWindow:
+        """The window a raster was begun with (raises DamagedFileError if unreadable)."""
+        return self._read_window(key)
+
     def _read_window(self, key: RasterKey) -> ScanWindow:
         path = self.raster_dir(key) / "window.json"
         try:

@@ -51,6 +51,7 @@ def collect(session_dir: Path) -> dict[str, object]:
         result["merged"] = None
     return {
         **result,
+        "coarse_shots_deg": _coarse_shots_deg(store),
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
@@ -63,6 +64,23 @@ def collect(session_dir: Path) -> dict[str, object]:
         "damaged": damaged,
         "rebuild": bad_merged is not None,
     }
+
+
+def _coarse_shots_deg(store: Any) -> float | None:
+    """The pan step the coarse raster was shot at, where it differs from its row spacing (its
+    rows shot at the fine pan step); None otherwise, or if it is not begun or unreadable."""
+    from controller.session_keys import RasterKey
+    from controller.store import DamagedFileError
+
+    if not store.raster_begun(RasterKey.COARSE):
+        return None
+    try:
+        window = store.read_window(RasterKey.COARSE)
+    except (DamagedFileError, OSError):
+        return None  # counted as damaged with the raster's other files
+    if abs(window.pan_step_deg - window.tilt_step_deg) < 1e-9:
+        return None
+    return float(window.pan_step_deg)
 
 
 def _axis_steps(pan: float, tilt: float) -> str:
@@ -108,7 +126,11 @@ def handle(args: argparse.Namespace) -> int:
     print(f"device      {status['device'] or '(not connected yet)'}")
     if status["grid"]:
         config = SessionStore(args.session_dir).read_manifest().get("config", {})
-        for line in grid_lines(status["grid"], config):  # type: ignore[arg-type]
+        lines = grid_lines(status["grid"], config)  # type: ignore[arg-type]
+        shots = status["coarse_shots_deg"]
+        if shots is not None:  # under the coarse line
+            lines.insert(1, f"            its rows shot every {shots:.6g} deg (dense rows)")
+        for line in lines:
             print(line)
     print(
         f"points      {status['points_coarse']} coarse + {status['points_fine']} fine, "

@@ -143,3 +143,19 @@ def test_a_points_budget_keeps_the_coarse_rows_at_the_coarse_step(tmp_path: Path
     _run(out, budget={"points": 100_000})
     window = _coarse_window(out)
     assert window["pan_step_deg"] == window["tilt_step_deg"]
+
+
+def test_status_says_the_coarse_rows_were_shot_at_the_fine_pan_step(
+    tmp_path: Path, capsys: Any
+) -> None:
+    from controller.cli import main
+
+    dense, plain = tmp_path / "dense", tmp_path / "plain"
+    _run(dense)
+    _run(plain, coarse__dense_rows=False)
+    assert main(["status", str(dense)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("coarse "))
+    assert lines[at + 1].strip() == f"its rows shot every {5 * RES:.6g} deg (dense rows)"
+    assert main(["status", str(plain), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["coarse_shots_deg"] is None
