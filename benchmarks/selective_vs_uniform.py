@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.artifacts import limits_of
-from controller.coarse_rows import coarse_raster, dense_row_factor
+from controller.coarse_rows import coarse_raster_on
 from controller.config import GNGConfig, validate_config
 from controller.modelling import train_scan_map
 from controller.stage_time import session_scans, timing_under
@@ -255,8 +255,8 @@ def coarse_scan(
     step = setup.fine_step if level_one_step is None else level_one_step
     fine = AxisSteps(step, step)
     grid = SessionGrid(res, scanner.info.tilt.resolution_deg, window, (fine,))
-    factor = dense_row_factor(validate_config({}), grid, scanner.settings, scanner.head_timing)
-    raster = coarse_raster(grid, factor)
+    config = validate_config({})
+    raster, factor = coarse_raster_on(config, grid, scanner.info, scanner.settings)
     full, seconds = scanner.raster(raster)
     cloud = full.every_nth_column(factor, raster.pan_min_deg) if factor > 1 else full
     return CoarseScan(cloud, full, raster, seconds, scanner.pose)

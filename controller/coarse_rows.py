@@ -66,7 +66,7 @@ def dense_row_factor(
     k = round(ratio)
     if k < 2 or abs(ratio - k) > 1e-6:
         return 1
-    dense = dataclasses.replace(coarse, pan_step_deg=fine)
+    dense = coarse_raster(grid, k)  # the very raster a session would shoot
     mode = settings.mode_bits
     coarse_s = plan_time([coarse], timing, mode).seconds
     dense_s = plan_time([dense], timing, mode).seconds
