@@ -136,7 +136,8 @@ def range_image(scan: ScanCloud) -> RangeImage:
         return RangeImage(step, step, 0.0, 0.0, none, np.zeros((0, 0, 3)), empty, empty)
     if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
         raise ValueError("the scan has NaN or infinite poses; every sample needs its pan/tilt")
-    pan_step, tilt_step = pose_spacing(pan, step), pose_spacing(tilt, step)
+    tilt_nominal = step if scan.tilt_step_deg is None else float(scan.tilt_step_deg)
+    pan_step, tilt_step = pose_spacing(pan, step), pose_spacing(tilt, tilt_nominal)
     cols = np.rint((pan - pan.min()) / pan_step).astype(np.int64)
     rows = np.rint((tilt - tilt.min()) / tilt_step).astype(np.int64)
     h, w = int(rows.max()) + 1, int(cols.max()) + 1
