@@ -148,6 +148,8 @@ def objects(
     names = list(SCENES) if not quick or only else ["figurine"]
     if not quick:
         names += [f"{family}:{seed}" for family in GENERATED for seed in GENERATED_SEEDS]
+    # Any other seed of a generated kind, when named: objects held out of the benchmark.
+    names += [n for n in only if n not in names and n.partition(":")[0] in GENERATED]
     for name in names:
         if not only or name in only:
             yield name, build_scene(name), f"scene={name}"
@@ -318,11 +320,12 @@ def selective(
     source = coarse
     pose = shot.end
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
-        request = SelectionRequest(origin, scanner.limits, step, margin, 4)
+        grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
+        dense_rows = level == 1 and bool(np.isclose(shot.raster.pan_step_deg, step))
+        rows = shot.full if dense_rows and shot.full is not shot.cloud else None
+        request = SelectionRequest(origin, scanner.limits, step, margin, 4, rows=rows)
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
-        grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
-        dense_rows = np.isclose(shot.raster.pan_step_deg, step)
         measured = grid.poses_of(shot.raster) if dense_rows else None
         windows, pose = planned_windows(planned, grid, scanner, pose, measured)
         if windows not in cache:
@@ -695,7 +698,11 @@ def command_line(args: argparse.Namespace, default: Setup) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one scene, smaller ground truth")
-    parser.add_argument("--objects", default="", help="comma-separated scene/mesh names")
+    parser.add_argument(
+        "--objects",
+        default="",
+        help="comma-separated scene/mesh names; any seed of a generated kind (keys:7)",
+    )
     parser.add_argument("--noise", default="tau,default", help="noise levels: tau, default")
     parser.add_argument(
         "--strategies",

@@ -28,6 +28,7 @@ from selscan.strategies.directed_margins import (
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
+from selscan.strategies.row_hits import thin_cells
 from selscan.strategies.scaled_creases import crease_directions, scaled_crease_cells
 
 
@@ -37,12 +38,15 @@ class RefineEdgesStrategy(RangeCueOptions):
     plus ``max_scale``: the longest crease baseline, in cells; ``peak_creases``: flag a
     crease in one cell, the nearer, not in both cells beside a step; ``directed_margin``: widen
     an edge cell by the margin only toward the neighbours its cue points at, and by
-    ``slack_steps`` fine steps all round, see :mod:`selscan.strategies.directed_margins`)."""
+    ``slack_steps`` fine steps all round, see :mod:`selscan.strategies.directed_margins`;
+    ``thin_parts``: where the request brings the coarse rows shot at the fine pan step, also
+    flag the grid's misses whose row hit something, see :mod:`selscan.strategies.row_hits`)."""
 
     max_scale: int = 4
     peak_creases: bool = False
     directed_margin: bool = False
     slack_steps: int = 1
+    thin_parts: bool = True
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
@@ -55,11 +59,17 @@ class RefineEdgesStrategy(RangeCueOptions):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image)
+        flagged, info = self.edge_cells(image, request.rows)
         return self.plan_cells(scan, image, flagged, request, info)
 
-    def edge_cells(self, image: RangeImage) -> tuple[npt.NDArray[np.bool_], dict[str, Any]]:
-        """The cells of this rule's cues, and the per-cue counts for the session log."""
+    def edge_cells(
+        self, image: RangeImage, rows: ScanCloud | None = None
+    ) -> tuple[npt.NDArray[np.bool_], dict[str, Any]]:
+        """The cells of this rule's cues, and the per-cue counts for the session log.
+
+        ``rows``: the coarse rows as shot, when finer along pan than ``image`` (the request's
+        ``rows``); with ``thin_parts`` their returns between the grid's rays flag cells too.
+        """
         params = self.cue_params()
         cues = range_cues(image, params)
         creases, scale = scaled_crease_cells(
@@ -68,6 +78,10 @@ class RefineEdgesStrategy(RangeCueOptions):
         flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
+        if self.thin_parts and rows is not None:
+            thin = thin_cells(image, rows)
+            counts["thin"] = int((thin & ~flagged).sum())
+            flagged |= thin
         return flagged, {"cues": counts, "crease_baseline_cells": scale}
 
     def edge_widening(

@@ -11,7 +11,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
+from controller import level_plan
 from controller.session import resume_session, start_session
 from tests.controller.session_helpers import (
     AbortAfterCoarse,
@@ -159,3 +161,33 @@ def test_status_says_the_coarse_rows_were_shot_at_the_fine_pan_step(
     assert lines[at + 1].strip() == f"its rows shot every {5 * RES:.6g} deg (dense rows)"
     assert main(["status", str(plain), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["coarse_shots_deg"] is None
+
+
+class _Recording:
+    """A strategy that records what it was given, then selects as ``inner`` does."""
+
+    def __init__(self, inner: Any, seen: list[tuple[Any, Any]]) -> None:
+        self.inner, self.seen, self.name = inner, seen, inner.name
+
+    def select(self, scan: Any, model: Any, request: Any) -> Any:
+        self.seen.append((scan, request.rows))
+        return self.inner.select(scan, model, request)
+
+
+def test_the_strategy_is_handed_every_shot_of_the_dense_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[tuple[Any, Any]] = []
+    real = level_plan.make_strategy
+    monkeypatch.setattr(
+        level_plan, "make_strategy", lambda name, options: _Recording(real(name, options), seen)
+    )
+    manifest = _run(tmp_path / "dense")
+    (scan, rows), *_ = seen
+    assert rows is not None
+    assert rows.pan_deg.size == manifest["stages"]["coarse"]["rays"]
+    assert scan.step_deg == pytest.approx(4 * rows.step_deg)  # the grid: every 4th column
+    seen.clear()
+    _run(tmp_path / "plain", coarse__dense_rows=False)
+    assert seen
+    assert seen[0][1] is None
