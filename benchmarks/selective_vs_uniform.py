@@ -70,6 +70,8 @@ MESH_SIZE_M, MESH_DISTANCE_M = 0.4, 0.6
 NOISE_LEVELS = {"tau": "0.2,0", "default": "0.5,100"}
 #: Seeds of every generated kind (``sim_device.generated_scenes``) the benchmark runs.
 GENERATED_SEEDS = (0, 1, 2)
+#: Seeds held out of design (``--held-out`` adds them): objects no threshold was chosen on.
+HELD_OUT_SEEDS = (3, 4, 5)
 #: ``range_noise_m=auto`` in a rule spec stands for the run's own range noise (its mm part).
 AUTO_NOISE = "range_noise_m=auto"
 DEFAULT_STRATEGY = "gng_edges"
@@ -142,12 +144,14 @@ class ObjectResult:
 
 
 def objects(
-    quick: bool, only: Sequence[str], mesh_dir: Path = MESH_DIR
+    quick: bool, only: Sequence[str], mesh_dir: Path = MESH_DIR, held_out: bool = False
 ) -> Iterator[tuple[str, Mesh, str]]:
-    """(name, mesh in the scanner frame, scansim option naming it) of every object."""
+    """(name, mesh in the scanner frame, scansim option naming it) of every object; with
+    ``held_out``, the held-out seeds of every generated kind too."""
     names = list(SCENES) if not quick or only else ["figurine"]
     if not quick:
-        names += [f"{family}:{seed}" for family in GENERATED for seed in GENERATED_SEEDS]
+        seeds = (*GENERATED_SEEDS, *(HELD_OUT_SEEDS if held_out else ()))
+        names += [f"{family}:{seed}" for family in GENERATED for seed in seeds]
     # Any other seed of a generated kind, when named: objects held out of the benchmark.
     names += [n for n in only if n not in names and n.partition(":")[0] in GENERATED]
     for name in names:
@@ -322,8 +326,8 @@ def selective(
     for level, (step, margin) in enumerate(zip(steps, margins, strict=True), start=1):
         grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
         dense_rows = level == 1 and bool(np.isclose(shot.raster.pan_step_deg, step))
-        rows = shot.full if dense_rows and shot.full is not shot.cloud else None
-        request = SelectionRequest(origin, scanner.limits, step, margin, 4, rows=rows)
+        shots = shot.full if dense_rows and shot.full is not shot.cloud else None
+        request = SelectionRequest(origin, scanner.limits, step, margin, 4, row_shots=shots)
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
         measured = grid.poses_of(shot.raster) if dense_rows else None
@@ -673,6 +677,8 @@ def command_line(args: argparse.Namespace, default: Setup) -> str:
     command = "python benchmarks/selective_vs_uniform.py" + (" --quick" if args.quick else "")
     if args.objects:
         command += f" --objects {args.objects}"
+    if args.held_out:
+        command += " --held-out"
     if args.noise != "tau,default":
         command += f" --noise {args.noise}"
     for flag, value, usual in (
@@ -702,6 +708,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--objects",
         default="",
         help="comma-separated scene/mesh names; any seed of a generated kind (keys:7)",
+    )
+    parser.add_argument(
+        "--held-out",
+        action="store_true",
+        help=f"also seeds {', '.join(map(str, HELD_OUT_SEEDS))} of every generated kind",
     )
     parser.add_argument("--noise", default="tau,default", help="noise levels: tau, default")
     parser.add_argument(
@@ -744,6 +755,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if not setup.fine_pos < setup.coarse_pos:
         parser.error(f"--coarse-pos must exceed the fine step's {setup.fine_pos} positions")
+    if args.quick and args.held_out:
+        parser.error("--held-out adds seeds of the generated kinds, which --quick leaves out")
     register_url_handler()
     strategies = [s for s in args.strategies.split(";") if s]
     for spec in strategies:
@@ -754,13 +767,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"unknown strategy {spec!r}; known: {', '.join(available_strategies())}")
     flags = RunFlags(not args.no_uniform, not args.no_ng)
     only = [o for o in args.objects.split(",") if o]
+    for name in only:  # a misspelt object fails now, not after the others have run
+        if name.partition(":")[0] in GENERATED or name in SCENES:
+            try:
+                build_scene(name)
+            except ValueError as err:
+                parser.error(str(err))
     levels = [n for n in args.noise.split(",") if n]
     started = time.perf_counter()
     sections: list[str] = []
     for level in levels:
         noise = NOISE_LEVELS[level]
         results = []
-        for name, mesh, source in objects(args.quick, only, args.mesh_dir):
+        for name, mesh, source in objects(args.quick, only, args.mesh_dir, args.held_out):
             t0 = time.perf_counter()
             results.append(run_object(name, mesh, source, noise, strategies, setup, flags))
             print(f"# {name} at noise {noise}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
@@ -825,13 +844,18 @@ def intro(setup: Setup, command: str, elapsed: float) -> str:
         "by default (continuous serpentine at the top speed, the head's factory acceleration "
         "and base speed), the coarse rows shot at the first fine level's pan step where that "
         "divides the coarse one (`[coarse] dense_rows`; the rule and the map read every "
-        "fifth column, the coarse grid), each fine level by the time-aware plan of the rule's "
+        "fifth column, the coarse grid, and the rule's `thin_parts` cue every shot), each "
+        "fine level by the time-aware plan of the rule's "
         "poses less those the coarse rows shot "
         "(`selscan.fine_sweeps.sweep_regions`, columns included). `(GNG)`: the session's GNG "
         "map (paper settings, grown to 25 % of the coarse points, then converged); `(NG)`: the "
         "NG baseline map "
         "with as many nodes. `uniform = X`: the uniform raster of the same window whose point "
         "count is nearest X's (whole-position steps, so counts come in quanta of 10-30 %). "
+        "Seeds 3-5 of the generated kinds (`--held-out`) were held out of design: no "
+        "threshold was chosen on them, except that `wire:3` showed the gap the `thin_parts` "
+        "cue closes and its variants were compared there (so `wire:3` is seen, not held out; "
+        "the cue has no threshold of its own). "
         "Completeness and feature completeness at tau = 0.25 % D; FDR = feature density ratio "
         "(1 for uniform sampling). Points are the merged model's (coarse points included); rays "
         "and device seconds are the emulated head's, coarse scan included."

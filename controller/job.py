@@ -459,7 +459,7 @@ class ScanJob:
         self._safe_point()
         previous = self.store.read_plan(PlanKey(level - 1)) if level > 1 else None
         plan_sources = [
-            PlanSource(s.roi_id, s.scan, models[s.roi_id], s.full)
+            PlanSource(s.roi_id, s.scan, models[s.roi_id], row_shots=s.full)
             for s in sources
             if s.roi_id in models
         ]

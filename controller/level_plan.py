@@ -35,14 +35,14 @@ from selscan.sweep_plan import FineGrid
 class PlanSource:
     """A modelled cloud a level selects regions on; ``roi_id`` -1 is the coarse scan.
 
-    ``rows``: every shot of the coarse rows when they were shot at this level's pan step and
+    ``row_shots``: every shot of the coarse rows when they were shot at this level's pan step and
     ``scan`` holds only the coarse columns (:mod:`controller.coarse_rows`); else None.
     """
 
     roi_id: int
     scan: ScanCloud
     model: MapModel
-    rows: ScanCloud | None = None
+    row_shots: ScanCloud | None = None
 
 
 @dataclass(frozen=True)
@@ -197,7 +197,7 @@ def _plan_once(
             budget if len(sources) == 1 else None,
             first_roi_id=next_id,
             fine_tilt_step_deg=step.tilt_deg,
-            rows=src.rows,
+            row_shots=src.row_shots,
         )
         selection = strategy.select(src.scan, src.model, request)
         plans.append(selection.plan)

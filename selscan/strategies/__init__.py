@@ -7,8 +7,8 @@
 - :mod:`selscan.strategies.range_cues`: silhouettes, depth steps and creases of that grid;
 - :mod:`selscan.strategies.scaled_creases`: creases over a baseline the range noise cannot
   bend, so that a fine level still finds them;
-- :mod:`selscan.strategies.row_hits`: thin parts between the grid's columns that coarse rows
-  shot at the fine pan step hit (``thin_parts``);
+- :mod:`selscan.strategies.thin_parts`: thin parts between the grid's columns that coarse
+  rows shot at the fine pan step hit (``thin_parts``);
 - :mod:`selscan.strategies.map_cues`: cues of the GNG map (edges long against their angular
   separation, node curvature) drawn onto the same grid;
 - :mod:`selscan.strategies.cell_regions`: flagged cells -> connected regions -> fine windows;

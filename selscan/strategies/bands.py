@@ -8,7 +8,7 @@ across it (a diagonal pair by ``band_along`` on both axes: its box already spans
 way). Consecutive pairs along an edge overlap, so the bands of one edge join. Creases and
 curvature cells cannot be placed between two samples (a crease is seen as a bend *at* a
 sample): they keep their cell, widened by ``cell_fine_steps`` fine steps, and so do the thin
-cells of :mod:`selscan.strategies.row_hits` (``thin_parts``).
+cells of :mod:`selscan.strategies.thin_parts` (``thin_parts``).
 
 The prototype's w2p3c2 (2 along, 3 across, cells + 2) is the default: margins of 0 or 1 fine
 step lost 3.5-26 points of feature completeness there (``notes/selection.md``). The windows
@@ -30,8 +30,8 @@ from selscan.strategies.curvature import RefineCurvatureStrategy
 from selscan.strategies.curvature_cues import curvature_cells
 from selscan.strategies.range_cues import jump_pairs, miss_pairs, range_cues
 from selscan.strategies.range_image import DIRECTIONS, RangeImage, neighbour, range_image
-from selscan.strategies.row_hits import thin_cells
 from selscan.strategies.scaled_creases import scaled_crease_cells
+from selscan.strategies.thin_parts import thin_cells
 
 BoolArray = npt.NDArray[np.bool_]
 FloatArray = npt.NDArray[np.float64]
@@ -69,8 +69,8 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         edges = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         cells = creases.copy()
         thin = np.zeros_like(cells)
-        if self.thin_parts and request.rows is not None:
-            thin = thin_cells(image, request.rows) & ~edges
+        if self.thin_parts and request.row_shots is not None:
+            thin = thin_cells(image, request.row_shots, self.jump_factor) & ~edges
             cells |= thin
             edges |= thin
         isolated = np.zeros_like(cells)

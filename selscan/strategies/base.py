@@ -40,9 +40,9 @@ class SelectionRequest:
     """Where and how finely the windows of the chosen regions are planned.
 
     The origin and steps are the head's effective ones (:mod:`selscan.device_grid`);
-    ``fine_tilt_step_deg`` is None when the tilt step is the pan step. ``rows`` holds every
-    shot of the scan when it was shot more densely than the strategy's ``scan`` shows: the
-    coarse rows at this level's pan step (``[coarse] dense_rows``), of which ``scan`` holds
+    ``fine_tilt_step_deg`` is None when the tilt step is the pan step. ``row_shots`` holds
+    every shot of the scan when it was shot more densely than the strategy's ``scan`` shows:
+    the coarse rows at this level's pan step (``[coarse] dense_rows``), of which ``scan`` holds
     the coarse columns; None otherwise.
     """
 
@@ -54,7 +54,7 @@ class SelectionRequest:
     budget_points: int | None = None
     first_roi_id: int = 0
     fine_tilt_step_deg: float | None = None
-    rows: ScanCloud | None = None
+    row_shots: ScanCloud | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)

@@ -122,8 +122,8 @@ def range_image(scan: ScanCloud) -> RangeImage:
     Raises
     ------
     ValueError
-        For a non-positive step, NaN poses, or a scan whose extent would make a grid of more
-        than 50 million cells (poses not on one grid of that step).
+        For a non-positive step (pan, or tilt when given), NaN poses, or a scan whose extent
+        would make a grid of more than 50 million cells (poses not on one grid of that step).
     """
     step = float(scan.step_deg)
     if not (math.isfinite(step) and step > 0):
@@ -137,6 +137,8 @@ def range_image(scan: ScanCloud) -> RangeImage:
     if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
         raise ValueError("the scan has NaN or infinite poses; every sample needs its pan/tilt")
     tilt_nominal = step if scan.tilt_step_deg is None else float(scan.tilt_step_deg)
+    if not (math.isfinite(tilt_nominal) and tilt_nominal > 0):
+        raise ValueError(f"the scan's tilt step must be a positive number, got {tilt_nominal}")
     pan_step, tilt_step = pose_spacing(pan, step), pose_spacing(tilt, tilt_nominal)
     cols = np.rint((pan - pan.min()) / pan_step).astype(np.int64)
     rows = np.rint((tilt - tilt.min()) / tilt_step).astype(np.int64)

@@ -28,8 +28,8 @@ from selscan.strategies.directed_margins import (
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
-from selscan.strategies.row_hits import thin_cells
 from selscan.strategies.scaled_creases import crease_directions, scaled_crease_cells
+from selscan.strategies.thin_parts import thin_cells
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,8 @@ class RefineEdgesStrategy(RangeCueOptions):
     an edge cell by the margin only toward the neighbours its cue points at, and by
     ``slack_steps`` fine steps all round, see :mod:`selscan.strategies.directed_margins`;
     ``thin_parts``: where the request brings the coarse rows shot at the fine pan step, also
-    flag the grid's misses whose row hit something, see :mod:`selscan.strategies.row_hits`)."""
+    flag the cells of runs of row returns that hold no grid shot, see
+    :mod:`selscan.strategies.thin_parts`)."""
 
     max_scale: int = 4
     peak_creases: bool = False
@@ -59,16 +60,16 @@ class RefineEdgesStrategy(RangeCueOptions):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image, request.rows)
+        flagged, info = self.edge_cells(image, request.row_shots)
         return self.plan_cells(scan, image, flagged, request, info)
 
     def edge_cells(
-        self, image: RangeImage, rows: ScanCloud | None = None
+        self, image: RangeImage, row_shots: ScanCloud | None = None
     ) -> tuple[npt.NDArray[np.bool_], dict[str, Any]]:
         """The cells of this rule's cues, and the per-cue counts for the session log.
 
-        ``rows``: the coarse rows as shot, when finer along pan than ``image`` (the request's
-        ``rows``); with ``thin_parts`` their returns between the grid's rays flag cells too.
+        ``row_shots``: the coarse rows as shot, when finer along pan than ``image`` (the
+        request's ``row_shots``); with ``thin_parts`` the thin runs among them flag cells too.
         """
         params = self.cue_params()
         cues = range_cues(image, params)
@@ -78,8 +79,9 @@ class RefineEdgesStrategy(RangeCueOptions):
         flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
-        if self.thin_parts and rows is not None:
-            thin = thin_cells(image, rows)
+        counts["thin"] = 0
+        if self.thin_parts and row_shots is not None:
+            thin = thin_cells(image, row_shots, self.jump_factor)
             counts["thin"] = int((thin & ~flagged).sum())
             flagged |= thin
         return flagged, {"cues": counts, "crease_baseline_cells": scale}

@@ -1,7 +1,8 @@
 """Continuous coarse rows shot at the fine pan step (``[coarse] dense_rows``), emulated.
 
-The shots cost no head time, the strategies see the coarse grid they always saw, the merged
-model keeps every shot, and level 1 leaves out the poses those rows measured.
+The shots cost no head time, the strategies see the coarse grid they always saw (and every
+shot beside it, for the thin parts between its columns), the merged model keeps every shot,
+and level 1 leaves out the poses those rows measured.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ def test_dense_rows_are_free_keep_the_selection_and_skip_measured_poses(tmp_path
     # Four times the shots for at most 1 % more head time (here: none).
     assert c_dense["rays"] > 3.9 * c_plain["rays"]
     assert c_dense["device_seconds"] <= c_plain["device_seconds"] * 1.01
-    # The strategy saw the same coarse grid: the same regions, with the same values.
+    # The strategy saw the same coarse grid: the same regions, with the same values (the door
+    # has no part thinner than a coarse step, so the thin-parts cue adds none: tested apart).
     regions = [[(r["roi_id"], r["value"]) for r in _plan(out)["rois"]] for out in (dense, plain)]
     assert regions[0] == regions[1]
     # Every coarse-row shot is in the model or was shot again by a fine window.
@@ -170,7 +172,7 @@ class _Recording:
         self.inner, self.seen, self.name = inner, seen, inner.name
 
     def select(self, scan: Any, model: Any, request: Any) -> Any:
-        self.seen.append((scan, request.rows))
+        self.seen.append((scan, request.row_shots))
         return self.inner.select(scan, model, request)
 
 
@@ -191,3 +193,18 @@ def test_the_strategy_is_handed_every_shot_of_the_dense_rows(
     _run(tmp_path / "plain", coarse__dense_rows=False)
     assert seen
     assert seen[0][1] is None
+
+
+def test_only_the_first_level_is_handed_the_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[tuple[Any, Any]] = []
+    real = level_plan.make_strategy
+    monkeypatch.setattr(
+        level_plan, "make_strategy", lambda name, options: _Recording(real(name, options), seen)
+    )
+    _run(tmp_path / "two", levels=2, fine__step_deg=10 * RES)  # level 2: 5 positions
+    first, *later = seen
+    assert first[1] is not None
+    assert later  # the second level selected on the first level's clouds, without rows
+    assert all(rows is None for _, rows in later)

@@ -22,10 +22,21 @@ def test_rows_far_apart_in_tilt_are_neighbours_in_the_image(
     tilt_step = ratio * pan_step
     pan = np.tile(np.arange(cols) * pan_step, rows)
     tilt = np.repeat(-1.0 + np.arange(rows) * tilt_step, cols)
-    rng = np.full(pan.size, 2.0)
-    scan = ScanCloud(pan_step, pan, tilt, rng, points_from_polar(pan, tilt, rng), tilt_step)
+    range_m = np.full(pan.size, 2.0)
+    points = points_from_polar(pan, tilt, range_m)
+    scan = ScanCloud(pan_step, pan, tilt, range_m, points, tilt_step)
     image = range_image(scan)
     assert image.shape == (rows, cols)
     assert image.measured.all()
     assert image.tilt_step_deg == pytest.approx(tilt_step)
     assert image.pan_step_deg == pytest.approx(pan_step)
+
+
+@pytest.mark.parametrize("tilt_step", [0.0, -0.5, float("nan")])
+def test_a_bad_tilt_step_is_named(tilt_step: float) -> None:
+    pan = np.array([0.0, 0.1])
+    tilt = np.zeros(2)
+    range_m = np.ones(2)
+    scan = ScanCloud(0.1, pan, tilt, range_m, points_from_polar(pan, tilt, range_m), tilt_step)
+    with pytest.raises(ValueError, match="tilt step"):
+        range_image(scan)
