@@ -176,14 +176,20 @@ class _Recording:
         return self.inner.select(scan, model, request)
 
 
-def test_the_strategy_is_handed_every_shot_of_the_dense_rows(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    seen: list[tuple[Any, Any]] = []
+@pytest.fixture
+def seen(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, Any]]:
+    """(scan, row_shots) of every selection the sessions of a test make, in order."""
+    calls: list[tuple[Any, Any]] = []
     real = level_plan.make_strategy
     monkeypatch.setattr(
-        level_plan, "make_strategy", lambda name, options: _Recording(real(name, options), seen)
+        level_plan, "make_strategy", lambda name, options: _Recording(real(name, options), calls)
     )
+    return calls
+
+
+def test_the_strategy_is_handed_every_shot_of_the_dense_rows(
+    tmp_path: Path, seen: list[tuple[Any, Any]]
+) -> None:
     manifest = _run(tmp_path / "dense")
     (scan, rows), *_ = seen
     assert rows is not None
@@ -196,13 +202,8 @@ def test_the_strategy_is_handed_every_shot_of_the_dense_rows(
 
 
 def test_only_the_first_level_is_handed_the_rows(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, seen: list[tuple[Any, Any]]
 ) -> None:
-    seen: list[tuple[Any, Any]] = []
-    real = level_plan.make_strategy
-    monkeypatch.setattr(
-        level_plan, "make_strategy", lambda name, options: _Recording(real(name, options), seen)
-    )
     _run(tmp_path / "two", levels=2, fine__step_deg=10 * RES)  # level 2: 5 positions
     first, *later = seen
     assert first[1] is not None
