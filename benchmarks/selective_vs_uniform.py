@@ -212,6 +212,13 @@ class Scanner:
     def close(self) -> None:
         self.driver.close()
 
+    def stand_at(self, pose: Pose) -> None:
+        """Move the head to ``pose`` (positions) uncounted: a level's rasters start where a
+        session's previous stage left it, not where another cloud of the benchmark did."""
+        t = self.head_timing
+        self.driver.move_to(pose[0] * t.pan.deg_per_pos, pose[1] * t.tilt.deg_per_pos)
+        self.pose = pose
+
     def raster(self, window: ScanWindow) -> tuple[ScanCloud, float]:
         """One raster: its cloud (misses included) and its device seconds."""
         before = self.driver.device_seconds()
@@ -331,8 +338,10 @@ def selective(
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
         measured = grid.poses_of(shot.raster) if dense_rows else None
+        start = pose
         windows, pose = planned_windows(planned, grid, scanner, pose, measured)
         if windows not in cache:
+            scanner.stand_at(start)  # where the session's previous stage left the head
             cache[windows] = [scanner.raster(w) for w in windows]
         fine = cache[windows]
         parts += [c.at_level(level, 0, (w,)) for (c, _), w in zip(fine, windows, strict=True)]
