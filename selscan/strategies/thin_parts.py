@@ -10,8 +10,9 @@ grid did. A step is what the grid's depth-step cue calls one: farther apart than
 ``jump_factor`` times the *grid's* ray spacing at that range. The rows' own spacing would cut a
 surface seen at a grazing angle into fragments between the grid's columns (measured: 0.4-1.2 %
 more of the dense raster's seconds on six solid objects, no point of feature completeness
-gained); the grid's spacing cuts a bar off the wall behind it and nothing else. The cells its
-returns fall in (the nearest grid column) are flagged and rescanned like a silhouette's.
+gained); the grid's spacing cuts a bar off the wall behind it and little else (at most 0.5 %
+on ten solid objects, ``docs/experiments.md``). The cells a thin run's returns fall in (the
+nearest grid column) are flagged and rescanned like a silhouette's.
 
 A run that holds a grid shot is part of what the grid saw, and its ends are the grid's own
 silhouettes and steps: on solid objects, whose outlines cross many grid columns, the cue adds
