@@ -110,18 +110,31 @@ def silhouette_cells(image: RangeImage) -> BoolArray:
     return out
 
 
+def depth_steps(
+    image: RangeImage,
+    d_row: int,
+    d_col: int,
+    jump_factor: float,
+    spacing_rad: float | None = None,
+) -> BoolArray:
+    """Cells whose neighbour ``(+d_row, +d_col)`` also hit and lies farther from them than
+    ``jump_factor`` times the rays' spacing at the nearer range: a depth step.
+
+    ``spacing_rad`` is the angle that spacing is taken at; by default the angle between the two
+    rays (another, e.g. a coarser grid's step, asks what that grid would call a step).
+    """
+    pts = image.points
+    other = neighbour(pts, d_row, d_col, np.nan)
+    angle = image.offset_rad(d_row, d_col) if spacing_rad is None else spacing_rad
+    with np.errstate(invalid="ignore"):
+        gap = np.linalg.norm(pts - other, axis=2)
+        near = np.fmin(image.range_m, np.linalg.norm(other, axis=2))
+        return np.asarray(gap > jump_factor * near * angle, dtype=bool)
+
+
 def jump_pairs(image: RangeImage, jump_factor: float) -> dict[tuple[int, int], BoolArray]:
     """Per offset: the cell and its neighbour both hit, and farther apart than a step allows."""
-    pts, rng = image.points, image.range_m
-    out: dict[tuple[int, int], BoolArray] = {}
-    with np.errstate(invalid="ignore"):
-        for dr, dc in _offsets():
-            other = neighbour(pts, dr, dc, np.nan)
-            gap = np.linalg.norm(pts - other, axis=2)
-            near = np.fmin(rng, np.linalg.norm(other, axis=2))
-            expected = near * image.offset_rad(dr, dc)
-            out[(dr, dc)] = np.asarray(gap > jump_factor * expected, dtype=bool)
-    return out
+    return {(dr, dc): depth_steps(image, dr, dc, jump_factor) for dr, dc in _offsets()}
 
 
 def _bends(image: RangeImage, jumps: dict[tuple[int, int], BoolArray]) -> list[FloatArray]:

@@ -29,6 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from selscan.scan_cloud import ScanCloud
+from selscan.strategies.range_cues import depth_steps
 from selscan.strategies.range_image import RangeImage, neighbour, range_image
 
 BoolArray = npt.NDArray[np.bool_]
@@ -90,12 +91,7 @@ def thin_runs(
         return out
     hit = image.hit
     h, w = image.shape
-    pts = image.points
-    nxt = neighbour(pts, 0, 1, np.nan)
-    with np.errstate(invalid="ignore"):
-        gap = np.linalg.norm(nxt - pts, axis=2)
-        near = np.fmin(image.range_m, np.linalg.norm(nxt, axis=2))
-        step_apart = gap > jump_factor * near * math.radians(grid_step_deg)
+    step_apart = depth_steps(image, 0, 1, jump_factor, math.radians(grid_step_deg))
     starts = hit & ~(neighbour(hit, 0, -1, False) & ~neighbour(step_apart, 0, -1, False))
     labels = np.where(hit, np.cumsum(starts.ravel()).reshape(h, w), 0)
     grid_shot = np.zeros((h, w), dtype=bool)
