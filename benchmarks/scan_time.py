@@ -35,7 +35,7 @@ from _results_doc import replace_section
 from controller.artifacts import limits_of
 from controller.config import validate_config
 from controller.session import start_session
-from controller.session_keys import PlanKey, RasterKey
+from controller.session_keys import PlanKey
 from controller.stage_time import session_scans, timing_under
 from controller.store import SessionStore
 from drivers.protocol import Command
@@ -393,12 +393,12 @@ def head_table(rows: Sequence[HeadRow]) -> list[str]:
 ISSUE_PAN, ISSUE_TILT, ISSUE_COARSE, ISSUE_FINE = (-22.0, 24.0), (-22.0, 22.0), 1.0, 0.25
 
 
-def stored_windows(root: Path) -> tuple[ScanWindow, list[ScanWindow]]:
-    """A finished one-level session's coarse raster (as shot: its rows at the fine pan step
-    where that was free) and its fine windows in scan order (the level-1 plan), read through
-    the store."""
+def stored_windows(root: Path) -> tuple[list[ScanWindow], list[ScanWindow]]:
+    """A finished one-level session's coarse rasters in scan order (as shot: its rows at the
+    fine pan step where that was free, in one pass or two) and its fine windows in scan order
+    (the level-1 plan), read through the store."""
     store = SessionStore.open(root)
-    coarse = store.read_raster(RasterKey.COARSE).window
+    coarse = [store.read_window(k) for k in store.coarse_rasters()]
     plan = store.read_plan(PlanKey(1))
     if plan is None:
         raise RuntimeError(f"{root}: the session stored no level-1 plan")
@@ -435,7 +435,7 @@ def issue_session(mode: str) -> tuple[float, float, float, float]:
         _, dense_s = scanner.raster(dense)
     finally:
         scanner.close()
-    model = plan_time([coarse, *fine], timing, MODES[mode]).seconds
+    model = plan_time([*coarse, *fine], timing, MODES[mode]).seconds
     session_s = float(outcome.result["device_seconds"])
     return session_s, model, dense_s, plan_time([dense], timing, MODES[mode]).seconds
 

@@ -28,7 +28,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +40,7 @@ from controller.modelling import train_scan_map
 from controller.stage_time import session_scans, timing_under
 from drivers.interface import DeviceInfo, ScanSettings
 from drivers.registry import create_driver
+from selscan.coarse_fill import first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
@@ -104,6 +105,8 @@ class Setup:
     margin: float = MARGIN_POS * RESOLUTION_DEG
     seed: int = 7
     max_samples: int = 1_000_000
+    #: The coarse raster in two passes (:mod:`selscan.coarse_fill`), as a session shoots it.
+    two_pass: bool = True
 
     @property
     def coarse_step(self) -> float:
@@ -239,18 +242,25 @@ class Scanner:
 class CoarseScan:
     """The coarse raster as a session shoots it (:mod:`controller.coarse_rows`): ``cloud`` on
     the coarse grid, for the map and the strategies; ``full``, every shot, for the merge (its
-    rows at the fine pan step in continuous mode); the window shot and what it cost."""
+    rows at the fine pan step in continuous mode); the raster planned, the rasters shot (its
+    two passes, :mod:`selscan.coarse_fill`, or the raster itself) and what they cost."""
 
     cloud: ScanCloud
     full: ScanCloud
     raster: ScanWindow
     seconds: float
     end: Pose
+    shot: tuple[ScanWindow, ...] = ()
+
+    @property
+    def rasters(self) -> tuple[ScanWindow, ...]:
+        """The rasters the head ran, in order."""
+        return self.shot or (self.raster,)
 
     @property
     def cost(self) -> tuple[int, float]:
         """Rays and device seconds."""
-        return self.raster.n_points, self.seconds
+        return sum(w.n_points for w in self.rasters), self.seconds
 
 
 def first_step(strategy: str, setup: Setup) -> float:
@@ -270,9 +280,28 @@ def coarse_scan(
     grid = SessionGrid(res, scanner.info.tilt.resolution_deg, window, (fine,))
     config = validate_config({})
     raster, factor = coarse_raster_on(config, grid, scanner.info, scanner.settings)
-    full, seconds = scanner.raster(raster)
+    first = first_pass(raster) if setup.two_pass else None
+    if first is None:
+        full, seconds = scanner.raster(raster)
+        shot: tuple[ScanWindow, ...] = (raster,)
+    else:
+        one, seconds = scanner.raster(first)
+        fills = second_pass(
+            raster,
+            window.pan_step_deg,
+            (one.pan_deg, one.tilt_deg, one.valid),
+            scanner.head_timing,
+            scanner.mode_bits,
+        )
+        clouds = [one]
+        for w in fills:
+            cloud, s = scanner.raster(w)
+            clouds.append(cloud)
+            seconds += s
+        full = replace(union_cloud(clouds, raster.pan_step_deg), tilt_step_deg=raster.tilt_step_deg)
+        shot = (first, *fills)
     cloud = full.every_nth_column(factor, raster.pan_min_deg) if factor > 1 else full
-    return CoarseScan(cloud, full, raster, seconds, scanner.pose)
+    return CoarseScan(cloud, full, raster, seconds, scanner.pose, shot)
 
 
 @dataclass(frozen=True)
@@ -326,7 +355,7 @@ def selective(
     steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
     second = float(cells) * steps[0] if cells else setup.margin
     margins = [setup.margin] if not ratio else [setup.margin, second]
-    parts = [shot.full.at_level(0, -1, (shot.raster,))]
+    parts = [shot.full.at_level(0, -1, shot.rasters)]
     rays, seconds = shot.cost
     source = coarse
     pose = shot.end
@@ -337,7 +366,7 @@ def selective(
         request = SelectionRequest(origin, scanner.limits, step, margin, 4, row_shots=shots)
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
-        measured = grid.poses_of(shot.raster) if dense_rows else None
+        measured = np.concatenate([grid.poses_of(w) for w in shot.rasters]) if dense_rows else None
         start = pose
         windows, pose = planned_windows(planned, grid, scanner, pose, measured)
         if windows not in cache:
@@ -699,6 +728,8 @@ def command_line(args: argparse.Namespace, default: Setup) -> str:
             command += f" {flag} {value}"
     if args.margin is not None:
         command += f" --margin {args.margin:g}"
+    if args.one_pass:
+        command += " --one-pass"
     if args.no_ng:
         command += " --no-ng"
     if args.no_uniform:
@@ -750,6 +781,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--seed", type=int, default=7, help="seed of the noise and the maps (default 7)"
     )
+    parser.add_argument(
+        "--one-pass",
+        action="store_true",
+        help="shoot the coarse raster in one pass (a session's [coarse] two_pass = false)",
+    )
     parser.add_argument("--no-uniform", action="store_true", help="skip equal-count uniforms")
     parser.add_argument("--no-ng", action="store_true", help="skip the NG selector")
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
@@ -761,6 +797,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         margin=args.margin if args.margin is not None else args.margin_pos * RESOLUTION_DEG,
         seed=args.seed,
         max_samples=args.max_samples or (200_000 if args.quick else default.max_samples),
+        two_pass=not args.one_pass,
     )
     if not setup.fine_pos < setup.coarse_pos:
         parser.error(f"--coarse-pos must exceed the fine step's {setup.fine_pos} positions")

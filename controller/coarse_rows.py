@@ -17,6 +17,7 @@ denser raster within :data:`FREE_SHOTS` of the coarse one, and no ``[budget] poi
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -112,11 +113,15 @@ def coarse_raster(grid: SessionGrid, factor: int) -> ScanWindow:
     return dataclasses.replace(window, pan_step_deg=window.pan_step_deg / factor)
 
 
-def measured_poses(grid: SessionGrid, raster: ScanWindow, level: int) -> npt.NDArray[np.int64]:
-    """The poses of ``level``'s grid that the coarse ``raster`` shot (none if it shot the
+def measured_poses(
+    grid: SessionGrid, rasters: Sequence[ScanWindow], level: int
+) -> npt.NDArray[np.int64]:
+    """The poses of ``level``'s grid that the coarse ``rasters`` shot (none if they shot the
     coarse grid only, or at another step than this level's)."""
     step = grid.fine_step(level)
-    if not np.isclose(raster.pan_step_deg, step.pan_deg):
-        return np.zeros((0, 2), dtype=np.int64)
     origin = grid.origin
-    return FineGrid(origin.pan_deg, origin.tilt_deg, step.pan_deg, step.tilt_deg).poses_of(raster)
+    on_grid = FineGrid(origin.pan_deg, origin.tilt_deg, step.pan_deg, step.tilt_deg)
+    parts = [on_grid.poses_of(r) for r in rasters if np.isclose(r.pan_step_deg, step.pan_deg)]
+    if not parts:
+        return np.zeros((0, 2), dtype=np.int64)
+    return np.concatenate(parts)

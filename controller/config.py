@@ -75,6 +75,9 @@ class CoarseConfig(_Section):
     #: Shoot the coarse rows at the first fine level's pan step when the coarse stage scans
     #: continuously and that costs no head time (:mod:`controller.coarse_rows`).
     dense_rows: bool = True
+    #: Shoot every other coarse row first, then the rows between only where the first pass
+    #: returned (:mod:`controller.coarse_passes`).
+    two_pass: bool = True
 
     @field_validator("pan_deg", "tilt_deg")
     @classmethod
@@ -586,6 +589,8 @@ tilt_deg = [-15.0, 15.0]
 step_deg = 1.0               # snapped to whole head positions: 0.977 deg (19) on a PTU-D46
 dense_rows = true            # continuous: shoot the rows at the fine pan step when it is free
 #                            # (a fine step whose positions divide the coarse step's)
+two_pass = true              # every other row first, then the rows between only where the
+#                            # first pass returned (plus one coarse step each side)
 
 [gng]                        # defaults of selscan.gng.GNGParams, as `selscan model` uses
 lam = 3                      # the paper's (Cretu, Petriu, Payeur 2008): signals per insertion

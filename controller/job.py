@@ -23,7 +23,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar
 
+import numpy as np
+
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
+from controller.coarse_passes import SECOND_PASS_NOTE, estimated_before, first_pass_of
 from controller.coarse_rows import (
     coarse_raster,
     coarse_raster_on,
@@ -47,6 +50,7 @@ from controller.stage_time import (
 from controller.store import DamagedFileError, RasterData, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
+from selscan.coarse_fill import second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -160,6 +164,7 @@ class ScanJob:
         self.grid: SessionGrid | None = None
         self.scans: dict[str, ScanSettings] = {}
         self._dense_rows: int | None = None  # the coarse pan step over the raster's
+        self._coarse_shot: tuple[ScanWindow, ...] = ()  # the coarse rasters, as run
         self._pose = (0, 0)  # where the estimates leave the head (positions)
         self.runner = WindowRunner(
             driver,
@@ -329,13 +334,21 @@ class ScanJob:
         return coarse_raster(self._grid(), self._dense_rows)
 
     def _begin_stage(
-        self, stage: str, windows: Sequence[ScanWindow], keys: Sequence[RasterKey]
+        self,
+        stage: str,
+        windows: Sequence[ScanWindow],
+        done: Sequence[int],
+        detail: str | None = None,
     ) -> None:
         """Estimate the stage (refused if too long, :mod:`controller.stage_time`), then set
-        its scan settings on the head."""
+        its scan settings on the head.
+
+        ``done`` gives the rows of each window already stored (left out of the estimate).
+        """
         settings = self.scans[stage]
-        done = [self._stored_rows(k) for k in keys]
-        estimate = estimate_stage(stage, windows, self._device(), settings, self._pose, done)
+        estimate = estimate_stage(
+            stage, windows, self._device(), settings, self._pose, done, detail=detail
+        )
         self._pose = estimate.end
         self.emit("estimate", summary=estimate.describe(), **estimate.to_dict())
         check_stage(estimate, self.config, self.totals.device_seconds)
@@ -353,33 +366,66 @@ class ScanJob:
 
     # ----------------------------------------------------------------- rasters
     def _coarse(self) -> Source:
-        """Scan (or finish) the coarse window; its cloud is the first level's source."""
+        """Scan (or finish) the coarse window, in one pass or two
+        (:mod:`controller.coarse_passes`); its cloud is the first level's source."""
         window = self._coarse_window()
-        self._begin_stage("coarse", [window], [RasterKey.COARSE])
-        data = self.runner.run(RasterKey.COARSE, window, "coarse")
+        first = first_pass_of(self.config, window, self._device().timing is not None)
+        stored = self._stored_rows(RasterKey.COARSE)
+        start = self._pose
+        windows, detail = estimated_before(window, first)
+        self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail)
+        data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
+        shot: tuple[ScanWindow, ...] = (window,)
+        if first is not None:
+            # Estimated (and checked against the budget) again once the second pass is
+            # planned: the whole stage from where it began, as the first estimate was.
+            fills = self._second_pass(window, data[0])
+            keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
+            self._pose = start
+            done = [stored, *(self._stored_rows(k) for k in keys)]
+            self._begin_stage("coarse", [first, *fills], done, SECOND_PASS_NOTE)
+            data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
+            shot = (first, *fills)
+        self._coarse_shot = shot
         steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
-        full = scan_cloud([data], steps, self._device().beam_offset_m)
+        full = scan_cloud(data, steps, self._device().beam_offset_m)
         factor = self._dense_rows or 1
         scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
+        rays = sum(len(d) for d in data)
+        seconds = sum(d.device_seconds for d in data)
         self.totals.points_coarse = int(full.valid.sum())
-        self.totals.rays += len(data)
-        self.totals.device_seconds += data.device_seconds
+        self.totals.rays += rays
+        self.totals.device_seconds += seconds
         self.emit(
             "stage_summary",
             stage="coarse",
-            rays=len(data),
+            rays=rays,
             points=self.totals.points_coarse,
-            device_seconds=data.device_seconds,
+            device_seconds=seconds,
             scan=self.scans["coarse"].to_dict(),
+            passes=1 if first is None else 2,
         )
         if int(scan.valid.sum()) < MIN_COARSE_POINTS:
             c = self.config.coarse
             raise EmptyScanError(
-                empty_coarse_message(
-                    c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, len(data)
-                )
+                empty_coarse_message(c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, rays)
             )
-        return Source(0, -1, scan, (window,), full if factor > 1 else None)
+        return Source(0, -1, scan, shot, full if factor > 1 else None)
+
+    def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
+        """The rows between the first pass's, where it returned."""
+        timing = self._device().timing
+        settings = self.scans["coarse"]
+        if timing is None:
+            raise RuntimeError("a coarse stage in two passes needs the head's timing")
+        hit = np.isfinite(first.range_m)
+        return second_pass(
+            window,
+            self._grid().coarse_window.pan_step_deg,
+            (first.pan_deg, first.tilt_deg, hit),
+            timing_under(timing, settings),
+            settings.mode_bits,
+        )
 
     # ----------------------------------------------------------------- levels
     def _levels(self, coarse: Source) -> list[Source]:
@@ -396,7 +442,8 @@ class ScanJob:
             self.machine.send("rois_selected")
             order = plan.windows_in_scan_order()
             keys = [RasterKey.fine(level, r.roi_id, i) for r, i in order]
-            self._begin_stage("fine", [r.windows[i] for r, i in order], keys)
+            done = [self._stored_rows(k) for k in keys]
+            self._begin_stage("fine", [r.windows[i] for r, i in order], done)
             sources = self._fine_level(level, plan)
             fine.extend(sources)
             if level < self.config.levels:
@@ -472,7 +519,7 @@ class ScanJob:
             previous.next_roi_id if previous else 0,
             level_budget(self.config, self.totals.rays, self.totals.device_seconds),
             self._head_motion(),
-            measured_poses(self._grid(), self._coarse_window(), level),
+            measured_poses(self._grid(), self._coarse_shot, level),
         )
         self.store.write_plan(plan)
         self.totals.rois += len(plan.rois)

@@ -59,6 +59,7 @@ STARTED_WITHOUT: tuple[tuple[str, str, Any], ...] = (
     ("fine", "planner", "strategy"),  # its levels scanned the rule's own windows
     ("fine", "columns", False),
     ("coarse", "dense_rows", False),  # its coarse rows were shot at the coarse step
+    ("coarse", "two_pass", False),  # its coarse raster was shot in one pass
 )
 
 

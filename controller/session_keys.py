@@ -1,9 +1,10 @@
 """The names of what a session stores: one typed key per artifact, its path computed here once.
 
 A key is what the job and the readers of a session speak in; :class:`~controller.store.SessionStore`
-turns it into a file. Raster keys are ``coarse`` and ``L<level>-R<roi>-W<window>``, model keys
-``coarse`` and ``L<level>-R<roi>`` (the source cloud the map was trained on), plan keys
-``level-<L>``. Each key parses its own name back (``parse``), so no reader needs a pattern.
+turns it into a file. Raster keys are ``coarse`` (and ``coarse-W<window>`` for the rasters of a
+second coarse pass) and ``L<level>-R<roi>-W<window>``, model keys ``coarse`` and
+``L<level>-R<roi>`` (the source cloud the map was trained on), plan keys ``level-<L>``. Each
+key parses its own name back (``parse``), so no reader needs a pattern.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ MERGED = "merged.ply"
 QUARANTINE = "quarantine"
 
 _FINE_RASTER = re.compile(r"^L(\d+)-R(\d+)-W(\d+)$")
+_COARSE_PASS = re.compile(r"^coarse-W(\d+)$")
 _FINE_MODEL = re.compile(r"^L(\d+)-R(\d+)$")
 _PLAN = re.compile(r"^level-(\d+)\.json$")
 COARSE = "coarse"
@@ -27,7 +29,8 @@ COARSE = "coarse"
 
 @dataclass(frozen=True)
 class RasterKey:
-    """One raster: the coarse scan (level 0, ROI -1, window 0) or one fine window."""
+    """One raster: the coarse scan (level 0, ROI -1, window 0; a second pass's rasters window
+    1 and up) or one fine window."""
 
     level: int
     roi_id: int
@@ -42,6 +45,14 @@ class RasterKey:
             raise ValueError(f"a fine raster is at level 1 or above, not {level}")
         return cls(level, roi_id, window)
 
+    @classmethod
+    def coarse_pass(cls, window: int) -> RasterKey:
+        """Raster ``window`` (1 and up) of the coarse stage's second pass
+        (:mod:`controller.coarse_passes`); the first pass is :attr:`COARSE`."""
+        if window < 1:
+            raise ValueError(f"a second-pass coarse raster is numbered from 1, not {window}")
+        return cls(0, -1, window)
+
     @property
     def is_coarse(self) -> bool:
         """Whether this is the coarse scan."""
@@ -51,7 +62,7 @@ class RasterKey:
     def name(self) -> str:
         """The raster's directory name inside ``rasters/``."""
         if self.is_coarse:
-            return COARSE
+            return COARSE if self.window == 0 else f"{COARSE}-W{self.window:03d}"
         return f"L{self.level}-R{self.roi_id:04d}-W{self.window:03d}"
 
     @property
@@ -64,6 +75,10 @@ class RasterKey:
         """The key of a directory name in ``rasters/``, or None when it is not one."""
         if name == COARSE:
             return cls.COARSE
+        second = _COARSE_PASS.match(name)
+        if second is not None and int(second.group(1)) >= 1:
+            key = cls.coarse_pass(int(second.group(1)))
+            return key if key.name == name else None
         match = _FINE_RASTER.match(name)
         if match is None or int(match.group(1)) < 1:
             return None

@@ -39,13 +39,15 @@ def timing_under(timing: HeadTiming, settings: ScanSettings) -> HeadTiming:
 @dataclass(frozen=True)
 class StageEstimate:
     """What a stage will cost: rays, predicted device seconds (None: the head reports no
-    timing), the settings it runs with and where the head ends."""
+    timing), the settings it runs with, where the head ends, and what the operator should know
+    of the figures (``detail``: a coarse stage in two passes is estimated at most first)."""
 
     stage: str
     rays: int
     seconds: float | None
     settings: ScanSettings
     end: Pose
+    detail: str | None = None
 
     def describe(self) -> str:
         """One line for the operator."""
@@ -62,7 +64,8 @@ class StageEstimate:
             if self.seconds is None
             else f"estimated {format_seconds(self.seconds)} of device time"
         )
-        return f"{self.stage} stage: {self.rays:,} rays, {cost}, {mode}{motion}"
+        detail = "" if self.detail is None else f" ({self.detail})"
+        return f"{self.stage} stage: {self.rays:,} rays, {cost}, {mode}{motion}{detail}"
 
     def to_dict(self) -> dict[str, object]:
         """JSON form (``selscan run --dry-run --json``, the event log)."""
@@ -71,6 +74,7 @@ class StageEstimate:
             "rays": self.rays,
             "device_seconds_estimate": None if self.seconds is None else round(self.seconds, 3),
             **self.settings.to_dict(),
+            **({} if self.detail is None else {"detail": self.detail}),
         }
 
 
@@ -90,6 +94,8 @@ def estimate_stage(
     settings: ScanSettings,
     start: Pose = (0, 0),
     done_rows: Sequence[int] | None = None,
+    *,
+    detail: str | None = None,
 ) -> StageEstimate:
     """The device seconds of scanning ``windows`` in order from ``start`` with ``settings``.
 
@@ -101,12 +107,13 @@ def estimate_stage(
         w.n_points - d * (w.n_points // w.n_lines) for w, d in zip(windows, done, strict=True)
     )
     if info.timing is None or not windows:
-        return StageEstimate(stage, rays, None if info.timing is None else 0.0, settings, start)
+        nothing = None if info.timing is None else 0.0
+        return StageEstimate(stage, rays, nothing, settings, start, detail)
     plan = plan_time(windows, timing_under(info.timing, settings), settings.mode_bits, start)
     seconds = sum(
         w.seconds * (1 - d / w.window.n_lines) for w, d in zip(plan.windows, done, strict=True)
     )
-    return StageEstimate(stage, rays, float(seconds), settings, plan.end)
+    return StageEstimate(stage, rays, float(seconds), settings, plan.end, detail)
 
 
 def check_stage(estimate: StageEstimate, config: SessionConfig, spent_s: float) -> None:

@@ -304,6 +304,12 @@ class SessionStore:
         listed = self._listed(RASTERS, RasterKey.parse, directories=True)
         return [key for key in listed if self.raster_begun(key)]
 
+    def coarse_rasters(self) -> list[RasterKey]:
+        """The coarse stage's rasters begun, in scan order: the coarse raster (the first pass
+        of two), then the second pass's (:mod:`controller.coarse_passes`)."""
+        coarse = [key for key in self.rasters() if key.is_coarse]
+        return sorted(coarse, key=lambda key: key.window)
+
     def raster_begun(self, key: RasterKey) -> bool:
         """Whether the raster's window or any of its chunks is on disk."""
         return self.has_raster(key) or bool(self._chunks(key))

@@ -35,9 +35,10 @@ class RasterProgress:
 class StoredCounts:
     """Rays, points, ROIs and device time on disk; ``fine_*`` sum every fine window's raster.
 
-    ``rasters`` are the rasters begun, ``rasters_planned`` the coarse scan plus every window
-    of the ROI plans stored so far (a later level is planned only once the one before is
-    scanned).
+    ``rasters`` are the rasters begun, ``rasters_planned`` the coarse stage's (the coarse
+    raster, and those of a second pass begun: it is planned once the first pass is scanned)
+    plus every window of the ROI plans stored so far (a later level is planned only once the
+    one before is scanned).
     """
 
     rays_coarse: int
@@ -110,6 +111,6 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         levels_planned=levels,
         device_seconds=seconds,
         rasters=tuple(progress),
-        rasters_planned=1 + windows,
+        rasters_planned=max(1, len(store.coarse_rasters())) + windows,
         damaged=tuple(damaged),
     )

@@ -51,7 +51,8 @@ def collect(session_dir: Path) -> dict[str, object]:
         result["merged"] = None
     return {
         **result,
-        "coarse_shots_deg": _coarse_shots_deg(store),
+        "coarse_shots_deg": _coarse_shots_deg(store, manifest.get("grid")),
+        "coarse_second_pass": len(store.coarse_rasters()[1:]),
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
@@ -66,9 +67,11 @@ def collect(session_dir: Path) -> dict[str, object]:
     }
 
 
-def _coarse_shots_deg(store: Any) -> float | None:
-    """The pan step the coarse raster was shot at, where it differs from its row spacing (its
-    rows shot at the fine pan step); None otherwise, or if it is not begun or unreadable."""
+def _coarse_shots_deg(store: Any, grid: Any) -> float | None:
+    """The pan step the coarse raster was shot at, where it differs from the coarse grid's (its
+    rows shot at the fine pan step; ``grid``: the manifest's, else the raster's row spacing, as
+    a session recorded before the grid shot its rows); None otherwise, or if it is not begun or
+    unreadable."""
     from controller.session_keys import RasterKey
     from controller.store import DamagedFileError
 
@@ -78,7 +81,11 @@ def _coarse_shots_deg(store: Any) -> float | None:
         window = store.read_window(RasterKey.COARSE)
     except (DamagedFileError, OSError):
         return None  # counted as damaged with the raster's other files
-    if abs(window.pan_step_deg - window.tilt_step_deg) < 1e-9:
+    try:
+        coarse = float(grid["coarse"]["pan_step_deg"])
+    except (KeyError, TypeError, ValueError):
+        coarse = window.tilt_step_deg
+    if abs(window.pan_step_deg - coarse) < 1e-9:
         return None
     return float(window.pan_step_deg)
 
@@ -130,6 +137,12 @@ def handle(args: argparse.Namespace) -> int:
         shots = status["coarse_shots_deg"]
         if shots is not None:  # under the coarse line
             lines.insert(1, f"            its rows shot every {shots:.6g} deg (dense rows)")
+        if second := status["coarse_second_pass"]:
+            lines.insert(
+                1 + (shots is not None),
+                f"            in two passes: every other row, then {second} raster(s) of the "
+                "rows between where the first returned",
+            )
         for line in lines:
             print(line)
     print(

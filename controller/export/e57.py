@@ -109,11 +109,11 @@ def _write_header(e57: Any, imf: Any, source: SessionSource, guid: uuid.UUID) ->
 def scan_description(scan: RasterScan) -> str:
     """One line naming the raster: which stage, its step and how many rays returned."""
     w = scan.data.window
-    what = (
-        "coarse scan"
-        if scan.key.is_coarse
-        else f"level {scan.key.level} ROI {scan.key.roi_id} window {scan.key.window}"
-    )
+    key = scan.key
+    if key.is_coarse:
+        what = "coarse scan" if key.window == 0 else f"coarse scan, second pass {key.window}"
+    else:
+        what = f"level {key.level} ROI {key.roi_id} window {key.window}"
     returned = int(scan.has_return.sum())
     return (
         f"selscan {what}: {w.n_rows} x {w.n_cols} rays at {w.pan_step_deg:.6g} x "

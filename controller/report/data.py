@@ -18,7 +18,7 @@ from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
 from controller.records import LevelPlan
 from controller.session_keys import ModelKey, RasterKey
-from controller.store import DamagedFileError, SessionStore
+from controller.store import DamagedFileError, RasterData, SessionStore
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
@@ -84,8 +84,10 @@ class SessionView:
     merged_level: IntArray | None = None
     merged_damaged: bool = False
     damaged: list[str] = field(default_factory=list)
-    #: The coarse raster as the head shot it (its rows may be at the fine pan step).
+    #: The coarse raster as the head shot it (its rows may be at the fine pan step; in two
+    #: passes, the first pass: every other row).
     coarse_window: ScanWindow | None = None
+    coarse_passes: int = 1
 
 
 def load_session(root: Path) -> SessionView:
@@ -122,16 +124,18 @@ def load_session(root: Path) -> SessionView:
         )
     damaged: list[DamagedFileError] = []
     raster = store.read_raster(RasterKey.COARSE, on_damaged=damaged.append)
-    coarse = _valid(points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset))
+    parts = [raster, *_second_pass(store, damaged)]
+    pan, tilt, rng = (np.concatenate([getattr(p, a) for p in parts]) for a in _POSES)
+    coarse = _valid(points_from_polar(pan, tilt, rng, offset))
     if coarse.shape[0] < 3:
         raise ReportInputError(
             f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
             "report on; resume the session or check that the object is in the scan window"
         )
-    view = SessionView(
-        root, manifest, coarse, len(raster), _map_view(store, manifest, coarse, damaged)
-    )
+    rays = sum(len(p) for p in parts)
+    view = SessionView(root, manifest, coarse, rays, _map_view(store, manifest, coarse, damaged))
     view.coarse_window = raster.window
+    view.coarse_passes = 1 if len(parts) == 1 else 2
     view.plans = _plans(store, damaged)
     view.fine = _fine_clouds(store, offset, damaged)
     try:
@@ -198,6 +202,20 @@ def _plans(store: SessionStore, damaged: list[DamagedFileError]) -> dict[int, Le
         if plan is not None:
             plans[key.level] = plan
     return plans
+
+
+_POSES = ("pan_deg", "tilt_deg", "range_m")
+
+
+def _second_pass(store: SessionStore, damaged: list[DamagedFileError]) -> list[RasterData]:
+    """The rasters of the coarse stage's second pass (none in one pass), the readable ones."""
+    out: list[RasterData] = []
+    for key in store.coarse_rasters()[1:]:
+        try:
+            out.append(store.read_raster(key, on_damaged=damaged.append))
+        except DamagedFileError as err:
+            damaged.append(err)
+    return out
 
 
 def _fine_clouds(

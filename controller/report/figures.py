@@ -56,9 +56,15 @@ def _coarse_steps(view: SessionView) -> str:
     if w is None:
         step = view.manifest.get("config", {}).get("coarse", {}).get("step_deg")
         return f", {step:g} deg step" if isinstance(step, int | float) else ""
-    if abs(w.pan_step_deg - w.tilt_step_deg) < 1e-9:
-        return f", {w.pan_step_deg:.4g} deg step"
-    return f", rows {w.tilt_step_deg:.4g} deg apart, shot every {w.pan_step_deg:.4g} deg"
+    rows = w.tilt_step_deg / view.coarse_passes
+    passes = (
+        ", in two passes (every other row, then the rows between where the first returned)"
+        if view.coarse_passes == 2
+        else ""
+    )
+    if abs(w.pan_step_deg - rows) < 1e-9:
+        return f", {w.pan_step_deg:.4g} deg step{passes}"
+    return f", rows {rows:.4g} deg apart, shot every {w.pan_step_deg:.4g} deg{passes}"
 
 
 def coarse_figure(view: SessionView) -> FigureSpec:

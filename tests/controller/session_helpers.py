@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import SessionConfig, validate_config
+from controller.store import SessionStore
 from drivers.interface import DeviceInfo, SampleBlock, ScannerDriver, ScanSettings
 from selscan.cloud_io import read_cloud
 from selscan.windows import ScanWindow
@@ -35,6 +36,16 @@ class AbortAfterCoarse:
     def on_job_event(self, event: dict[str, Any]) -> None:
         if event["kind"] == "stage_summary" and event.get("stage") == "coarse":
             self.job.request_abort()
+
+
+def coarse_samples(store: SessionStore) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pan, tilt and range (NaN: no return) of every coarse shot, both passes, in scan order."""
+    rasters = [store.read_raster(key) for key in store.coarse_rasters()]
+    pan, tilt, rng = (
+        np.concatenate([getattr(r, name) for r in rasters])
+        for name in ("pan_deg", "tilt_deg", "range_m")
+    )
+    return pan, tilt, rng
 
 
 def scansim_url(scene: str = "door", seed: int = 3, **options: object) -> str:

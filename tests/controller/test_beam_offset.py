@@ -10,12 +10,11 @@ import pytest
 
 from controller.report.data import load_session
 from controller.session import start_session
-from controller.session_keys import RasterKey
 from controller.store import SessionStore
 from selscan.cloud_io import read_cloud
 from selscan.geometry import points_from_polar
 
-from session_helpers import scansim_url, small_config  # isort: skip
+from session_helpers import coarse_samples, scansim_url, small_config  # isort: skip
 
 OFFSET = [0.0, 0.02, 0.05]
 
@@ -30,8 +29,8 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _coarse_points(session: Path, offset: list[float]) -> np.ndarray:
-    raster = SessionStore.open(session).read_raster(RasterKey.COARSE)
-    pts = points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m, offset)
+    pan, tilt, rng = coarse_samples(SessionStore.open(session))  # both passes
+    pts = points_from_polar(pan, tilt, rng, offset)
     return pts[np.isfinite(pts).all(axis=1)]
 
 
@@ -47,7 +46,8 @@ def _edited(session: Path, tmp_path: Path, device_offset, option_offset) -> Path
     """The session's coarse scan under a manifest whose offsets are changed (nothing else)."""
     copy = tmp_path / "copy"
     (copy / "rasters").mkdir(parents=True)
-    (copy / "rasters" / "coarse").symlink_to(session / "rasters" / "coarse")
+    for raster in (session / "rasters").glob("coarse*"):  # both passes
+        (copy / "rasters" / raster.name).symlink_to(raster)
     manifest = json.loads((session / "manifest.json").read_text())
     if device_offset is None:
         del manifest["device"]["beam_offset_m"]  # as a session recorded before the field

@@ -24,8 +24,9 @@ from tests.controller.session_helpers import (
 )
 
 RES = 185.1428 / 3600
-#: Steps of whole positions where the fine one divides the coarse one (20 and 5 positions).
-STEPS = {"coarse__step_deg": 20 * RES, "fine__step_deg": 5 * RES}
+#: Steps of whole positions where the fine one divides the coarse one (20 and 5 positions); one
+#: coarse pass (two passes with dense rows: test_coarse_passes.py).
+STEPS = {"coarse__step_deg": 20 * RES, "fine__step_deg": 5 * RES, "coarse__two_pass": False}
 
 
 def _run(out: Path, **overrides: Any) -> dict[str, Any]:
@@ -99,7 +100,8 @@ def test_steps_that_do_not_divide_get_a_note_naming_the_coarse_step_that_would(
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "s"
-    outcome = start_session(small_config(out, coarse__step_deg=1.0, fine__step_deg=0.25))
+    config = small_config(out, coarse__step_deg=1.0, fine__step_deg=0.25, coarse__two_pass=False)
+    outcome = start_session(config)
     assert outcome.state == "done", outcome.error
     window = _coarse_window(out)
     assert window["pan_step_deg"] == window["tilt_step_deg"]  # 19 positions, and 5 for fine

@@ -220,8 +220,8 @@ def test_quarantine_never_overwrites_what_it_kept(tmp_path):
 def test_a_raster_directory_without_its_window_is_a_raster_not_begun(session, original, capsys):
     """Killed between making a raster's directory and writing its window.json (seen once in
     test_sigkill_resume): status must not call that damage, and resume carries on."""
-    last = SessionStore(session).rasters()[-2]  # the last fine window (coarse sorts last)
-    assert not last.is_coarse
+    last = [k for k in SessionStore(session).rasters() if not k.is_coarse][-1]  # coarse sorts last
+
     folder = SessionStore(session).raster_dir(last)
     shutil.rmtree(folder)
     folder.mkdir()

@@ -102,7 +102,7 @@ def test_e57_holds_one_structured_scan_per_raster(session: Path, tmp_path: Path)
         np.testing.assert_array_equal(data["rowIndex"], raster.row)
         np.testing.assert_array_equal(data["columnIndex"], raster.col)
         np.testing.assert_array_equal(data["intensity"], raster.strength)
-        assert data["intensity"][hit].min() > 0  # every return has a strength
+        assert (data["intensity"][hit] > 0).all()  # every return has a strength
         assert header["indexBounds"]["rowMaximum"].value() == raster.window.n_rows - 1
         assert header["indexBounds"]["columnMaximum"].value() == raster.window.n_cols - 1
 

@@ -22,6 +22,7 @@ from controller.stage_time import estimate_stage, session_scans
 from drivers.composite import CompositeScannerDriver
 from drivers.interface import CONTINUOUS, STOP_AND_SHOOT, DeviceInfo
 from drivers.serial_driver import SerialScannerDriver
+from selscan.coarse_fill import every_row_between, first_pass
 from selscan.windows import ScanWindow
 
 DEG_PER_POS = 185.1428 / 3600
@@ -154,7 +155,12 @@ def test_dry_run_estimates_the_coarse_stage_and_moves_nothing(tmp_path: Path):
         {"coarse": {"pan_deg": [-22, 24], "tilt_deg": [-22, 22], "step_deg": 1.0}}
     )
     window = check_against_device(config, info).coarse_window
-    expected = estimate_stage("coarse", [window], info, session_scans(config, info)["coarse"])
+    # In two passes: at most the first pass and every row between in full.
+    first = first_pass(window)
+    assert first is not None
+    worst = [first, every_row_between(window)]
+    expected = estimate_stage("coarse", worst, info, session_scans(config, info)["coarse"])
+    assert printed["coarse_passes"] == 2
     assert printed["coarse_rays"] == window.n_points == expected.rays
     assert printed["coarse_device_seconds_estimate"] == pytest.approx(expected.seconds, abs=1e-3)
     assert printed["mode"] == CONTINUOUS

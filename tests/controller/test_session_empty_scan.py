@@ -2,7 +2,9 @@
 
 The door scene seen at pan 100..110, tilt 25..30 deg: every ray misses. The session stops right
 after the coarse scan with exit code 2 and a message naming the window and what to do, keeps the
-coarse scan, and a resume says the same thing without scanning again.
+coarse scan, and a resume says the same thing without scanning again. The coarse stage's first
+pass (every other row: 2 of the 3 rows, 10 of the window's 15 rays) returns nothing, so its
+second pass shoots no row.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ EMPTY = {"pan_deg": [100.0, 110.0], "tilt_deg": [25.0, 30.0], "step_deg": 2.0}
 
 
 def _message_is_helpful(message: str) -> None:
-    assert "the coarse scan got 0 return(s) from 15 rays" in message
+    assert "the coarse scan got 0 return(s) from 10 rays" in message
     assert "pan 100:110, tilt 25:30 deg" in message
     assert "aim the head at the object" in message
     assert "check the window" in message
@@ -45,10 +47,11 @@ def test_an_empty_coarse_window_stops_with_a_named_error(tmp_path: Path) -> None
         "failed",
     )
     assert manifest["stages"]["coarse"]["points"] == 0
-    assert manifest["stages"]["coarse"]["rays"] == 15
+    assert manifest["stages"]["coarse"]["rays"] == 10
     raster = SessionStore(out).read_raster(RasterKey.COARSE)
     assert raster.complete
-    assert len(raster) == 15
+    assert len(raster) == 10
+    assert [k for k in SessionStore(out).rasters() if k.is_coarse] == [RasterKey.COARSE]
     assert not (out / "models").exists()
     assert not (out / "plans").exists()
     assert not (out / "merged.ply").exists()

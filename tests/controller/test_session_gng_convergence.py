@@ -15,13 +15,13 @@ from controller.artifacts import beam_offset_of
 from controller.report import write_report
 from controller.report.data import load_session
 from controller.session import start_session
-from controller.session_keys import ModelKey, RasterKey
+from controller.session_keys import ModelKey
 from controller.store import SessionStore
 from selscan.geometry import points_from_polar
 from selscan.gng import train_gng
 from selscan.normalize import fit_normalization
 
-from session_helpers import small_config  # isort: skip
+from session_helpers import coarse_samples, small_config  # isort: skip
 
 
 def _session(out: Path, **overrides: object) -> Path:
@@ -73,10 +73,8 @@ def test_zero_adapt_epochs_store_the_grown_map_node_for_node(faithful: Path) -> 
     assert neural_map.stop_reason == "max_nodes"
     # Today's training on the same points with the session's stream: the same map.
     manifest = store.read_manifest()
-    raster = store.read_raster(RasterKey.COARSE)
-    pts = points_from_polar(
-        raster.pan_deg, raster.tilt_deg, raster.range_m, beam_offset_of(manifest)
-    ).reshape(-1, 3)[trained_on]
+    pan, tilt, rng = coarse_samples(store)  # both passes, in order
+    pts = points_from_polar(pan, tilt, rng, beam_offset_of(manifest)).reshape(-1, 3)[trained_on]
     config = small_config(faithful)
     grown = train_gng(
         norm.apply(pts),

@@ -16,6 +16,7 @@ from controller.errors import ConfigError, SessionAborted
 from controller.session import resume_session, start_session
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
+from selscan.coarse_fill import first_pass
 from selscan.device_grid import SessionGrid
 from selscan.geometry import points_from_polar
 from selscan.planning import AngularLimits
@@ -23,7 +24,7 @@ from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
 from selscan.strategies.base import MapModel, SelectionRequest
 
-from session_helpers import assert_same_model, small_config  # isort: skip
+from session_helpers import assert_same_model, coarse_samples, small_config  # isort: skip
 
 RES = 185.1428 / 3600
 SETTINGS = {
@@ -57,10 +58,14 @@ def test_the_manifest_records_the_effective_grid_beside_the_config(session: Path
     assert grid.coarse_step.pan_deg == pytest.approx(19 * RES)
     assert grid.coarse_step.tilt_deg == pytest.approx(19 * RES)
     assert grid.fine_step(1).pan_deg == pytest.approx(10 * RES)
-    coarse = SessionStore.open(session).read_raster(RasterKey.COARSE)
-    assert coarse.window == grid.coarse_window
+    store = SessionStore.open(session)
+    # In two passes: the first is every other row of the grid's coarse window.
+    assert store.read_window(RasterKey.COARSE) == first_pass(grid.coarse_window)
+    pan, tilt, _ = coarse_samples(store)
     # The poses the head reported are the grid's, pose for pose.
-    np.testing.assert_allclose(np.unique(coarse.pan_deg), grid.coarse_window.pan_values())
+    np.testing.assert_allclose(np.unique(pan), grid.coarse_window.pan_values())
+    rows = grid.coarse_window.tilt_values()
+    assert all(np.isclose(rows, t, atol=1e-9).any() for t in np.unique(tilt))
     plan = json.loads((session / "plans" / "level-1.json").read_text())
     assert plan["step_deg"] == pytest.approx(10 * RES)
     assert plan["nominal_step_deg"] == 0.5
@@ -70,16 +75,9 @@ def _selected_cells(session: Path, grid: SessionGrid) -> list[tuple[int, int]]:
     """Re-run the session's strategy on its stored coarse scan: the flagged cells' poses."""
     store = SessionStore.open(session)
     manifest = store.read_manifest()
-    raster = store.read_raster(RasterKey.COARSE)
-    points = points_from_polar(raster.pan_deg, raster.tilt_deg, raster.range_m).reshape(-1, 3)
-    scan = ScanCloud(
-        grid.coarse_step.pan_deg,
-        raster.pan_deg,
-        raster.tilt_deg,
-        raster.range_m,
-        points,
-        grid.coarse_step.tilt_deg,
-    )
+    pan, tilt, rng = coarse_samples(store)  # both passes
+    points = points_from_polar(pan, tilt, rng).reshape(-1, 3)
+    scan = ScanCloud(grid.coarse_step.pan_deg, pan, tilt, rng, points, grid.coarse_step.tilt_deg)
     model = MapModel(*store.read_model(ModelKey.COARSE))
     dev = manifest["device"]
     limits = AngularLimits(
@@ -98,7 +96,7 @@ def _selected_cells(session: Path, grid: SessionGrid) -> list[tuple[int, int]]:
         scan, model, request
     )
     ids = np.concatenate([r.sample_ids for r in selection.rois])
-    return sorted(zip(positions(raster.pan_deg[ids]), positions(raster.tilt_deg[ids]), strict=True))
+    return sorted(zip(positions(pan[ids]), positions(tilt[ids]), strict=True))
 
 
 def test_fine_poses_cover_every_flagged_coarse_cell_to_the_far_side(session: Path):

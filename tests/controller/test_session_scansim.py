@@ -46,9 +46,9 @@ class OnEvent:
 
 
 def coarse_rays(session: Path) -> int:
-    """Rays of the coarse raster as the head scanned it (the manifest's effective window)."""
-    manifest = json.loads((session / "manifest.json").read_text())
-    return SessionGrid.from_dict(manifest["grid"]).coarse_window.n_points
+    """Rays the coarse stage fired, both passes, counted from the stored rasters."""
+    store = SessionStore.open(session)
+    return sum(len(store.read_raster(key)) for key in store.coarse_rasters())
 
 
 def is_fine_block(event) -> bool:
@@ -64,8 +64,11 @@ def test_complete_session_writes_everything(reference: Path):
     assert manifest["device"]["model"]
     assert manifest["versions"]["numpy"] == np.__version__
     # 2.0 deg is 39 positions (2.00571 deg); [-24, 24] starts at position -467 (-24.017 deg),
-    # so 24 columns fit in the window; tilt [-21, 21] from -408 (-20.983 deg): 21 rows.
-    assert manifest["stages"]["coarse"]["rays"] == 24 * 21 == coarse_rays(reference)
+    # so 24 columns fit in the window; tilt [-21, 21] from -408 (-20.983 deg): 21 rows. In two
+    # passes the rows between are shot only where the first returned: fewer rays.
+    grid = SessionGrid.from_dict(manifest["grid"]).coarse_window
+    assert (grid.n_cols, grid.n_rows) == (24, 21)
+    assert manifest["stages"]["coarse"]["rays"] == coarse_rays(reference) < 24 * 21
     assert manifest["points_coarse"] > 100
     assert manifest["points_fine"] > manifest["points_coarse"]
     assert manifest["device_seconds"] > 0

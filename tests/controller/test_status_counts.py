@@ -70,7 +70,7 @@ def test_status_of_an_aborted_session_counts_the_stored_rasters(
         assert key is not None, name
         return int(np.isfinite(store.read_raster(key).range_m).sum())
 
-    coarse_points = returns("coarse")
+    coarse_points = sum(returns(k) for k in keys if k.startswith("coarse"))  # both passes
     fine_points = sum(returns(k) for k in fine)
     planned = len(json.loads((out / "plans" / "level-1.json").read_text())["rois"])
     status = collect(out)
@@ -94,7 +94,8 @@ def test_status_of_an_aborted_session_counts_the_stored_rasters(
     assert f"{coarse_points} coarse + {fine_points} fine, {planned} ROIs" in text
     # rasters are counted against the plan, not against the ones begun (issue 13)
     plan = json.loads((out / "plans" / "level-1.json").read_text())
-    windows = 1 + sum(len(roi["windows"]) for roi in plan["rois"])
+    coarse = [k for k in keys if k.startswith("coarse")]  # both passes
+    windows = len(coarse) + sum(len(roi["windows"]) for roi in plan["rois"])
     complete = sum(store.read_raster(RasterKey.parse(k)).complete for k in keys)  # type: ignore[arg-type]
     assert len(keys) < windows
     assert f"rasters     {complete} complete of {windows} planned ({len(keys)} begun)" in text

@@ -82,7 +82,8 @@ def test_regions_keep_their_ids_and_the_scan_order_names_each_window_once(
     )
     assert plan_to_json(plan_from_json(timed)) == timed  # stored and read back unchanged
     rasters = sorted(p.name for p in (sessions["time_aware"] / "rasters").iterdir())
-    assert rasters == sorted(["coarse", *(f"L1-R{r:04d}-W{i:03d}" for r, i in pairs)])
+    fine = [name for name in rasters if not name.startswith("coarse")]
+    assert fine == sorted(f"L1-R{r:04d}-W{i:03d}" for r, i in pairs)
 
 
 class _AbortInColumnWindow:

@@ -1,0 +1,38 @@
+"""Whether the coarse stage is shot in two passes, and what the operator is told of each.
+
+The passes are :mod:`selscan.coarse_fill`'s: every other coarse row over the whole window, then
+the rows between only where the first pass returned. ``[coarse] two_pass = true`` (the default)
+asks for it; it applies when the window has at least three rows and the head reports its
+timing (the second pass is swept as the device-time model finds fastest). A session begun
+before two passes existed is resumed in one (``controller.resume_checks.STARTED_WITHOUT``).
+"""
+
+from __future__ import annotations
+
+from controller.config import SessionConfig
+from selscan.coarse_fill import every_row_between, first_pass
+from selscan.windows import ScanWindow
+
+FIRST_PASS_NOTE = (
+    "at most: every other row first, then the rows between only where the first returned"
+)
+SECOND_PASS_NOTE = "with the rows between the first pass's, where it returned"
+
+
+def first_pass_of(config: SessionConfig, window: ScanWindow, timed: bool) -> ScanWindow | None:
+    """The first pass of the coarse ``window``, or None when the stage is shot in one pass
+    (``timed``: whether the head reports its timing)."""
+    if not (config.coarse.two_pass and timed):
+        return None
+    return first_pass(window)
+
+
+def estimated_before(
+    window: ScanWindow, first: ScanWindow | None
+) -> tuple[list[ScanWindow], str | None]:
+    """What the coarse stage is estimated on before it moves, and the note that goes with it:
+    the raster; or its first pass and every row between in full, which the second pass costs
+    at most (it shoots them only where the first pass returned)."""
+    if first is None:
+        return [window], None
+    return [first, every_row_between(window)], FIRST_PASS_NOTE

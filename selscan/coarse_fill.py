@@ -1,0 +1,159 @@
+"""A coarse raster in two passes: every other row over the whole window, then the rows between
+only where the object is.
+
+A coarse row costs its span, background included, and a coarse raster is a fifth of a dense
+raster's head time (its rows are as ramp-bound as dense ones). The first pass shoots every
+other coarse row; each row between two of them is then shot only across the pan span where
+either neighbour returned, widened by one coarse column on each side, so every cell beside a
+return keeps its eight neighbours measured and the cue detectors see the same outline. The
+cells left out are *unmeasured* (:mod:`selscan.strategies.range_image`), never misses.
+
+What it cannot see: a part lying wholly between two first-pass rows and more than one coarse
+column beyond their returns (a horizontal bar sticking out sideways between two rows).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from selscan.device_time import HeadTiming, plan_time
+from selscan.fine_sweeps import plan_sweeps
+from selscan.sweep_plan import FineGrid
+from selscan.windows import ScanWindow
+
+FloatArray = npt.NDArray[np.float64]
+
+#: Fewest rows a window needs for two passes to leave a row out (1 and 2 rows: nothing between).
+MIN_ROWS = 3
+
+
+def first_pass(window: ScanWindow) -> ScanWindow | None:
+    """Every other row of ``window``, from its first (None: fewer than :data:`MIN_ROWS`)."""
+    if window.n_rows < MIN_ROWS:
+        return None
+    last = (window.n_rows - 1) // 2 * 2
+    return dataclasses.replace(
+        window,
+        tilt_max_deg=_on_grid(window.tilt_min_deg + last * window.tilt_step_deg),
+        tilt_step_deg=2 * window.tilt_step_deg,
+    )
+
+
+def every_row_between(window: ScanWindow) -> ScanWindow:
+    """The rows the first pass leaves out, each in full: what the second pass costs at most
+    (an object filling the window), for estimates made before the first pass."""
+    if window.n_rows < MIN_ROWS:
+        raise ValueError(f"a window of {window.n_rows} rows is shot in one pass")
+    last = (window.n_rows - 2) // 2 * 2 + 1
+    return dataclasses.replace(
+        window,
+        tilt_min_deg=_on_grid(window.tilt_min_deg + window.tilt_step_deg),
+        tilt_max_deg=_on_grid(window.tilt_min_deg + last * window.tilt_step_deg),
+        tilt_step_deg=2 * window.tilt_step_deg,
+    )
+
+
+def second_pass(
+    window: ScanWindow,
+    column_step_deg: float,
+    first: tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]],
+    timing: HeadTiming,
+    mode: int,
+) -> tuple[ScanWindow, ...]:
+    """The second pass's rasters, swept as the device-time model finds fastest from where the
+    first pass of ``window`` ends (:func:`selscan.fine_sweeps.plan_sweeps` on the rows
+    between; the same first pass always gives the same rasters, so a resumed or rebuilt
+    session plans them again identically).
+
+    ``first`` is the first pass's (pan, tilt, hit) per sample; see :func:`fill_rows`.
+    """
+    rows = fill_rows(window, column_step_deg, *first)
+    if not rows:
+        return ()
+    pass_one = first_pass(window)
+    if pass_one is None:
+        raise ValueError(f"a window of {window.n_rows} rows is shot in one pass")
+    start = plan_time([pass_one], timing, mode).end
+    return plan_sweeps(rows, fill_grid(window), timing, mode, start).windows
+
+
+def fill_grid(window: ScanWindow) -> FineGrid:
+    """The grid of the rows the first pass leaves out (origin on the window's second row)."""
+    return FineGrid(
+        window.pan_min_deg,
+        window.tilt_min_deg + window.tilt_step_deg,
+        window.pan_step_deg,
+        2 * window.tilt_step_deg,
+    )
+
+
+def fill_rows(
+    window: ScanWindow,
+    column_step_deg: float,
+    pan_deg: FloatArray,
+    tilt_deg: FloatArray,
+    hit: npt.NDArray[np.bool_],
+) -> list[ScanWindow]:
+    """The second pass: one single-row window for each row between two first-pass rows, over
+    the pan span of their returns widened by one column of ``column_step_deg`` on each side
+    and rounded outward to those columns (the coarse grid the rules read).
+
+    ``pan_deg``, ``tilt_deg`` and ``hit`` are the first pass's samples (its reported poses).
+    A row none of whose neighbours returned anything is left out.
+
+    Raises
+    ------
+    ValueError
+        If ``column_step_deg`` is not a whole multiple of the window's pan step, or poses are
+        not finite.
+    """
+    ratio = column_step_deg / window.pan_step_deg
+    k = round(ratio)
+    if k < 1 or abs(ratio - k) > 1e-6:
+        raise ValueError(
+            f"the column step {column_step_deg:g} deg is not a whole multiple of the window's "
+            f"pan step {window.pan_step_deg:g} deg"
+        )
+    pan = np.asarray(pan_deg, dtype=np.float64)
+    tilt = np.asarray(tilt_deg, dtype=np.float64)
+    if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
+        raise ValueError("the first pass has NaN or infinite poses")
+    hits = np.asarray(hit, dtype=bool)
+    rows = np.rint((tilt[hits] - window.tilt_min_deg) / window.tilt_step_deg).astype(np.int64)
+    last_col = (window.n_cols - 1) // k  # the last whole column inside the window
+    lo_by_row: dict[int, float] = {}
+    hi_by_row: dict[int, float] = {}
+    exact = (pan[hits] - window.pan_min_deg) / column_step_deg
+    for r in np.unique(rows):
+        on = rows == r
+        lo_by_row[int(r)] = float(np.floor(exact[on].min() + 1e-6))
+        hi_by_row[int(r)] = float(np.ceil(exact[on].max() - 1e-6))
+    out: list[ScanWindow] = []
+    for r in range(1, window.n_rows, 2):
+        near = [n for n in (r - 1, r + 1) if n in lo_by_row]
+        if not near:
+            continue
+        lo = max(0, int(min(lo_by_row[n] for n in near)) - 1)
+        hi = min(last_col, int(max(hi_by_row[n] for n in near)) + 1)
+        tilt_r = _on_grid(window.tilt_min_deg + r * window.tilt_step_deg)
+        out.append(
+            ScanWindow(
+                _on_grid(window.pan_min_deg + lo * column_step_deg),
+                _on_grid(window.pan_min_deg + hi * column_step_deg),
+                tilt_r,
+                tilt_r,
+                window.pan_step_deg,
+                2 * window.tilt_step_deg,
+            )
+        )
+    return out
+
+
+def _on_grid(deg: float) -> float:
+    """A computed grid angle without the float dust of its sum (as :class:`FineGrid` does)."""
+    value = round(deg, 12) + 0.0
+    return value if math.isfinite(value) else deg

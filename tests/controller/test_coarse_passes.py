@@ -1,0 +1,172 @@
+"""The coarse stage in two passes (``[coarse] two_pass``), on the emulated head.
+
+The first pass shoots every other coarse row, the second the rows between only where the first
+returned: fewer rays and less head time for the same regions; a session interrupted in either
+pass resumes to the model an uninterrupted one makes; a session begun before two passes existed
+ends in one.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from controller import level_plan
+from controller.commands.status import collect
+from controller.report.data import load_session
+from controller.report.figures import coarse_figure
+from controller.resume_checks import config_digests
+from controller.session import resume_session, start_session
+from controller.session_keys import RasterKey
+from selscan.cloud_io import read_cloud
+from tests.controller.session_helpers import (
+    AbortAfterCoarse,
+    assert_same_model,
+    small_config,
+)
+
+SCENE = "figurine"  # a small object in its window: the rows between hold background
+RES = 185.1428 / 3600
+#: Coarse and fine steps of 20 and 5 positions: the coarse rows are shot at the fine pan step
+#: too (``[coarse] dense_rows``), as by default wherever the fine step divides the coarse one.
+STEPS = {"coarse__step_deg": 20 * RES, "fine__step_deg": 5 * RES}
+
+
+def _events(out: Path) -> list[dict[str, Any]]:
+    return [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+
+
+def _manifest(out: Path) -> dict[str, Any]:
+    return json.loads((out / "manifest.json").read_text())
+
+
+def _selections(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The strategy's own plans (its windows before the sweeps, which start where the coarse
+    stage left the head: the passes change that), as the sessions select them."""
+    seen: list[Any] = []
+    real = level_plan.make_strategy
+
+    class Recorded:
+        def __init__(self, strategy: Any) -> None:
+            self.strategy = strategy
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.strategy, name)
+
+        def select(self, *args: Any, **kwargs: Any) -> Any:
+            result = self.strategy.select(*args, **kwargs)
+            seen.append(result.plan)
+            return result
+
+    def recorded(name: str, options: dict[str, Any]) -> Any:
+        return Recorded(real(name, options))
+
+    monkeypatch.setattr(level_plan, "make_strategy", recorded)
+    return seen
+
+
+def _run(out: Path, **overrides: Any) -> dict[str, Any]:
+    outcome = start_session(small_config(out, SCENE, **{**STEPS, **overrides}))
+    assert outcome.state == "done", outcome.error
+    return _manifest(out)
+
+
+def test_two_passes_shoot_fewer_rays_in_less_time_for_the_same_regions(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    two, one = tmp_path / "two", tmp_path / "one"
+    selections = _selections(monkeypatch)
+    m_two, m_one = _run(two), _run(one, coarse__two_pass=False)
+    first = json.loads((two / "rasters" / "coarse" / "window.json").read_text())
+    whole = json.loads((one / "rasters" / "coarse" / "window.json").read_text())
+    assert first["tilt_step_deg"] == pytest.approx(2 * whole["tilt_step_deg"])
+    assert first["pan_step_deg"] == whole["pan_step_deg"] == 5 * RES
+    assert (two / "rasters" / "coarse-W001" / "window.json").exists()
+    assert not list(one.glob("rasters/coarse-W*"))
+    c_two, c_one = m_two["stages"]["coarse"], m_one["stages"]["coarse"]
+    assert c_two["rays"] < 0.9 * c_one["rays"]
+    assert c_two["device_seconds"] < c_one["device_seconds"]
+    # The rows between hold the same returns where they were shot: the same regions.
+    assert c_two["points"] == c_one["points"]
+    assert len(selections) == 2
+    assert selections[0].windows
+    assert selections[0] == selections[1]
+    # Both estimates cover the whole stage: first at most, then within 5 % of the clock.
+    coarse = [e for e in _events(two) if e["kind"] == "estimate" and e["stage"] == "coarse"]
+    assert len(coarse) == 2
+    assert "at most" in coarse[0]["detail"]
+    assert coarse[0]["device_seconds_estimate"] >= coarse[1]["device_seconds_estimate"]
+    seconds = c_two["device_seconds"]
+    assert coarse[1]["device_seconds_estimate"] == pytest.approx(seconds, rel=0.05)
+    summary = next(e for e in _events(two) if e["kind"] == "stage_summary")
+    assert summary["passes"] == 2
+    # The coarse cloud holds the returns of both passes, and the report and status say so.
+    assert len(read_cloud(two / "clouds" / "coarse.ply").points) == c_two["points"]
+    view = load_session(two)
+    assert view.coarse.shape[0] == c_two["points"]
+    assert view.coarse_rays == c_two["rays"]
+    assert f"rows {20 * RES:.4g} deg apart, shot every {5 * RES:.4g} deg, in two passes" in (
+        coarse_figure(view).caption
+    )
+    status = collect(two)
+    assert status["coarse_second_pass"] == len(list(two.glob("rasters/coarse-W*"))) >= 1
+    assert collect(one)["coarse_second_pass"] == 0
+
+
+class AbortInSecondPass:
+    """Aborts the session once the second pass's first raster has begun."""
+
+    job: Any = None
+
+    def attach(self, job: Any) -> None:
+        self.job = job
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] == "block" and event.get("key") == RasterKey.coarse_pass(1).name:
+            self.job.request_abort()
+
+
+@pytest.mark.parametrize("stop", [AbortInSecondPass, AbortAfterCoarse])
+def test_a_session_stopped_in_the_coarse_stage_resumes_to_the_same_model(
+    tmp_path: Path, stop: type
+) -> None:
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    _run(whole)
+    listener = stop()
+    config = small_config(cut, SCENE, **STEPS)
+    outcome = start_session(config, listeners=[listener], on_job=listener.attach)
+    assert outcome.state == "aborted"
+    assert (cut / "rasters" / "coarse-W001").exists()
+    assert resume_session(cut).state == "done"
+    assert_same_model(whole, cut)
+
+
+def test_a_session_begun_before_two_passes_is_finished_in_one(tmp_path: Path) -> None:
+    out = tmp_path / "old"
+    listener = AbortAfterCoarse()
+    config = small_config(out, SCENE, **STEPS, coarse__two_pass=False)
+    assert start_session(config, listeners=[listener], on_job=listener.attach).state == "aborted"
+    manifest = _manifest(out)
+    del manifest["config"]["coarse"]["two_pass"]  # as a selscan before two passes wrote it
+    manifest["config_digests"] = config_digests(manifest["config"])
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert resume_session(out).state == "done"
+    assert not list(out.glob("rasters/coarse-W*"))
+    reference = tmp_path / "ref"
+    _run(reference, coarse__two_pass=False)
+    assert_same_model(reference, out)
+
+
+def test_second_pass_raster_keys_name_and_parse_themselves() -> None:
+    key = RasterKey.coarse_pass(3)
+    assert key.name == "coarse-W003"
+    assert key.is_coarse
+    assert RasterKey.parse("coarse-W003") == key
+    assert RasterKey.parse("coarse-W000") is None
+    assert RasterKey.parse("coarse-W3") is None
+    assert RasterKey.parse("coarse") == RasterKey.COARSE
+    with pytest.raises(ValueError, match="from 1"):
+        RasterKey.coarse_pass(0)
