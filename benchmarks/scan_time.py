@@ -122,7 +122,7 @@ class Measured:
     rays: int
     seconds: float
     predicted: float
-    coarse_s: float  # the coarse raster's device seconds (selective only, else 0)
+    coarse_s: float  # the coarse stage's device seconds, both passes (selective only, else 0)
     moves_s: float  # the model's share of moves: to each window, and between its rows
     worst_raster: float  # the largest |predicted / measured - 1| of any single raster
     shots_s: float
@@ -149,6 +149,7 @@ def measure(
                 acquired = svu.uniform(scanner, window, setup.fine_pos, setup.fine_pos)
             else:
                 shot = svu.coarse_scan(scanner, window, setup)
+                coarse_s = shot.seconds  # both passes
                 model = svu.train_maps(shot.cloud, setup.seed)["GNG"]
                 acquired = svu.selective(scanner, shot, model, STRATEGY, setup, {})
         finally:
@@ -169,7 +170,7 @@ def measure(
                 acquired.rays,
                 acquired.seconds,
                 plan.seconds,
-                scanner.log[0][1] if cloud == "selective" else 0.0,
+                coarse_s if cloud == "selective" else 0.0,
                 sum(w.approach_s + w.turns_s for w in plan.windows),
                 worst,
                 bound.shots_s,
@@ -685,9 +686,10 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_step:.4f} deg, margin {setup.margin:.4f} deg ({setup.coarse_pos}, "
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, converged GNG map, the "
-        "time-aware fine plan), coarse raster included; in continuous mode its rows are shot "
-        "at the fine pan step (`[coarse] dense_rows`: free, and the fine level skips those "
-        "poses). Both clouds of a row scan as a session "
+        "time-aware fine plan), coarse stage included: in two passes (`[coarse] two_pass`: "
+        "every other row, then the rows between where the first returned), and in continuous "
+        "mode its rows shot at the fine pan step (`[coarse] dense_rows`: free, and the fine "
+        "level skips those poses). Both clouds of a row scan as a session "
         "does: at the top speed `PU` (2900 positions/s, 149.1 deg/s) with the head's factory "
         "acceleration (2000 positions/s^2) and base speed (1000 positions/s: an axis starts "
         "and stops at it without a ramp), in stop-and-shoot (`$RS` mode 0) or continuous "
@@ -701,7 +703,7 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         "the model's share of the device "
         "seconds spent moving to each raster's first point and between its rows (the rest is "
         "the rows: steps, settles and shots, or the sweep). Of which coarse: the selective "
-        "session's coarse raster. Bound: the "
+        "session's coarse stage, both passes. Bound: the "
         "rays at 1 kHz (shots) and the path of the rows at the top speed `PU` = 2900 "
         "positions/s without ramps (travel); device / bound is the device seconds over the "
         "larger. Feature completeness at tau = 0.25 % D, as in `Selective vs uniform`."

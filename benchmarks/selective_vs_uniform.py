@@ -298,7 +298,8 @@ def coarse_scan(
             cloud, s = scanner.raster(w)
             clouds.append(cloud)
             seconds += s
-        full = replace(union_cloud(clouds, raster.pan_step_deg), tilt_step_deg=raster.tilt_step_deg)
+        union = union_cloud(clouds, raster.pan_step_deg).in_raster_order()  # as a session's
+        full = replace(union, tilt_step_deg=raster.tilt_step_deg)
         shot = (first, *fills)
     cloud = full.every_nth_column(factor, raster.pan_min_deg) if factor > 1 else full
     return CoarseScan(cloud, full, raster, seconds, scanner.pose, shot)

@@ -10,7 +10,7 @@ before two passes existed is resumed in one (``controller.resume_checks.STARTED_
 from __future__ import annotations
 
 from controller.config import SessionConfig
-from selscan.coarse_fill import every_row_between, first_pass
+from selscan.coarse_fill import MIN_ROWS, every_row_between, first_pass
 from selscan.windows import ScanWindow
 
 FIRST_PASS_NOTE = (
@@ -25,6 +25,23 @@ def first_pass_of(config: SessionConfig, window: ScanWindow, timed: bool) -> Sca
     if not (config.coarse.two_pass and timed):
         return None
     return first_pass(window)
+
+
+def one_pass_note(config: SessionConfig, window: ScanWindow, timed: bool) -> str | None:
+    """What to tell an operator who asked for two passes and gets one (None otherwise)."""
+    if not config.coarse.two_pass:
+        return None
+    if not timed:
+        return (
+            "the head reports no timing, so the coarse stage is shot in one pass (two passes "
+            "plan the rows between by the device-time model)"
+        )
+    if window.n_rows < MIN_ROWS:
+        return (
+            f"the coarse window has {window.n_rows} row(s), so it is shot in one pass (two "
+            f"need {MIN_ROWS} rows or more)"
+        )
+    return None
 
 
 def estimated_before(

@@ -18,6 +18,7 @@ is halted and the laser switched off.
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -26,7 +27,12 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
-from controller.coarse_passes import SECOND_PASS_NOTE, estimated_before, first_pass_of
+from controller.coarse_passes import (
+    SECOND_PASS_NOTE,
+    estimated_before,
+    first_pass_of,
+    one_pass_note,
+)
 from controller.coarse_rows import (
     coarse_raster,
     coarse_raster_on,
@@ -60,7 +66,6 @@ from selscan.windows import ScanWindow
 
 MIN_COARSE_POINTS = 3
 """Fewest coarse returns a session goes on with (a cloud, a normalisation and a model need 3)."""
-K = TypeVar("K", ModelKey, PlanKey)
 T = TypeVar("T")
 
 
@@ -369,26 +374,16 @@ class ScanJob:
         """Scan (or finish) the coarse window, in one pass or two
         (:mod:`controller.coarse_passes`); its cloud is the first level's source."""
         window = self._coarse_window()
-        first = first_pass_of(self.config, window, self._device().timing is not None)
-        stored = self._stored_rows(RasterKey.COARSE)
-        start = self._pose
-        windows, detail = estimated_before(window, first)
-        self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail)
-        data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
-        shot: tuple[ScanWindow, ...] = (window,)
-        if first is not None:
-            # Estimated (and checked against the budget) again once the second pass is
-            # planned: the whole stage from where it began, as the first estimate was.
-            fills = self._second_pass(window, data[0])
-            keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
-            self._pose = start
-            done = [stored, *(self._stored_rows(k) for k in keys)]
-            self._begin_stage("coarse", [first, *fills], done, SECOND_PASS_NOTE)
-            data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
-            shot = (first, *fills)
+        timed = self._device().timing is not None
+        first = first_pass_of(self.config, window, timed)
+        if (note := one_pass_note(self.config, window, timed)) is not None:
+            self.emit("note", message=note)
+        data, shot = self._coarse_rasters(window, first)
         self._coarse_shot = shot
         steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
         full = scan_cloud(data, steps, self._device().beam_offset_m)
+        if first is not None:  # as one pass would hold them, so the map trains as it would
+            full = full.in_raster_order()
         factor = self._dense_rows or 1
         scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
         rays = sum(len(d) for d in data)
@@ -411,6 +406,31 @@ class ScanJob:
                 empty_coarse_message(c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, rays)
             )
         return Source(0, -1, scan, shot, full if factor > 1 else None)
+
+    def _coarse_rasters(
+        self, window: ScanWindow, first: ScanWindow | None
+    ) -> tuple[list[RasterData], tuple[ScanWindow, ...]]:
+        """Shoot (or finish) the coarse raster, or its ``first`` pass and then its second;
+        returns their data and windows in scan order."""
+        stored = self._stored_rows(RasterKey.COARSE)
+        start = self._pose
+        windows, detail = estimated_before(window, first)
+        self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail)
+        data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
+        if first is None:
+            return data, (window,)
+        fills = self._stored(self.store.read_second_pass)
+        if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
+            fills = self._second_pass(window, data[0])
+            self.store.write_second_pass(fills)
+        keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
+        # Estimated (and checked against the budget) again now that the second pass is
+        # planned: the whole stage from where it began, as the first estimate was.
+        self._pose = start
+        done = [stored, *(self._stored_rows(k) for k in keys)]
+        self._begin_stage("coarse", [first, *fills], done, SECOND_PASS_NOTE)
+        data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
+        return data, (first, *fills)
 
     def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
         """The rows between the first pass's, where it returned."""
@@ -457,7 +477,7 @@ class ScanJob:
         for src in sources:
             self._safe_point()
             key = ModelKey(src.level, src.roi_id)
-            stored = self._stored(self.store.read_model, key)
+            stored = self._stored(functools.partial(self.store.read_model, key))
             if stored is not None:
                 models[src.roi_id] = MapModel(*stored)
                 continue
@@ -482,14 +502,14 @@ class ScanJob:
             )
         return models
 
-    def _stored(self, read: Callable[[K], T | None], key: K) -> T | None:
-        """What ``read`` finds stored at ``key``; a damaged file is set aside and made again.
+    def _stored(self, read: Callable[[], T | None]) -> T | None:
+        """What ``read`` finds stored; a damaged file is set aside and made again.
 
         A model is trained again from the same rasters with the same seed, a plan planned
         again: neither is measurement data, and the damaged file goes to ``quarantine/``.
         """
         try:
-            return read(key)
+            return read()
         except DamagedFileError as err:
             moved = self.store.quarantine(err.path)
             self.emit("quarantined", path=str(err.path), moved_to=str(moved), reason=str(err))
@@ -499,7 +519,7 @@ class ScanJob:
         self, level: int, sources: Sequence[Source], models: dict[int, MapModel]
     ) -> LevelPlan:
         """Choose the ROIs of ``level`` and plan their windows (loaded if already planned)."""
-        stored = self._stored(self.store.read_plan, PlanKey(level))
+        stored = self._stored(lambda: self.store.read_plan(PlanKey(level)))
         if stored is not None:
             self.totals.rois += len(stored.rois)
             return stored

@@ -105,6 +105,10 @@ class ProgressReporter:
         self._current: str | None = None
         self._level = 0
         self._rois_done = 0  # fine ROIs of the current level: the next level's maps to train
+        # The coarse stage's rays: what its latest estimate still counts, and what its rasters
+        # held when they began (a second pass is estimated, then begun, after the first).
+        self._coarse_estimate: int | None = None
+        self._coarse_stored = 0
 
     @staticmethod
     def wanted(json_output: bool) -> bool:
@@ -167,12 +171,32 @@ class ProgressReporter:
             self._rois_done += 1
 
     # ------------------------------------------------------------ the job's events
+    def _coarse_total(self, rays: int) -> int:
+        """The coarse bar's total: the stage's estimate (its every pass) where one was sent,
+        else the raster's own ``rays``, plus what its rasters held when they began."""
+        left = self._coarse_estimate if self._coarse_estimate is not None else rays
+        return self._coarse_stored + left
+
+    def _estimated(self, event: dict[str, Any]) -> None:
+        if event.get("stage") != "coarse":
+            return
+        self._coarse_estimate = int(event.get("rays") or 0)
+        if _stage_name("coarse") in self._tasks:  # the second pass: the total it now knows
+            task = self._tasks[_stage_name("coarse")]
+            self.progress.update(task, total=self._coarse_total(0))
+
     def _begin(self, event: dict[str, Any]) -> None:
         stage = str(event["stage"])
         name = _stage_name(stage)
-        task = self._task(name, int(event["rays"]) if stage == "coarse" else None)
-        self._current = name
         done_rays = int(event.get("done_rays") or 0)
+        total = None
+        if stage == "coarse":
+            self._coarse_stored += done_rays
+            total = self._coarse_total(int(event["rays"]) - done_rays)
+        task = self._task(name, total)
+        if total is not None:
+            self.progress.update(task, total=total)
+        self._current = name
         done_points = int(event.get("done_points") or 0)
         if done_rays or done_points:
             points = int(self._fields(task)["points"]) + done_points
@@ -210,6 +234,8 @@ class ProgressReporter:
         stage = event.get("stage")
         if kind == "raster_begin":
             self._begin(event)
+        elif kind == "estimate":
+            self._estimated(event)
         elif kind == "block":
             self._block(event)
         elif kind == "model_skipped" or (kind == "stage_summary" and stage == "modelling"):

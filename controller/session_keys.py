@@ -3,8 +3,9 @@
 A key is what the job and the readers of a session speak in; :class:`~controller.store.SessionStore`
 turns it into a file. Raster keys are ``coarse`` (and ``coarse-W<window>`` for the rasters of a
 second coarse pass) and ``L<level>-R<roi>-W<window>``, model keys ``coarse`` and
-``L<level>-R<roi>`` (the source cloud the map was trained on), plan keys ``level-<L>``. Each
-key parses its own name back (``parse``), so no reader needs a pattern.
+``L<level>-R<roi>`` (the source cloud the map was trained on), plan keys ``level-<L>`` (and
+``coarse-second-pass.json``, the one plan of the coarse stage). Each key parses its own name
+back (``parse``), so no reader needs a pattern.
 """
 
 from __future__ import annotations
@@ -150,6 +151,11 @@ class PlanKey:
             return None
         key = cls(int(match.group(1)))
         return key if key.relpath == f"{PLANS}/{filename}" else None
+
+
+#: The coarse stage's second pass as planned (its rasters' windows in scan order), written once
+#: before its first raster begins, so a resume or rebuild shoots the same rasters.
+SECOND_PASS_PLAN = f"{PLANS}/{COARSE}-second-pass.json"
 
 
 def stage_cloud_relpath(level: int) -> str:

@@ -25,7 +25,7 @@ import contextlib
 import json
 import os
 import re
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TypeVar
@@ -47,6 +47,7 @@ from controller.session_keys import (
     PLANS,
     QUARANTINE,
     RASTERS,
+    SECOND_PASS_PLAN,
     ModelKey,
     PlanKey,
     RasterKey,
@@ -575,6 +576,29 @@ class SessionStore:
             return plan_from_json(data)
         except ValueError as err:
             raise DamagedFileError(path, "level plan", err) from err
+
+    def write_second_pass(self, windows: Sequence[ScanWindow]) -> None:
+        """Store the coarse stage's second pass as planned (``plans/coarse-second-pass.json``),
+        before its first raster begins."""
+        data = {"windows": [window_to_dict(w) for w in windows]}
+        write_json_atomic(self.root / SECOND_PASS_PLAN, data)
+
+    def read_second_pass(self) -> tuple[ScanWindow, ...] | None:
+        """The coarse stage's second pass as planned, or None when it has not been planned.
+
+        Raises
+        ------
+        SessionStorageError
+            When the file is unreadable or holds no list of windows.
+        """
+        path = self.root / SECOND_PASS_PLAN
+        if not path.exists():
+            return None
+        data = load_json(path, "second-pass plan")
+        try:
+            return tuple(window_from_dict(w) for w in data["windows"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise DamagedFileError(path, "second-pass plan", err) from err
 
     # ----------------------------------------------------------------- clouds
     def stage_cloud_path(self, level: int) -> Path:

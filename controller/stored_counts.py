@@ -36,9 +36,9 @@ class StoredCounts:
     """Rays, points, ROIs and device time on disk; ``fine_*`` sum every fine window's raster.
 
     ``rasters`` are the rasters begun, ``rasters_planned`` the coarse stage's (the coarse
-    raster, and those of a second pass begun: it is planned once the first pass is scanned)
-    plus every window of the ROI plans stored so far (a later level is planned only once the
-    one before is scanned).
+    raster, and a second pass's as planned once the first pass is scanned) plus every window
+    of the ROI plans stored so far (a later level is planned only once the one before is
+    scanned).
     """
 
     rays_coarse: int
@@ -50,6 +50,8 @@ class StoredCounts:
     device_seconds: float = 0.0
     rasters: tuple[RasterProgress, ...] = ()
     rasters_planned: int = 1
+    #: Rasters of the coarse stage's second pass, planned (or begun, while unplanned).
+    coarse_second_pass: int = 0
     damaged: tuple[DamagedFileError, ...] = field(default=())
 
     @property
@@ -102,6 +104,7 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         rois += len(plan.rois)
         windows += sum(len(roi.windows) for roi in plan.rois)
         levels += 1
+    coarse = _coarse_planned(store, damaged)
     return StoredCounts(
         rays_coarse=rays[True],
         points_coarse=points[True],
@@ -111,6 +114,20 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         levels_planned=levels,
         device_seconds=seconds,
         rasters=tuple(progress),
-        rasters_planned=max(1, len(store.coarse_rasters())) + windows,
+        rasters_planned=coarse + windows,
+        coarse_second_pass=coarse - 1,
         damaged=tuple(damaged),
     )
+
+
+def _coarse_planned(store: SessionStore, damaged: list[DamagedFileError]) -> int:
+    """The coarse stage's rasters: one, or the first pass and the second pass as planned (as
+    many as begun while it is unplanned or its plan is damaged)."""
+    try:
+        second = store.read_second_pass()
+    except DamagedFileError as err:
+        damaged.append(err)
+        second = None
+    if second is None:
+        return max(1, len(store.coarse_rasters()))
+    return 1 + len(second)

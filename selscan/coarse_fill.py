@@ -5,8 +5,9 @@ A coarse row costs its span, background included, and a coarse raster is a fifth
 raster's head time (its rows are as ramp-bound as dense ones). The first pass shoots every
 other coarse row; each row between two of them is then shot only across the pan span where
 either neighbour returned, widened by one coarse column on each side, so every cell beside a
-return keeps its eight neighbours measured and the cue detectors see the same outline. The
-cells left out are *unmeasured* (:mod:`selscan.strategies.range_image`), never misses.
+first-pass return keeps its eight neighbours measured and the cue detectors see the same
+outline. The cells left out are *unmeasured* (:mod:`selscan.strategies.range_image`), never
+misses.
 
 What it cannot see: a part lying wholly between two first-pass rows and more than one coarse
 column beyond their returns (a horizontal bar sticking out sideways between two rows).
@@ -47,7 +48,7 @@ def every_row_between(window: ScanWindow) -> ScanWindow:
     """The rows the first pass leaves out, each in full: what the second pass costs at most
     (an object filling the window), for estimates made before the first pass."""
     if window.n_rows < MIN_ROWS:
-        raise ValueError(f"a window of {window.n_rows} rows is shot in one pass")
+        raise _one_pass(window)
     last = (window.n_rows - 2) // 2 * 2 + 1
     return dataclasses.replace(
         window,
@@ -66,8 +67,9 @@ def second_pass(
 ) -> tuple[ScanWindow, ...]:
     """The second pass's rasters, swept as the device-time model finds fastest from where the
     first pass of ``window`` ends (:func:`selscan.fine_sweeps.plan_sweeps` on the rows
-    between; the same first pass always gives the same rasters, so a resumed or rebuilt
-    session plans them again identically).
+    between, or :func:`every_row_between` where that is no slower, so the second pass never
+    costs more than the estimate made before the first; the same first pass always gives the
+    same rasters, so a resumed or rebuilt session plans them again identically).
 
     ``first`` is the first pass's (pan, tilt, hit) per sample; see :func:`fill_rows`.
     """
@@ -76,9 +78,13 @@ def second_pass(
         return ()
     pass_one = first_pass(window)
     if pass_one is None:
-        raise ValueError(f"a window of {window.n_rows} rows is shot in one pass")
+        raise _one_pass(window)
     start = plan_time([pass_one], timing, mode).end
-    return plan_sweeps(rows, fill_grid(window), timing, mode, start).windows
+    swept = plan_sweeps(rows, fill_grid(window), timing, mode, start)
+    every = every_row_between(window)
+    if plan_time([every], timing, mode, start).seconds <= swept.seconds:
+        return (every,)
+    return swept.windows
 
 
 def fill_grid(window: ScanWindow) -> FineGrid:
@@ -103,13 +109,13 @@ def fill_rows(
     and rounded outward to those columns (the coarse grid the rules read).
 
     ``pan_deg``, ``tilt_deg`` and ``hit`` are the first pass's samples (its reported poses).
-    A row none of whose neighbours returned anything is left out.
+    A row none of whose neighbours returned anything inside the window is left out.
 
     Raises
     ------
     ValueError
-        If ``column_step_deg`` is not a whole multiple of the window's pan step, or poses are
-        not finite.
+        If ``column_step_deg`` is not a whole multiple of the window's pan step, or a return's
+        pose is not finite.
     """
     ratio = column_step_deg / window.pan_step_deg
     k = round(ratio)
@@ -118,16 +124,16 @@ def fill_rows(
             f"the column step {column_step_deg:g} deg is not a whole multiple of the window's "
             f"pan step {window.pan_step_deg:g} deg"
         )
-    pan = np.asarray(pan_deg, dtype=np.float64)
-    tilt = np.asarray(tilt_deg, dtype=np.float64)
-    if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
-        raise ValueError("the first pass has NaN or infinite poses")
     hits = np.asarray(hit, dtype=bool)
-    rows = np.rint((tilt[hits] - window.tilt_min_deg) / window.tilt_step_deg).astype(np.int64)
+    pan = np.asarray(pan_deg, dtype=np.float64)[hits]
+    tilt = np.asarray(tilt_deg, dtype=np.float64)[hits]
+    if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
+        raise ValueError("the first pass has returns with NaN or infinite poses")
+    rows = np.rint((tilt - window.tilt_min_deg) / window.tilt_step_deg).astype(np.int64)
     last_col = (window.n_cols - 1) // k  # the last whole column inside the window
     lo_by_row: dict[int, float] = {}
     hi_by_row: dict[int, float] = {}
-    exact = (pan[hits] - window.pan_min_deg) / column_step_deg
+    exact = (pan - window.pan_min_deg) / column_step_deg
     for r in np.unique(rows):
         on = rows == r
         lo_by_row[int(r)] = float(np.floor(exact[on].min() + 1e-6))
@@ -139,6 +145,8 @@ def fill_rows(
             continue
         lo = max(0, int(min(lo_by_row[n] for n in near)) - 1)
         hi = min(last_col, int(max(hi_by_row[n] for n in near)) + 1)
+        if lo > hi:  # returns reported beyond the window's columns: nothing of it to shoot
+            continue
         tilt_r = _on_grid(window.tilt_min_deg + r * window.tilt_step_deg)
         out.append(
             ScanWindow(
@@ -151,6 +159,12 @@ def fill_rows(
             )
         )
     return out
+
+
+def _one_pass(window: ScanWindow) -> ValueError:
+    return ValueError(
+        f"a window of {window.n_rows} rows is shot in one pass (two need {MIN_ROWS} rows or more)"
+    )
 
 
 def _on_grid(deg: float) -> float:

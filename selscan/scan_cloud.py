@@ -87,6 +87,22 @@ class ScanCloud:
             tilt_step_deg=tilt_step,
         )
 
+    def in_raster_order(self) -> ScanCloud:
+        """The same samples in the order one raster of their poses shoots them: by tilt, then
+        pan (a driver hands each row over in pan order, whichever way it ran).
+
+        A coarse stage in two passes (:mod:`selscan.coarse_fill`) is then the one-pass cloud
+        less its unshot poses, so a map trained on its returns sees them in the same order.
+        """
+        order = np.lexsort((self.pan_deg, self.tilt_deg))
+        return replace(
+            self,
+            pan_deg=self.pan_deg[order],
+            tilt_deg=self.tilt_deg[order],
+            range_m=self.range_m[order],
+            points=self.points[order],
+        )
+
     def at_level(self, level: int, roi_id: int, windows: tuple[ScanWindow, ...]) -> ScanCloud:
         """The same samples as a part of the merged model: its level, region and windows."""
         return replace(self, level=level, roi_id=roi_id, windows=windows)

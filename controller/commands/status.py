@@ -52,7 +52,7 @@ def collect(session_dir: Path) -> dict[str, object]:
     return {
         **result,
         "coarse_shots_deg": _coarse_shots_deg(store, manifest.get("grid")),
-        "coarse_second_pass": len(store.coarse_rasters()[1:]),
+        "coarse_second_pass": counts.coarse_second_pass,
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),

@@ -33,6 +33,7 @@ class StageProgress:
     finished: bool = False
     estimate_s: float | None = None  # the device-time model's seconds for estimate_rays
     estimate_rays: int | None = None
+    stored_rays: int = 0  # rays its rasters held when they began (a resume), left out of those
 
     def points_per_s(self) -> float | None:
         """Points per second of this run (rays stored before a resume do not count)."""
@@ -188,13 +189,22 @@ class SessionFeed:
             return
         stage = self._stages.setdefault(name, StageProgress(name))
         stage.estimate_s, stage.estimate_rays = float(seconds), int(event.get("rays") or 0)
+        if name == "coarse" and stage.planned_rays is not None:
+            # Estimated again once its second pass is planned (after the first pass is in).
+            stage.planned_rays = stage.stored_rays + stage.estimate_rays
+            stage.finished = stage.rays >= stage.planned_rays
 
     def _begin(self, event: dict[str, Any]) -> None:
         name = stage_group(str(event.get("stage", "")))
         stage = self._stages.setdefault(name, StageProgress(name))
-        if name == "coarse":
-            stage.planned_rays = int(event.get("rays", 0))
-        stage.rays += int(event.get("done_rays") or 0)
+        done = int(event.get("done_rays") or 0)
+        if name == "coarse":  # its estimate counts every pass, less the rays already stored
+            stage.stored_rays += done
+            left = stage.estimate_rays if stage.estimate_rays is not None else None
+            if left is None:
+                left = int(event.get("rays", 0)) - done
+            stage.planned_rays = stage.stored_rays + left
+        stage.rays += done
         stage.points += int(event.get("done_points") or 0)
         for other in self._stages.values():
             if other is not stage and other.planned_rays and other.rays >= other.planned_rays:

@@ -88,6 +88,27 @@ def test_time_left_comes_from_the_device_time_estimate_when_the_head_reports_tim
     assert fine.seconds_left() == pytest.approx(8.0)
 
 
+def test_a_coarse_stage_in_two_passes_is_one_stage_until_its_second_pass_ends():
+    feed = SessionFeed(clock=lambda: 0.0)
+    # At most: the first pass (100 rays) and every row between in full (100 more).
+    feed.on_job_event({"kind": "estimate", "stage": "coarse", "rays": 200,
+                       "device_seconds_estimate": 40.0})  # fmt: skip
+    feed.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 100})
+    feed.on_job_event({"kind": "block", "rays": 100, "points": 60})
+    (coarse,) = feed.snapshot().stages
+    assert (coarse.planned_rays, coarse.finished) == (200, False)
+    # The second pass is planned at 30 rays: the whole stage is now 130.
+    feed.on_job_event({"kind": "estimate", "stage": "coarse", "rays": 130,
+                       "device_seconds_estimate": 26.0})  # fmt: skip
+    (coarse,) = feed.snapshot().stages
+    assert (coarse.planned_rays, coarse.finished) == (130, False)
+    assert coarse.seconds_left() == pytest.approx(26.0 * 30 / 130)
+    feed.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 30})
+    feed.on_job_event({"kind": "block", "rays": 30, "points": 20})
+    (coarse,) = feed.snapshot().stages
+    assert (coarse.rays, coarse.planned_rays, coarse.finished) == (130, 130, True)
+
+
 def test_feed_groups_fine_rasters_by_level():
     feed = SessionFeed(clock=lambda: 0.0)
     feed.on_job_event({"kind": "stage_summary", "stage": "selecting_rois", "level": 1,

@@ -39,13 +39,15 @@ class AbortAfterCoarse:
 
 
 def coarse_samples(store: SessionStore) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pan, tilt and range (NaN: no return) of every coarse shot, both passes, in scan order."""
+    """Pan, tilt and range (NaN: no return) of every coarse shot, both passes, in the order
+    the session's coarse cloud holds them (one raster's: by tilt, then pan)."""
     rasters = [store.read_raster(key) for key in store.coarse_rasters()]
     pan, tilt, rng = (
         np.concatenate([getattr(r, name) for r in rasters])
         for name in ("pan_deg", "tilt_deg", "range_m")
     )
-    return pan, tilt, rng
+    order = np.lexsort((pan, tilt))
+    return pan[order], tilt[order], rng[order]
 
 
 def scansim_url(scene: str = "door", seed: int = 3, **options: object) -> str:

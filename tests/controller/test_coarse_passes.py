@@ -12,15 +12,18 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
+from controller import job as job_module
 from controller import level_plan
 from controller.commands.status import collect
 from controller.report.data import load_session
 from controller.report.figures import coarse_figure
 from controller.resume_checks import config_digests
 from controller.session import resume_session, start_session
-from controller.session_keys import RasterKey
+from controller.session_keys import ModelKey, RasterKey
+from controller.store import SessionStore
 from selscan.cloud_io import read_cloud
 from tests.controller.session_helpers import (
     AbortAfterCoarse,
@@ -94,6 +97,11 @@ def test_two_passes_shoot_fewer_rays_in_less_time_for_the_same_regions(
     assert len(selections) == 2
     assert selections[0].windows
     assert selections[0] == selections[1]
+    # The coarse cloud is in raster order, so the map trains on its returns as in one pass.
+    maps = [SessionStore.open(out).read_model(ModelKey.COARSE) for out in (two, one)]
+    assert maps[0] is not None
+    assert maps[1] is not None
+    np.testing.assert_array_equal(maps[0][0].nodes, maps[1][0].nodes)
     # Both estimates cover the whole stage: first at most, then within 5 % of the clock.
     coarse = [e for e in _events(two) if e["kind"] == "estimate" and e["stage"] == "coarse"]
     assert len(coarse) == 2
@@ -117,7 +125,7 @@ def test_two_passes_shoot_fewer_rays_in_less_time_for_the_same_regions(
 
 
 class AbortInSecondPass:
-    """Aborts the session once the second pass's first raster has begun."""
+    """Aborts the session once the second pass's second raster has begun (its first is whole)."""
 
     job: Any = None
 
@@ -125,8 +133,42 @@ class AbortInSecondPass:
         self.job = job
 
     def on_job_event(self, event: dict[str, Any]) -> None:
-        if event["kind"] == "block" and event.get("key") == RasterKey.coarse_pass(1).name:
+        if event["kind"] == "block" and event.get("key") == RasterKey.coarse_pass(2).name:
             self.job.request_abort()
+
+
+def test_a_resume_shoots_the_second_pass_as_first_planned(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    _run(whole)
+    listener = AbortInSecondPass()
+    config = small_config(cut, SCENE, **STEPS)
+    assert start_session(config, listeners=[listener], on_job=listener.attach).state == "aborted"
+    plan = json.loads((cut / "plans" / "coarse-second-pass.json").read_text())
+    assert len(plan["windows"]) >= 2
+    assert collect(cut)["coarse_second_pass"] == len(plan["windows"])
+    # A first-pass chunk damaged on disk is set aside and shot again; the second pass is not
+    # planned again from the new shots (nor from the head's timing now): it is read back.
+    chunk = sorted((cut / "rasters" / "coarse").glob("rows-*.npz"))[0]
+    chunk.write_bytes(chunk.read_bytes()[:100])
+
+    def planned_again(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("the second pass was planned again")
+
+    monkeypatch.setattr(job_module, "second_pass", planned_again)
+    again = resume_session(cut)
+    assert again.state == "done", again.error
+    assert list((cut / "quarantine").rglob("*.npz"))
+    assert_same_model(whole, cut)
+
+
+def test_a_window_too_short_for_two_passes_is_shot_in_one_and_says_so(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    _run(out, coarse__tilt_deg=[-1.5, 0.5])  # two coarse rows of 1.03 deg
+    assert not list(out.glob("rasters/coarse-W*"))
+    notes = [e["message"] for e in _events(out) if e["kind"] == "note"]
+    assert any("has 2 row(s), so it is shot in one pass" in n for n in notes), notes
 
 
 @pytest.mark.parametrize("stop", [AbortInSecondPass, AbortAfterCoarse])
@@ -170,3 +212,19 @@ def test_second_pass_raster_keys_name_and_parse_themselves() -> None:
     assert RasterKey.parse("coarse") == RasterKey.COARSE
     with pytest.raises(ValueError, match="from 1"):
         RasterKey.coarse_pass(0)
+
+
+def test_a_rebuild_without_the_head_remakes_the_model_from_both_passes(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    _run(out)
+    merged = out / "merged.ply"
+    original = merged.read_bytes()
+    merged.unlink()
+    (out / "plans" / "level-1.json").unlink()  # planned again from both passes' rows
+
+    def no_head(config: Any) -> Any:
+        raise AssertionError("the rebuild asked for the head's driver")
+
+    outcome = resume_session(out, rebuild=True, driver_factory=no_head)
+    assert outcome.state == "done", outcome.error
+    assert merged.read_bytes() == original

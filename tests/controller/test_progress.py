@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import json
 from pathlib import Path
 
 import pytest
@@ -76,6 +77,10 @@ def test_a_session_bar_ends_at_the_session_point_counts(tmp_path: Path) -> None:
     assert select.fields["rois"] == outcome.result["rois"] > 0
     assert coarse.fields["points"] == outcome.result["points_coarse"] > 0
     assert coarse.fields["points"] < coarse.completed  # the door scene misses some rays
+    # Both coarse passes on one bar, whose total the second pass's estimate set.
+    stage = json.loads((tmp_path / "s" / "manifest.json").read_text())["stages"]["coarse"]
+    assert coarse.completed == coarse.total == stage["rays"]
+    assert list((tmp_path / "s" / "rasters").glob("coarse-W*"))
     assert fine.fields["points"] == outcome.result["points_fine"] > 0
 
 

@@ -53,7 +53,8 @@ def test_an_empty_coarse_window_stops_with_a_named_error(tmp_path: Path) -> None
     assert len(raster) == 10
     assert [k for k in SessionStore(out).rasters() if k.is_coarse] == [RasterKey.COARSE]
     assert not (out / "models").exists()
-    assert not (out / "plans").exists()
+    assert not (out / "plans" / "level-1.json").exists()
+    assert SessionStore(out).read_second_pass() == ()  # no row between is near a return
     assert not (out / "merged.ply").exists()
     assert manifest["runs"][-1]["error"].startswith("EmptyScanError: the coarse scan got 0")
 

@@ -144,7 +144,7 @@ def test_a_session_stored_before_the_new_settings_resumes_as_it_began(tmp_path: 
     assert start_session(config, listeners=[trigger], on_job=trigger.attach).state == "aborted"
     store = SessionStore.open(cut)
     manifest = store.read_manifest()
-    assert not (cut / "plans").exists()
+    assert not (cut / "plans" / "level-1.json").exists()
     old_keys = (("gng", "adapt_epochs"), ("fine", "planner"), ("fine", "columns"))
     for section, key in (*old_keys, ("coarse", "dense_rows")):
         del manifest["config"][section][key]  # as a selscan without these keys stored it

@@ -16,6 +16,7 @@ from selscan.coarse_fill import (
     second_pass,
 )
 from selscan.device_time import AxisTiming, HeadTiming, plan_time
+from selscan.fine_sweeps import plan_sweeps
 from selscan.sweep_plan import FineGrid
 from selscan.windows import ScanWindow
 
@@ -108,6 +109,11 @@ def test_bad_first_passes_are_refused():
     pan[3] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         fill_rows(window, window.tilt_step_deg, pan, tilt, hit)
+    hit[3] = False  # a miss's pose is not read
+    assert fill_rows(window, window.tilt_step_deg, pan, tilt, hit)
+    # Returns reported beyond the window's columns give no row to shoot, not an error.
+    far = pan + 100.0
+    assert fill_rows(window, window.tilt_step_deg, far, tilt, ~np.isnan(far)) == []
 
 
 @settings(max_examples=60, deadline=None)
@@ -147,6 +153,31 @@ def test_every_cell_beside_a_return_stays_measured(cols: int, rows: int, k: int,
         assert window.tilt_min_deg < w.tilt_min_deg
         assert w.tilt_max_deg <= window.tilt_max_deg + 1e-9
     assert (second == ()) == (not hits[::2].any())
+    # Never dearer than every row between in full, which the estimate before the stage counts.
+    end = plan_time([first], TIMING, CONTINUOUS_SERPENTINE).end
+    full = plan_time([every_row_between(window)], TIMING, CONTINUOUS_SERPENTINE, end).seconds
+    assert plan_time(second, TIMING, CONTINUOUS_SERPENTINE, end).seconds <= full + 1e-12
+
+
+def test_the_second_pass_falls_back_to_every_row_between_where_that_is_cheaper():
+    # A scattered pattern (found by a reviewer's random search) whose swept rows cost 5 % more
+    # than shooting every row between in full: the estimate made before the first pass would
+    # not have been an upper bound.
+    rng = np.random.default_rng(1)
+    cols, rows, k = int(rng.integers(3, 40)), int(rng.integers(3, 20)), int(rng.choice([1, 5]))
+    hits = rng.random((rows, cols)) < rng.uniform(0.05, 0.95)
+    assert (cols, rows, k) == (20, 11, 5)
+    window = _window(cols, rows, k)
+    samples = _first_samples(window, hits, k)
+    first = first_pass(window)
+    assert first is not None
+    end = plan_time([first], TIMING, CONTINUOUS_SERPENTINE).end
+    full = plan_time([every_row_between(window)], TIMING, CONTINUOUS_SERPENTINE, end).seconds
+    wanted = fill_rows(window, window.tilt_step_deg, *samples)
+    swept = plan_sweeps(wanted, fill_grid(window), TIMING, CONTINUOUS_SERPENTINE, end)
+    assert swept.seconds > 1.02 * full
+    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    assert second == (every_row_between(window),)
 
 
 def test_an_object_in_the_middle_costs_less_in_two_passes_than_in_one():

@@ -46,3 +46,27 @@ def test_a_pose_between_the_steps_is_refused() -> None:
     with pytest.raises(ValueError, match="at least 1"):
         fine.every_nth_column(0, 0.0)
     assert fine.every_nth_column(1, 0.0).pan_deg.size == fine.pan_deg.size
+
+
+@given(st.integers(1, 8), st.integers(2, 6), st.floats(-10, 10), st.randoms(use_true_random=False))
+def test_raster_order_is_by_tilt_then_pan_and_keeps_each_sample_whole(
+    cols: int, rows: int, pan0: float, shuffle
+) -> None:
+    cloud = _raster(pan0, cols, rows, STEP, 2 * STEP)
+    order = list(range(cloud.pan_deg.size))
+    shuffle.shuffle(order)
+    mixed = ScanCloud(
+        cloud.step_deg,
+        cloud.pan_deg[order],
+        cloud.tilt_deg[order],
+        cloud.range_m[order],
+        cloud.points[order],
+        cloud.tilt_step_deg,
+    )
+    ordered = mixed.in_raster_order()
+    keys = list(zip(ordered.tilt_deg, ordered.pan_deg, strict=True))
+    assert keys == sorted(keys)
+    # Each sample keeps its own range and point.
+    again = points_from_polar(ordered.pan_deg, ordered.tilt_deg, ordered.range_m)
+    np.testing.assert_allclose(ordered.points, again)
+    assert sorted(ordered.range_m) == sorted(cloud.range_m)
