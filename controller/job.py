@@ -40,7 +40,12 @@ from controller.coarse_rows import (
     measured_poses,
 )
 from controller.config import SessionConfig, check_against_device, fine_steps
-from controller.errors import ConfigError, EmptyScanError, SessionAborted
+from controller.errors import (
+    ConfigError,
+    EmptyScanError,
+    InconsistentSessionError,
+    SessionAborted,
+)
 from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
 from controller.machine import ScanMachine
 from controller.modelling import convergence_fields, scan_cloud, train_source_map
@@ -56,7 +61,7 @@ from controller.stage_time import (
 from controller.store import DamagedFileError, RasterData, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
-from selscan.coarse_fill import second_pass
+from selscan.coarse_fill import check_second_pass, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -374,10 +379,7 @@ class ScanJob:
         """Scan (or finish) the coarse window, in one pass or two
         (:mod:`controller.coarse_passes`); its cloud is the first level's source."""
         window = self._coarse_window()
-        timed = self._device().timing is not None
-        first = first_pass_of(self.config, window, timed)
-        if (note := one_pass_note(self.config, window, timed)) is not None:
-            self.emit("note", message=note)
+        first = self._first_pass(window)
         data, shot = self._coarse_rasters(window, first)
         self._coarse_shot = shot
         steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
@@ -419,10 +421,11 @@ class ScanJob:
         data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
         if first is None:
             return data, (window,)
-        fills = self._stored(self.store.read_second_pass)
+        fills = self._stored(lambda: self._read_second_pass(window))
         if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
             fills = self._second_pass(window, data[0])
             self.store.write_second_pass(fills)
+        self._check_begun(fills)
         keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
         # Estimated (and checked against the budget) again now that the second pass is
         # planned: the whole stage from where it began, as the first estimate was.
@@ -432,12 +435,60 @@ class ScanJob:
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
 
+    def _first_pass(self, window: ScanWindow) -> ScanWindow | None:
+        """The coarse stage's first pass (None: one pass); a session already begun keeps the
+        passes it began with, whatever the head reports now."""
+        first = first_pass(window)
+        if self.store.has_raster(RasterKey.COARSE):
+            try:
+                begun = self.store.read_window(RasterKey.COARSE)
+            except DamagedFileError:
+                begun = None  # set aside by the runner; decided afresh
+            if begun is not None:
+                return first if first is not None and begun == first else None
+        timed = self._device().timing is not None
+        if (note := one_pass_note(self.config, window, timed)) is not None:
+            self.emit("note", message=note)
+        return first_pass_of(self.config, window, timed)
+
+    def _read_second_pass(self, window: ScanWindow) -> tuple[ScanWindow, ...] | None:
+        """The stored second-pass plan, refused as damaged unless it is one
+        :func:`~selscan.coarse_fill.second_pass` could have made for ``window``."""
+        plan = self.store.read_second_pass()
+        if plan is None:
+            return None
+        try:
+            check_second_pass(window, plan)
+        except ValueError as err:
+            raise DamagedFileError(self.store.second_pass_path, "second-pass plan", err) from err
+        return plan
+
+    def _check_begun(self, fills: Sequence[ScanWindow]) -> None:
+        """Refuse a second pass that does not hold the second-pass rasters already begun (its
+        plan was lost and planned again differently, or edited)."""
+        begun = self.store.coarse_rasters()[1:]
+        for key in begun:
+            i = key.window - 1
+            if i >= len(fills) or self.store.read_window(key) != fills[i]:
+                raise InconsistentSessionError(
+                    f"{self.store.second_pass_path}: the coarse stage's second pass "
+                    f"({len(fills)} rasters) does not hold {key.relpath}, already begun; the "
+                    "plan was lost and planned again on another head timing, or edited: "
+                    "restore the plan, resume on the head's original settings, or move "
+                    f"{key.relpath} and the second-pass rasters after it aside to shoot them "
+                    "again"
+                )
+
     def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
         """The rows between the first pass's, where it returned."""
         timing = self._device().timing
         settings = self.scans["coarse"]
         if timing is None:
-            raise RuntimeError("a coarse stage in two passes needs the head's timing")
+            raise ConfigError(
+                f"{self.store.root}: this session's coarse stage runs in two passes and its "
+                "second pass is not planned yet, but the head reports no timing to plan it "
+                "by: resume on a head that reports its speeds and accelerations"
+            )
         hit = np.isfinite(first.range_m)
         return second_pass(
             window,

@@ -577,11 +577,16 @@ class SessionStore:
         except ValueError as err:
             raise DamagedFileError(path, "level plan", err) from err
 
+    @property
+    def second_pass_path(self) -> Path:
+        """The coarse stage's second-pass plan (written once it is planned)."""
+        return self.root / SECOND_PASS_PLAN
+
     def write_second_pass(self, windows: Sequence[ScanWindow]) -> None:
         """Store the coarse stage's second pass as planned (``plans/coarse-second-pass.json``),
         before its first raster begins."""
         data = {"windows": [window_to_dict(w) for w in windows]}
-        write_json_atomic(self.root / SECOND_PASS_PLAN, data)
+        write_json_atomic(self.second_pass_path, data)
 
     def read_second_pass(self) -> tuple[ScanWindow, ...] | None:
         """The coarse stage's second pass as planned, or None when it has not been planned.
@@ -591,7 +596,7 @@ class SessionStore:
         SessionStorageError
             When the file is unreadable or holds no list of windows.
         """
-        path = self.root / SECOND_PASS_PLAN
+        path = self.second_pass_path
         if not path.exists():
             return None
         data = load_json(path, "second-pass plan")

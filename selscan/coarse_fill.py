@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -85,6 +86,45 @@ def second_pass(
     if plan_time([every], timing, mode, start).seconds <= swept.seconds:
         return (every,)
     return swept.windows
+
+
+def check_second_pass(window: ScanWindow, rasters: Sequence[ScanWindow]) -> None:
+    """Refuse a second pass that :func:`second_pass` could not have planned for ``window``
+    (a plan read back from a file): each raster a row window on the grid of the rows between,
+    at the rows' pan step, inside the window.
+
+    Raises
+    ------
+    ValueError
+        Naming the first raster that is not one.
+    """
+    grid = fill_grid(window)
+    for i, raster in enumerate(rasters, start=1):
+        why = None
+        if raster.by_columns:
+            why = "is swept by columns"
+        elif not (
+            math.isclose(raster.pan_step_deg, grid.pan_step_deg)
+            and math.isclose(raster.tilt_step_deg, grid.tilt_step_deg)
+        ):
+            why = "has other steps than the rows between"
+        else:
+            slack = 1e-9 * max(1.0, abs(window.pan_step_deg))
+            inside = (
+                window.pan_min_deg - slack <= raster.pan_min_deg
+                and raster.pan_max_deg <= window.pan_max_deg + slack
+                and window.tilt_min_deg < raster.tilt_min_deg
+                and raster.tilt_max_deg <= window.tilt_max_deg + slack
+            )
+            if not inside:
+                why = "reaches outside the coarse window"
+            else:
+                try:
+                    grid.cells([raster])
+                except ValueError:
+                    why = "lies off the grid of the rows between"
+        if why is not None:
+            raise ValueError(f"raster {i} of the second pass ({raster}) {why}")
 
 
 def fill_grid(window: ScanWindow) -> FineGrid:

@@ -121,7 +121,7 @@ def dry_run(args: argparse.Namespace) -> int:
     Exits 0 with the estimate; ``refused`` says what the budget or the 4-hour guard would
     say of it (the real run would exit 2).
     """
-    from controller.coarse_passes import estimated_before, first_pass_of
+    from controller.coarse_passes import estimated_before, first_pass_of, one_pass_note
     from controller.coarse_rows import coarse_raster_on
     from controller.config import check_against_device, load_config
     from controller.errors import CliError, ConfigError
@@ -143,6 +143,7 @@ def dry_run(args: argparse.Namespace) -> int:
     settings = session_scans(config, info)["coarse"]
     window, _ = coarse_raster_on(config, grid, info, settings)
     first = first_pass_of(config, window, info.timing is not None)
+    note = one_pass_note(config, window, info.timing is not None)
     windows, detail = estimated_before(window, first)
     estimate = estimate_stage("coarse", windows, info, settings, detail=detail)
     refused = None
@@ -157,6 +158,7 @@ def dry_run(args: argparse.Namespace) -> int:
                     "coarse_rays": estimate.rays,
                     "coarse_device_seconds_estimate": estimate.to_dict()["device_seconds_estimate"],
                     "coarse_passes": 1 if first is None else 2,
+                    "note": note,
                     **estimate.settings.to_dict(),
                     "device": info.model,
                     "refused": refused,
@@ -165,6 +167,8 @@ def dry_run(args: argparse.Namespace) -> int:
         )
     else:
         print(f"{info.model}: {estimate.describe()}")
+        if note:
+            print(f"note: {note}")
         if refused:
             print(f"a run would refuse it: {refused}")
     return int(ExitCode.OK)

@@ -8,6 +8,7 @@ ends in one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -18,15 +19,18 @@ import pytest
 from controller import job as job_module
 from controller import level_plan
 from controller.commands.status import collect
+from controller.errors import ConfigError
+from controller.exit_codes import ExitCode
 from controller.report.data import load_session
 from controller.report.figures import coarse_figure
 from controller.resume_checks import config_digests
-from controller.session import resume_session, start_session
+from controller.session import driver_from_config, resume_session, start_session
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
 from selscan.cloud_io import read_cloud
 from tests.controller.session_helpers import (
     AbortAfterCoarse,
+    WrappedDriver,
     assert_same_model,
     small_config,
 )
@@ -228,3 +232,85 @@ def test_a_rebuild_without_the_head_remakes_the_model_from_both_passes(tmp_path:
     outcome = resume_session(out, rebuild=True, driver_factory=no_head)
     assert outcome.state == "done", outcome.error
     assert merged.read_bytes() == original
+
+
+def _cut_in_second_pass(out: Path) -> dict[str, Any]:
+    listener = AbortInSecondPass()
+    config = small_config(out, SCENE, **STEPS)
+    assert start_session(config, listeners=[listener], on_job=listener.attach).state == "aborted"
+    return json.loads((out / "plans" / "coarse-second-pass.json").read_text())
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda plan: "{not json",
+        lambda plan: json.dumps({"windows": 5}),
+        lambda plan: json.dumps(  # a raster moved off the grid of the rows between
+            {"windows": [{**plan["windows"][0], "tilt_min_deg": 0.01234}, *plan["windows"][1:]]}
+        ),
+        lambda plan: json.dumps({"windows": [{**plan["windows"][0], "by_columns": True}]}),
+    ],
+)
+def test_a_damaged_second_pass_plan_is_set_aside_and_planned_again(
+    tmp_path: Path, damage: Any
+) -> None:
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    _run(whole)
+    plan = _cut_in_second_pass(cut)
+    (cut / "plans" / "coarse-second-pass.json").write_text(damage(plan))
+    again = resume_session(cut)
+    assert again.state == "done", again.error
+    assert list((cut / "quarantine").rglob("coarse-second-pass.json*"))
+    assert json.loads((cut / "plans" / "coarse-second-pass.json").read_text()) == plan
+    assert_same_model(whole, cut)
+
+
+def test_a_second_pass_plan_that_drops_a_begun_raster_is_refused_by_name(tmp_path: Path) -> None:
+    cut = tmp_path / "cut"
+    plan = _cut_in_second_pass(cut)
+    edited = {"windows": plan["windows"][:1]}  # valid, but coarse-W002 is already begun
+    (cut / "plans" / "coarse-second-pass.json").write_text(json.dumps(edited))
+    again = resume_session(cut)
+    assert again.state == "failed"
+    message = str(again.error)
+    assert "coarse-second-pass.json" in message
+    assert "rasters/coarse-W002" in message
+    assert "restore the plan" in message
+    assert again.exit_code != 0
+
+
+class AbortInFirstPass:
+    """Aborts the session at the first pass's first block (its second pass not planned)."""
+
+    job: Any = None
+
+    def attach(self, job: Any) -> None:
+        self.job = job
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] == "block" and event.get("key") == RasterKey.COARSE.name:
+            self.job.request_abort()
+
+
+class Untimed(WrappedDriver):
+    """The emulated head, as one that reports no timing."""
+
+    def open(self) -> Any:
+        return dataclasses.replace(self.inner.open(), timing=None)
+
+    def identify(self) -> Any:
+        return dataclasses.replace(self.inner.identify(), timing=None)
+
+
+def test_a_second_pass_left_unplanned_needs_a_head_that_reports_timing(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    listener = AbortInFirstPass()
+    config = small_config(out, SCENE)  # coarse rows at the coarse step: no timing needed there
+    assert start_session(config, listeners=[listener], on_job=listener.attach).state == "aborted"
+    again = resume_session(out, driver_factory=lambda c: Untimed(driver_from_config(c)))
+    assert isinstance(again.error, ConfigError)
+    assert "second pass is not planned yet, but the head reports no timing" in str(again.error)
+    assert again.exit_code == ExitCode.USAGE
+    assert not (out / "plans" / "coarse-second-pass.json").exists()
+    assert resume_session(out).state == "done"  # on a head that reports it, it goes on

@@ -77,11 +77,26 @@ def test_a_session_bar_ends_at_the_session_point_counts(tmp_path: Path) -> None:
     assert select.fields["rois"] == outcome.result["rois"] > 0
     assert coarse.fields["points"] == outcome.result["points_coarse"] > 0
     assert coarse.fields["points"] < coarse.completed  # the door scene misses some rays
-    # Both coarse passes on one bar, whose total the second pass's estimate set.
+    assert fine.fields["points"] == outcome.result["points_fine"] > 0
+    # Both coarse passes on one bar.
     stage = json.loads((tmp_path / "s" / "manifest.json").read_text())["stages"]["coarse"]
     assert coarse.completed == coarse.total == stage["rays"]
-    assert list((tmp_path / "s" / "rasters").glob("coarse-W*"))
-    assert fine.fields["points"] == outcome.result["points_fine"] > 0
+
+
+def test_the_coarse_bar_ends_at_both_passes_rays_not_at_the_first_estimate(tmp_path: Path) -> None:
+    res = 185.1428 / 3600  # the figurine's rows between hold background: fewer rays than at most
+    steps = {"coarse__step_deg": 20 * res, "fine__step_deg": 5 * res}
+    reporter, _ = _reporter()
+    with reporter:
+        config = small_config(tmp_path / "s", "figurine", **steps)
+        outcome = start_session(config, listeners=[reporter], on_job=reporter.follow)
+    assert outcome.error is None
+    events = [json.loads(x) for x in (tmp_path / "s" / "events.jsonl").read_text().splitlines()]
+    estimates = [e["rays"] for e in events if e["kind"] == "estimate" and e["stage"] == "coarse"]
+    stage = json.loads((tmp_path / "s" / "manifest.json").read_text())["stages"]["coarse"]
+    coarse = next(t for t in reporter.progress.tasks if t.description == "coarse scan")
+    assert estimates[0] > estimates[-1] == stage["rays"]
+    assert coarse.completed == coarse.total == stage["rays"]
 
 
 class _State:

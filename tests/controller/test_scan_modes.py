@@ -161,6 +161,7 @@ def test_dry_run_estimates_the_coarse_stage_and_moves_nothing(tmp_path: Path):
     worst = [first, every_row_between(window)]
     expected = estimate_stage("coarse", worst, info, session_scans(config, info)["coarse"])
     assert printed["coarse_passes"] == 2
+    assert printed["note"] is None
     assert printed["coarse_rays"] == window.n_points == expected.rays
     assert printed["coarse_device_seconds_estimate"] == pytest.approx(expected.seconds, abs=1e-3)
     assert printed["mode"] == CONTINUOUS
@@ -169,6 +170,14 @@ def test_dry_run_estimates_the_coarse_stage_and_moves_nothing(tmp_path: Path):
     with SerialScannerDriver(url) as driver:  # the same emulated head, as the dry run left it
         assert driver.device_seconds() == 0.0
         assert driver._require_head().read_position() == (0, 0)
+
+
+def test_dry_run_says_why_a_short_window_is_shot_in_one_pass(tmp_path: Path):
+    argv = ["run", "--device", "scansim://?scene=door", "--pan=-5:5", "--tilt=0:1"]
+    code, out, err = _selscan(*argv, "--coarse-step", "1", "--out", str(tmp_path / "s"),
+                              "--dry-run")  # fmt: skip
+    assert code == ExitCode.OK, err
+    assert "note: the coarse window has 2 row(s), so it is shot in one pass" in out
 
 
 def test_the_issue_wide_window_is_refused_over_four_device_hours_unless_confirmed(

@@ -3,12 +3,15 @@ between only where the first returned, so every cell beside a return keeps its n
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selscan.coarse_fill import (
+    check_second_pass,
     every_row_between,
     fill_grid,
     fill_rows,
@@ -18,7 +21,7 @@ from selscan.coarse_fill import (
 from selscan.device_time import AxisTiming, HeadTiming, plan_time
 from selscan.fine_sweeps import plan_sweeps
 from selscan.sweep_plan import FineGrid
-from selscan.windows import ScanWindow
+from selscan.windows import ColumnWindow, ScanWindow
 
 RES = 185.1428 / 3600
 #: A PTU's factory dynamics with its base speed (positions/s, positions/s^2).
@@ -159,14 +162,28 @@ def test_every_cell_beside_a_return_stays_measured(cols: int, rows: int, k: int,
     assert plan_time(second, TIMING, CONTINUOUS_SERPENTINE, end).seconds <= full + 1e-12
 
 
+#: Returns (#) of a scattered object, one string per coarse row, found by a reviewer's random
+#: search: the rows between, swept as they want, cost 5 % more than all of them in full.
+SCATTERED = (
+    "#......#......#.....",
+    "......#..#....#..#..",
+    "......#......#.....#",
+    "........#....#......",
+    "...#.#...#.#..#.....",
+    ".........#...#......",
+    "....#.............#.",
+    ".#.....#....#.#.....",
+    "..............#.....",
+    "..#.........#...#...",
+    "........#.....##..#.",
+)
+
+
 def test_the_second_pass_falls_back_to_every_row_between_where_that_is_cheaper():
-    # A scattered pattern (found by a reviewer's random search) whose swept rows cost 5 % more
-    # than shooting every row between in full: the estimate made before the first pass would
-    # not have been an upper bound.
-    rng = np.random.default_rng(1)
-    cols, rows, k = int(rng.integers(3, 40)), int(rng.integers(3, 20)), int(rng.choice([1, 5]))
-    hits = rng.random((rows, cols)) < rng.uniform(0.05, 0.95)
-    assert (cols, rows, k) == (20, 11, 5)
+    # Else the estimate made before the first pass would not be an upper bound.
+    hits = np.array([[c == "#" for c in row] for row in SCATTERED])
+    rows, cols = hits.shape
+    k = 5
     window = _window(cols, rows, k)
     samples = _first_samples(window, hits, k)
     first = first_pass(window)
@@ -201,3 +218,36 @@ def test_the_fill_grid_holds_the_rows_between():
     assert isinstance(grid, FineGrid)
     between = every_row_between(window)
     assert grid.cells([between]).shape[0] == between.n_points
+
+
+def test_a_stored_second_pass_must_be_one_the_planner_could_have_made():
+    window = _window(20, 9, 5)
+    hits = np.zeros((9, 20), dtype=bool)
+    hits[2:7, 5:15] = True
+    samples = _first_samples(window, hits, 5)
+    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    check_second_pass(window, second)  # what it planned passes
+    raster = second[0]
+    bad = {
+        "other steps": dataclasses.replace(raster, pan_step_deg=2 * raster.pan_step_deg),
+        "outside": dataclasses.replace(raster, pan_max_deg=window.pan_max_deg + 1.0),
+        "off the grid": dataclasses.replace(
+            raster, tilt_min_deg=raster.tilt_min_deg + 0.01, tilt_max_deg=raster.tilt_max_deg + 0.01
+        ),
+        "columns": ColumnWindow(*dataclasses.astuple(raster)),
+        "a first-pass row": dataclasses.replace(
+            raster,
+            tilt_min_deg=raster.tilt_min_deg + window.tilt_step_deg,
+            tilt_max_deg=raster.tilt_max_deg + window.tilt_step_deg,
+        ),
+    }
+    reasons = {
+        "other steps": "other steps",
+        "outside": "outside the coarse window",
+        "off the grid": "off the grid",
+        "columns": "by columns",
+        "a first-pass row": "off the grid",
+    }
+    for what, raster in bad.items():
+        with pytest.raises(ValueError, match=f"raster 1 of the second pass .* {reasons[what]}"):
+            check_second_pass(window, [raster, *second[1:]])
