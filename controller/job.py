@@ -466,10 +466,15 @@ class ScanJob:
     def _check_begun(self, fills: Sequence[ScanWindow]) -> None:
         """Refuse a second pass that does not hold the second-pass rasters already begun (its
         plan was lost and planned again differently, or edited)."""
-        begun = self.store.coarse_rasters()[1:]
-        for key in begun:
+        for key in self.store.coarse_rasters()[1:]:
             i = key.window - 1
-            if i >= len(fills) or self.store.read_window(key) != fills[i]:
+            held = i < len(fills)
+            if held:
+                try:
+                    held = self.store.read_window(key) == fills[i]
+                except DamagedFileError:
+                    continue  # the runner sets it aside and writes the plan's window again
+            if not held:
                 raise InconsistentSessionError(
                     f"{self.store.second_pass_path}: the coarse stage's second pass "
                     f"({len(fills)} rasters) does not hold {key.relpath}, already begun; the "
