@@ -19,29 +19,26 @@ FIRST_PASS_NOTE = (
 SECOND_PASS_NOTE = "with the rows between the first pass's, where it returned"
 
 
-def first_pass_of(config: SessionConfig, window: ScanWindow, timed: bool) -> ScanWindow | None:
-    """The first pass of the coarse ``window``, or None when the stage is shot in one pass
-    (``timed``: whether the head reports its timing)."""
-    if not (config.coarse.two_pass and timed):
-        return None
-    return first_pass(window)
-
-
-def one_pass_note(config: SessionConfig, window: ScanWindow, timed: bool) -> str | None:
-    """What to tell an operator who asked for two passes and gets one (None otherwise)."""
+def first_pass_of(
+    config: SessionConfig, window: ScanWindow, timed: bool
+) -> tuple[ScanWindow | None, str | None]:
+    """The first pass of the coarse ``window`` (None: the stage is shot in one pass) and, when
+    the config asked for two passes and gets one, what to tell the operator (``timed``: whether
+    the head reports its timing)."""
     if not config.coarse.two_pass:
-        return None
+        return None, None
     if not timed:
-        return (
+        return None, (
             "the head reports no timing, so the coarse stage is shot in one pass (two passes "
             "plan the rows between by the device-time model)"
         )
-    if window.n_rows < MIN_ROWS:
-        return (
+    first = first_pass(window)
+    if first is None:
+        return None, (
             f"the coarse window has {window.n_rows} row(s), so it is shot in one pass (two "
             f"need {MIN_ROWS} rows or more)"
         )
-    return None
+    return first, None
 
 
 def estimated_before(

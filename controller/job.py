@@ -31,7 +31,6 @@ from controller.coarse_passes import (
     SECOND_PASS_NOTE,
     estimated_before,
     first_pass_of,
-    one_pass_note,
 )
 from controller.coarse_rows import (
     coarse_raster,
@@ -48,7 +47,8 @@ from controller.errors import (
 )
 from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
 from controller.machine import ScanMachine
-from controller.modelling import convergence_fields, scan_cloud, train_source_map
+from controller.modelling import convergence_fields, train_source_map
+from controller.raster_clouds import coarse_cloud, scan_cloud
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
 from controller.stage_time import (
@@ -383,9 +383,7 @@ class ScanJob:
         data, shot = self._coarse_rasters(window, first)
         self._coarse_shot = shot
         steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
-        full = scan_cloud(data, steps, self._device().beam_offset_m)
-        if first is not None:  # as one pass would hold them, so the map trains as it would
-            full = full.in_raster_order()
+        full = coarse_cloud(data, steps, self._device().beam_offset_m)
         factor = self._dense_rows or 1
         scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
         rays = sum(len(d) for d in data)
@@ -438,18 +436,19 @@ class ScanJob:
     def _first_pass(self, window: ScanWindow) -> ScanWindow | None:
         """The coarse stage's first pass (None: one pass); a session already begun keeps the
         passes it began with, whatever the head reports now."""
-        first = first_pass(window)
         if self.store.has_raster(RasterKey.COARSE):
             try:
                 begun = self.store.read_window(RasterKey.COARSE)
             except DamagedFileError:
                 begun = None  # set aside by the runner; decided afresh
             if begun is not None:
-                return first if first is not None and begun == first else None
+                first = first_pass(window)
+                return first if begun == first else None
         timed = self._device().timing is not None
-        if (note := one_pass_note(self.config, window, timed)) is not None:
+        first, note = first_pass_of(self.config, window, timed)
+        if note is not None:
             self.emit("note", message=note)
-        return first_pass_of(self.config, window, timed)
+        return first
 
     def _read_second_pass(self, window: ScanWindow) -> tuple[ScanWindow, ...] | None:
         """The stored second-pass plan, refused as damaged unless it is one

@@ -12,15 +12,11 @@ call to train the session's map.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from controller.config import GNGConfig, SessionConfig
-from controller.store import RasterData
-from selscan.device_grid import AxisSteps
-from selscan.geometry import points_from_polar
 from selscan.gng import train_converged_gng
 from selscan.normalize import fit_normalization
 from selscan.scan_cloud import ScanCloud
@@ -28,17 +24,6 @@ from selscan.strategies.base import MapModel
 
 MIN_MODEL_POINTS = 20
 """Fewest returns a source needs for a map (fewer: the source selects no ROIs)."""
-
-
-def scan_cloud(
-    data: Sequence[RasterData], step: AxisSteps, beam_offset_m: tuple[float, float, float]
-) -> ScanCloud:
-    """The cloud of one source: its rasters' samples in order, with their points (metres)."""
-    pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
-    tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
-    rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
-    points = points_from_polar(pan, tilt, rng, beam_offset_m).reshape(-1, 3)
-    return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
 
 
 @dataclass(frozen=True)

@@ -183,7 +183,7 @@ class ProgressReporter:
         self._coarse_estimate = int(event.get("rays") or 0)
         if _stage_name("coarse") in self._tasks:  # the second pass: the total it now knows
             task = self._tasks[_stage_name("coarse")]
-            self.progress.update(task, total=self._coarse_total(0))
+            self.progress.update(task, total=self._coarse_stored + self._coarse_estimate)
 
     def _begin(self, event: dict[str, Any]) -> None:
         stage = str(event["stage"])

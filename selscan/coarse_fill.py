@@ -100,31 +100,33 @@ def check_second_pass(window: ScanWindow, rasters: Sequence[ScanWindow]) -> None
     """
     grid = fill_grid(window)
     for i, raster in enumerate(rasters, start=1):
-        why = None
-        if raster.by_columns:
-            why = "is swept by columns"
-        elif not (
-            math.isclose(raster.pan_step_deg, grid.pan_step_deg)
-            and math.isclose(raster.tilt_step_deg, grid.tilt_step_deg)
-        ):
-            why = "has other steps than the rows between"
-        else:
-            slack = 1e-9 * max(1.0, abs(window.pan_step_deg))
-            inside = (
-                window.pan_min_deg - slack <= raster.pan_min_deg
-                and raster.pan_max_deg <= window.pan_max_deg + slack
-                and window.tilt_min_deg < raster.tilt_min_deg
-                and raster.tilt_max_deg <= window.tilt_max_deg + slack
-            )
-            if not inside:
-                why = "reaches outside the coarse window"
-            else:
-                try:
-                    grid.cells([raster])
-                except ValueError:
-                    why = "lies off the grid of the rows between"
+        why = _unplannable(raster, window, grid)
         if why is not None:
             raise ValueError(f"raster {i} of the second pass ({raster}) {why}")
+
+
+def _unplannable(raster: ScanWindow, window: ScanWindow, grid: FineGrid) -> str | None:
+    """Why :func:`second_pass` could not have planned ``raster`` (None: it could)."""
+    if raster.by_columns:
+        return "is swept by columns"
+    if not (
+        math.isclose(raster.pan_step_deg, grid.pan_step_deg)
+        and math.isclose(raster.tilt_step_deg, grid.tilt_step_deg)
+    ):
+        return "has other steps than the rows between"
+    slack = 1e-9 * max(1.0, abs(window.pan_step_deg))
+    if not (
+        window.pan_min_deg - slack <= raster.pan_min_deg
+        and raster.pan_max_deg <= window.pan_max_deg + slack
+        and window.tilt_min_deg < raster.tilt_min_deg
+        and raster.tilt_max_deg <= window.tilt_max_deg + slack
+    ):
+        return "reaches outside the coarse window"
+    try:
+        grid.cells([raster])
+    except ValueError:
+        return "lies off the grid of the rows between"
+    return None
 
 
 def fill_grid(window: ScanWindow) -> FineGrid:

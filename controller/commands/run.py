@@ -121,7 +121,7 @@ def dry_run(args: argparse.Namespace) -> int:
     Exits 0 with the estimate; ``refused`` says what the budget or the 4-hour guard would
     say of it (the real run would exit 2).
     """
-    from controller.coarse_passes import estimated_before, first_pass_of, one_pass_note
+    from controller.coarse_passes import estimated_before, first_pass_of
     from controller.coarse_rows import coarse_raster_on
     from controller.config import check_against_device, load_config
     from controller.errors import CliError, ConfigError
@@ -142,8 +142,7 @@ def dry_run(args: argparse.Namespace) -> int:
         raise CliError(f"{config.driver.url}: {err}", ExitCode.DEVICE) from err
     settings = session_scans(config, info)["coarse"]
     window, _ = coarse_raster_on(config, grid, info, settings)
-    first = first_pass_of(config, window, info.timing is not None)
-    note = one_pass_note(config, window, info.timing is not None)
+    first, note = first_pass_of(config, window, info.timing is not None)
     windows, detail = estimated_before(window, first)
     estimate = estimate_stage("coarse", windows, info, settings, detail=detail)
     refused = None

@@ -200,8 +200,8 @@ class SessionFeed:
         done = int(event.get("done_rays") or 0)
         if name == "coarse":  # its estimate counts every pass, less the rays already stored
             stage.stored_rays += done
-            left = stage.estimate_rays if stage.estimate_rays is not None else None
-            if left is None:
+            left = stage.estimate_rays
+            if left is None:  # no estimate (a head without timing): this raster's own rays
                 left = int(event.get("rays", 0)) - done
             stage.planned_rays = stage.stored_rays + left
         stage.rays += done

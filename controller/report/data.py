@@ -16,14 +16,15 @@ import numpy.typing as npt
 
 from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
+from controller.raster_clouds import coarse_cloud
 from controller.records import LevelPlan
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import DamagedFileError, RasterData, SessionStore
+from selscan.device_grid import AxisSteps
 from selscan.geometry import points_from_polar
 from selscan.neural_map import NeuralMap
 from selscan.normalize import Normalization
 from selscan.roi import RoiDetection, detect_regions
-from selscan.scan_cloud import ScanCloud
 from selscan.windows import ScanWindow
 
 FloatArray = npt.NDArray[np.float64]
@@ -126,11 +127,8 @@ def load_session(root: Path) -> SessionView:
     damaged: list[DamagedFileError] = []
     raster = store.read_raster(RasterKey.COARSE, on_damaged=damaged.append)
     parts = [raster, *_second_pass(store, damaged)]
-    pan, tilt, rng = (np.concatenate([getattr(p, a) for p in parts]) for a in _POSES)
-    points = points_from_polar(pan, tilt, rng, offset).reshape(-1, 3)
-    step = raster.window.pan_step_deg
-    ordered = ScanCloud(step, pan, tilt, rng, points).in_raster_order()  # as the session's
-    coarse = _valid(ordered.points)
+    steps = AxisSteps(raster.window.pan_step_deg, raster.window.tilt_step_deg)
+    coarse = _valid(coarse_cloud(parts, steps, offset).points)  # as the session's
     if coarse.shape[0] < 3:
         raise ReportInputError(
             f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
@@ -139,7 +137,7 @@ def load_session(root: Path) -> SessionView:
     rays = sum(len(p) for p in parts)
     view = SessionView(root, manifest, coarse, rays, _map_view(store, manifest, coarse, damaged))
     view.coarse_window = raster.window
-    view.coarse_passes = 2 if len(parts) > 1 or _first_of_two(raster.window, manifest) else 1
+    view.coarse_passes = 2 if _first_of_two(raster.window, manifest) else 1
     view.plans = _plans(store, damaged)
     view.fine = _fine_clouds(store, offset, damaged)
     try:
@@ -208,12 +206,9 @@ def _plans(store: SessionStore, damaged: list[DamagedFileError]) -> dict[int, Le
     return plans
 
 
-_POSES = ("pan_deg", "tilt_deg", "range_m")
-
-
 def _first_of_two(window: ScanWindow, manifest: dict[str, Any]) -> bool:
-    """Whether the coarse raster is the first of two passes (every other row of the grid's),
-    before any raster of the second pass is stored."""
+    """Whether the coarse raster is the first of two passes (every other row of the grid's;
+    so also before any raster of the second pass is stored)."""
     try:
         rows = float(manifest["grid"]["coarse"]["tilt_step_deg"])
     except (KeyError, TypeError, ValueError):

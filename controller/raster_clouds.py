@@ -1,0 +1,37 @@
+"""Stored rasters as one cloud: what a session models and selects on, and the report draws.
+
+Kept apart from :mod:`controller.modelling` (which trains maps, and so loads the compiled GNG
+kernels) so that a reader of a session, such as the report, builds the same cloud cheaply.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from controller.store import RasterData
+from selscan.device_grid import AxisSteps
+from selscan.geometry import points_from_polar
+from selscan.scan_cloud import ScanCloud
+
+
+def scan_cloud(
+    data: Sequence[RasterData], step: AxisSteps, beam_offset_m: tuple[float, float, float]
+) -> ScanCloud:
+    """The cloud of one source: its rasters' samples in order, with their points (metres)."""
+    pan = np.concatenate([d.pan_deg for d in data]) if data else np.zeros(0)
+    tilt = np.concatenate([d.tilt_deg for d in data]) if data else np.zeros(0)
+    rng = np.concatenate([d.range_m for d in data]) if data else np.zeros(0)
+    points = points_from_polar(pan, tilt, rng, beam_offset_m).reshape(-1, 3)
+    return ScanCloud(step.pan_deg, pan, tilt, rng, points, step.tilt_deg)
+
+
+def coarse_cloud(
+    data: Sequence[RasterData], step: AxisSteps, beam_offset_m: tuple[float, float, float]
+) -> ScanCloud:
+    """The coarse stage's cloud: its one raster as shot, or its two passes' rasters in raster
+    order (by tilt, then pan), as one pass would hold them, so the map trains as on one pass
+    (:meth:`~selscan.scan_cloud.ScanCloud.in_raster_order`)."""
+    cloud = scan_cloud(data, step, beam_offset_m)
+    return cloud.in_raster_order() if len(data) > 1 else cloud
