@@ -127,6 +127,12 @@ class SessionFeed:
         self._stages: dict[str, StageProgress] = {}
         self._current: StageProgress | None = None
         self._fine_level: str | None = None  # the fine level planned last ("fine L<n>")
+        # Rays and points counted for each raster, so that a resumed run's raster_begin, which
+        # reports what the raster already holds, replaces what earlier runs' blocks counted
+        # (a replayed events.jsonl holds both) instead of adding to it.
+        self._raster_counts: dict[str, tuple[int, int]] = {}
+        self._raster: str | None = None
+        self._coarse_stored: dict[str, int] = {}  # this run's coarse rasters: rays at begin
         self._log: deque[dict[str, Any]] = deque(maxlen=LOG_LENGTH)
         self._results: list[str] = []
 
@@ -162,6 +168,8 @@ class SessionFeed:
             self._log.append({**event, "time": _seconds(event.get("time")) or time.time()})
             if kind == "raster_begin":
                 self._begin(event)
+            elif kind == "run_started":  # a replayed resume: its estimates count anew
+                self._coarse_stored.clear()
             elif kind == "connected":
                 self._device = dict(event.get("device") or {})
             if kind == "stage_summary" and (line := summary_line(event)):
@@ -197,19 +205,23 @@ class SessionFeed:
     def _begin(self, event: dict[str, Any]) -> None:
         name = stage_group(str(event.get("stage", "")))
         stage = self._stages.setdefault(name, StageProgress(name))
-        done = int(event.get("done_rays") or 0)
+        raster = str(event.get("key") or event.get("stage", ""))
+        done, done_points = int(event.get("done_rays") or 0), int(event.get("done_points") or 0)
         if name == "coarse":  # its estimate counts every pass, less the rays already stored
-            stage.stored_rays += done
+            self._coarse_stored[raster] = done
+            stage.stored_rays = sum(self._coarse_stored.values())
             left = stage.estimate_rays
             if left is None:  # no estimate (a head without timing): this raster's own rays
                 left = int(event.get("rays", 0)) - done
             stage.planned_rays = stage.stored_rays + left
-        stage.rays += done
-        stage.points += int(event.get("done_points") or 0)
+        counted_rays, counted_points = self._raster_counts.get(raster, (0, 0))
+        stage.rays += done - counted_rays
+        stage.points += done_points - counted_points
+        self._raster_counts[raster] = (done, done_points)
         for other in self._stages.values():
             if other is not stage and other.planned_rays and other.rays >= other.planned_rays:
                 other.finished = True
-        self._current = stage
+        self._current, self._raster = stage, raster
 
     def _block(self, event: dict[str, Any]) -> None:
         stage = self._current
@@ -225,6 +237,9 @@ class SessionFeed:
         stage.last_block_s = now
         stage.rays += rays
         stage.points += points
+        if self._raster is not None:
+            counted_rays, counted_points = self._raster_counts.get(self._raster, (0, 0))
+            self._raster_counts[self._raster] = (counted_rays + rays, counted_points + points)
         if stage.planned_rays is not None and stage.rays >= stage.planned_rays:
             stage.finished = True
 

@@ -93,7 +93,7 @@ def test_a_coarse_stage_in_two_passes_is_one_stage_until_its_second_pass_ends():
     # At most: the first pass (100 rays) and every row between in full (100 more).
     feed.on_job_event({"kind": "estimate", "stage": "coarse", "rays": 200,
                        "device_seconds_estimate": 40.0})  # fmt: skip
-    feed.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 100})
+    feed.on_job_event({"kind": "raster_begin", "key": "coarse", "stage": "coarse", "rays": 100})
     feed.on_job_event({"kind": "block", "rays": 100, "points": 60})
     (coarse,) = feed.snapshot().stages
     assert (coarse.planned_rays, coarse.finished) == (200, False)
@@ -103,7 +103,8 @@ def test_a_coarse_stage_in_two_passes_is_one_stage_until_its_second_pass_ends():
     (coarse,) = feed.snapshot().stages
     assert (coarse.planned_rays, coarse.finished) == (130, False)
     assert coarse.seconds_left() == pytest.approx(26.0 * 30 / 130)
-    feed.on_job_event({"kind": "raster_begin", "stage": "coarse", "rays": 30})
+    feed.on_job_event({"kind": "raster_begin", "key": "coarse-W001", "stage": "coarse",
+                       "rays": 30})  # fmt: skip
     feed.on_job_event({"kind": "block", "rays": 30, "points": 20})
     (coarse,) = feed.snapshot().stages
     assert (coarse.rays, coarse.planned_rays, coarse.finished) == (130, 130, True)
