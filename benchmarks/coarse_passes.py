@@ -2,7 +2,8 @@
 
 ``selective_vs_uniform.py`` windows each object tightly (its extent plus two coarse steps), where
 the rows between hold little background. This runs whole sessions (``start_session``, every
-setting default but ``[coarse] two_pass``) with an object in a wider window, as an operator who
+setting default but ``[coarse] two_pass``, and no probe columns, so that both plan the same
+regions) with an object in a wider window, as an operator who
 aims roughly would, on the emulated head's clock, and scores each merged model against the
 scene's mesh (feature completeness at tau = 0.25 % D, as in ``selective_vs_uniform.py``).
 
@@ -49,7 +50,15 @@ def session(
     scene: str, pan: tuple[float, float], tilt: tuple[float, float], two: bool, out: Path
 ) -> tuple[dict[str, Any], np.ndarray]:
     """One session's manifest and merged points."""
-    window = {"pan_deg": list(pan), "tilt_deg": list(tilt), "step_deg": COARSE, "two_pass": two}
+    # Without probe columns, so that the two passes are compared on the same regions (the
+    # columns' own figures are in selective_vs_uniform.py's runs, docs/experiments.md).
+    window = {
+        "pan_deg": list(pan),
+        "tilt_deg": list(tilt),
+        "step_deg": COARSE,
+        "two_pass": two,
+        "probe_gaps": False,
+    }
     config = validate_config(
         {
             "driver": {"url": f"scansim://?scene={scene}&noise=0.2,0&seed=7"},
@@ -125,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
         intro = (
             f"Made by `python benchmarks/coarse_passes.py --write` "
             f"({time.perf_counter() - began:.0f} s on this machine). Whole sessions "
-            "(`start_session`, every setting default but `[coarse] two_pass`) on the emulated "
+            "(`start_session`, every setting default but `[coarse] two_pass`, and `probe_gaps = "
+            "false` so that both are planned on the same regions) on the emulated "
             "head, continuous serpentine at the top speed and the factory acceleration; coarse "
             f"{COARSE:.4g} deg, fine {FINE:.4g} deg (20 and 5 positions: the coarse rows are "
             "shot at the fine pan step), range noise 0.2 mm, seed 7; each object in a window "

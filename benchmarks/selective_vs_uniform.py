@@ -45,6 +45,7 @@ from selscan.device_grid import AxisSteps, SessionGrid
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
 from selscan.fine_sweeps import sweep_regions
+from selscan.gap_probes import probe_columns, unseen
 from selscan.geometry import points_from_polar, polar_from_points
 from selscan.merge import merge_clouds
 from selscan.neural_gas import NGParams, train_ng
@@ -107,6 +108,8 @@ class Setup:
     max_samples: int = 1_000_000
     #: The coarse raster in two passes (:mod:`selscan.coarse_fill`), as a session shoots it.
     two_pass: bool = True
+    #: With two passes, probe columns through the first pass's gaps (:mod:`selscan.gap_probes`).
+    probe_gaps: bool = True
 
     @property
     def coarse_step(self) -> float:
@@ -251,6 +254,7 @@ class CoarseScan:
     seconds: float
     end: Pose
     shot: tuple[ScanWindow, ...] = ()
+    probes: ScanCloud | None = None
 
     @property
     def rasters(self) -> tuple[ScanWindow, ...]:
@@ -281,28 +285,33 @@ def coarse_scan(
     config = validate_config({})
     raster, factor = coarse_raster_on(config, grid, scanner.info, scanner.settings)
     first = first_pass(raster) if setup.two_pass else None
+    probes: ScanCloud | None = None
     if first is None:
         full, seconds = scanner.raster(raster)
         shot: tuple[ScanWindow, ...] = (raster,)
     else:
         one, seconds = scanner.raster(first)
+        shots = (one.pan_deg, one.tilt_deg, one.valid)
         fills = second_pass(
-            raster,
-            window.pan_step_deg,
-            (one.pan_deg, one.tilt_deg, one.valid),
-            scanner.head_timing,
-            scanner.mode_bits,
+            raster, window.pan_step_deg, shots, scanner.head_timing, scanner.mode_bits
         )
-        clouds = [one]
+        if setup.probe_gaps:  # as a session's [coarse] probe_gaps
+            fills += probe_columns(grid.coarse_window, shots, step, step)
+        clouds, columns = [one], []
         for w in fills:
             cloud, s = scanner.raster(w)
-            clouds.append(cloud)
+            (columns if w.by_columns else clouds).append(cloud)
             seconds += s
         union = union_cloud(clouds, raster.pan_step_deg).in_raster_order()  # as a session's
         full = replace(union, tilt_step_deg=raster.tilt_step_deg)
         shot = (first, *fills)
+        if columns:  # less the shots where the columns cross the rows, as a session's
+            probes = union_cloud(columns, step)
+            probes = probes.subset(
+                unseen(probes.pan_deg, probes.tilt_deg, full.pan_deg, full.tilt_deg)
+            )
     cloud = full.every_nth_column(factor, raster.pan_min_deg) if factor > 1 else full
-    return CoarseScan(cloud, full, raster, seconds, scanner.pose, shot)
+    return CoarseScan(cloud, full, raster, seconds, scanner.pose, shot, probes)
 
 
 @dataclass(frozen=True)
@@ -356,7 +365,10 @@ def selective(
     steps = [setup.fine_step] if not ratio else [int(factor) * setup.fine_step, setup.fine_step]
     second = float(cells) * steps[0] if cells else setup.margin
     margins = [setup.margin] if not ratio else [setup.margin, second]
-    parts = [shot.full.at_level(0, -1, shot.rasters)]
+    rows = tuple(w for w in shot.rasters if not w.by_columns)
+    parts = [shot.full.at_level(0, -1, rows)]
+    if shot.probes is not None:
+        parts.append(shot.probes.at_level(0, -1, tuple(w for w in shot.rasters if w.by_columns)))
     rays, seconds = shot.cost
     source = coarse
     pose = shot.end
@@ -364,10 +376,16 @@ def selective(
         grid = FineGrid(origin.pan_deg, origin.tilt_deg, step, step)
         dense_rows = level == 1 and bool(np.isclose(shot.raster.pan_step_deg, step))
         shots = shot.full if dense_rows and shot.full is not shot.cloud else None
-        request = SelectionRequest(origin, scanner.limits, step, margin, 4, row_shots=shots)
+        probes = shot.probes if level == 1 else None
+        request = SelectionRequest(
+            origin, scanner.limits, step, margin, 4, row_shots=shots, probe_shots=probes
+        )
         rule = rules[min(level, len(rules)) - 1]
         planned = rule.select(source, model, request).plan
-        measured = np.concatenate([grid.poses_of(w) for w in shot.rasters]) if dense_rows else None
+        # The poses the coarse stage shot at this level's step: its rows when shot at it, and
+        # its probe columns (always at level 1's steps), as a session's measured_poses.
+        shot_here = [w for w in shot.rasters if (dense_rows or w.by_columns) and level == 1]
+        measured = np.concatenate([grid.poses_of(w) for w in shot_here]) if shot_here else None
         start = pose
         windows, pose = planned_windows(planned, grid, scanner, pose, measured)
         if windows not in cache:
@@ -731,6 +749,8 @@ def command_line(args: argparse.Namespace, default: Setup) -> str:
         command += f" --margin {args.margin:g}"
     if args.one_pass:
         command += " --one-pass"
+    if args.no_probes:
+        command += " --no-probes"
     if args.no_ng:
         command += " --no-ng"
     if args.no_uniform:
@@ -787,6 +807,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="shoot the coarse raster in one pass (a session's [coarse] two_pass = false)",
     )
+    parser.add_argument(
+        "--no-probes",
+        action="store_true",
+        help="no probe columns in the second pass (a session's [coarse] probe_gaps = false)",
+    )
     parser.add_argument("--no-uniform", action="store_true", help="skip equal-count uniforms")
     parser.add_argument("--no-ng", action="store_true", help="skip the NG selector")
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
@@ -799,6 +824,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         seed=args.seed,
         max_samples=args.max_samples or (200_000 if args.quick else default.max_samples),
         two_pass=not args.one_pass,
+        probe_gaps=not args.no_probes,
     )
     if not setup.fine_pos < setup.coarse_pos:
         parser.error(f"--coarse-pos must exceed the fine step's {setup.fine_pos} positions")
@@ -890,7 +916,10 @@ def intro(setup: Setup, command: str, elapsed: float) -> str:
         "went through the serial driver on the in-process emulator, scanned as a session scans "
         "by default (continuous serpentine at the top speed, the head's factory acceleration "
         "and base speed), the coarse raster in two passes (`[coarse] two_pass`: every other "
-        "row, then the rows between where the first returned; `--one-pass` shoots it whole) "
+        "row, then the rows between where the first returned, and probe columns at the fine "
+        "tilt step through the gaps of the first pass's rows, `[coarse] probe_gaps`, whose "
+        "shots feed the rule's `hidden_parts` cue; `--one-pass` shoots it whole, `--no-probes` "
+        "leaves the columns out) "
         "with its rows shot at the first fine level's pan step where that "
         "divides the coarse one (`[coarse] dense_rows`; the rule and the map read every "
         "fifth column, the coarse grid, and the rule's `thin_parts` cue every shot), each "

@@ -17,6 +17,8 @@ FIRST_PASS_NOTE = (
     "at most: every other row first, then the rows between only where the first returned"
 )
 SECOND_PASS_NOTE = "with the rows between the first pass's, where it returned"
+PROBES_NOTE = "and {n} probe column(s) through the gaps of its rows"
+PROBES_LATER_NOTE = "; probe columns through the first pass's gaps, if any, are estimated with it"
 
 
 def first_pass_of(
@@ -42,11 +44,15 @@ def first_pass_of(
 
 
 def estimated_before(
-    window: ScanWindow, first: ScanWindow | None
+    window: ScanWindow, first: ScanWindow | None, probes: bool = False
 ) -> tuple[list[ScanWindow], str | None]:
     """What the coarse stage is estimated on before it moves, and the note that goes with it:
-    the raster; or its first pass and every row between in full, which the second pass costs
-    at most (it shoots them only where the first pass returned)."""
+    the raster; or its first pass and every row between in full, which the second pass's rows
+    cost at most (it shoots them only where the first pass returned). Its probe columns
+    (``probes``: ``[coarse] probe_gaps``) are planned from the first pass, so they are first
+    estimated with the second pass (:data:`PROBES_LATER_NOTE`)."""
     if first is None:
         return [window], None
-    return [first, every_row_between(window)], FIRST_PASS_NOTE
+    return [first, every_row_between(window)], FIRST_PASS_NOTE + (
+        PROBES_LATER_NOTE if probes else ""
+    )

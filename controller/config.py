@@ -78,6 +78,9 @@ class CoarseConfig(_Section):
     #: Shoot every other coarse row first, then the rows between only where the first pass
     #: returned (:mod:`controller.coarse_passes`).
     two_pass: bool = True
+    #: With two passes, also sweep probe columns through the gaps of the first pass's rows,
+    #: for parts that lie wholly between two rows (:mod:`selscan.gap_probes`).
+    probe_gaps: bool = True
 
     @field_validator("pan_deg", "tilt_deg")
     @classmethod
@@ -591,6 +594,8 @@ dense_rows = true            # continuous: shoot the rows at the fine pan step w
 #                            # (a fine step whose positions divide the coarse step's)
 two_pass = true              # every other row first, then the rows between only where the
 #                            # first pass returned (plus one coarse step each side)
+probe_gaps = true            # with two passes: a column through each gap of the first pass's
+#                            # rows, for parts lying wholly between two rows (a rung, a wire)
 
 [gng]                        # defaults of selscan.gng.GNGParams, as `selscan model` uses
 lam = 3                      # the paper's (Cretu, Petriu, Payeur 2008): signals per insertion

@@ -28,6 +28,7 @@ import numpy as np
 
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.coarse_passes import (
+    PROBES_NOTE,
     SECOND_PASS_NOTE,
     estimated_before,
     first_pass_of,
@@ -48,7 +49,7 @@ from controller.errors import (
 from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
 from controller.machine import ScanMachine
 from controller.modelling import convergence_fields, train_source_map
-from controller.raster_clouds import coarse_cloud, scan_cloud
+from controller.raster_clouds import coarse_cloud, probe_cloud, scan_cloud
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
 from controller.stage_time import (
@@ -63,6 +64,7 @@ from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
 from selscan.coarse_fill import check_second_pass, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
+from selscan.gap_probes import probe_columns
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
 from selscan.scan_cloud import ScanCloud
@@ -93,11 +95,18 @@ class Source:
     #: Every shot, when ``scan`` shows only some (coarse rows shot at the fine pan step,
     #: :mod:`controller.coarse_rows`); the merge keeps them all.
     full: ScanCloud | None = None
+    #: The coarse stage's probe columns (:mod:`selscan.gap_probes`), if it shot any.
+    probes: ScanCloud | None = None
 
-    def level_cloud(self) -> ScanCloud:
-        """The cloud as the merge takes it (level 0 and ROI -1 for the coarse scan)."""
+    def level_clouds(self) -> list[ScanCloud]:
+        """The clouds as the merge takes them (level 0 and ROI -1 for the coarse scan)."""
         cloud = self.scan if self.full is None else self.full
-        return cloud.at_level(self.level, self.roi_id, self.windows)
+        rows = [w for w in self.windows if not w.by_columns]
+        clouds = [cloud.at_level(self.level, self.roi_id, tuple(rows))]
+        if self.probes is not None:
+            columns = tuple(w for w in self.windows if w.by_columns)
+            clouds.append(self.probes.at_level(self.level, self.roi_id, columns))
+        return clouds
 
 
 @dataclass
@@ -384,11 +393,14 @@ class ScanJob:
         self._coarse_shot = shot
         steps = AxisSteps(window.pan_step_deg, window.tilt_step_deg)
         full = coarse_cloud(data, steps, self._device().beam_offset_m)
+        probes = probe_cloud(data, self._device().beam_offset_m)
         factor = self._dense_rows or 1
         scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
         rays = sum(len(d) for d in data)
         seconds = sum(d.device_seconds for d in data)
-        self.totals.points_coarse = int(full.valid.sum())
+        self.totals.points_coarse = int(full.valid.sum()) + (
+            0 if probes is None else int(probes.valid.sum())
+        )
         self.totals.rays += rays
         self.totals.device_seconds += seconds
         self.emit(
@@ -405,7 +417,7 @@ class ScanJob:
             raise EmptyScanError(
                 empty_coarse_message(c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, rays)
             )
-        return Source(0, -1, scan, shot, full if factor > 1 else None)
+        return Source(0, -1, scan, shot, full if factor > 1 else None, probes)
 
     def _coarse_rasters(
         self, window: ScanWindow, first: ScanWindow | None
@@ -414,7 +426,7 @@ class ScanJob:
         returns their data and windows in scan order."""
         stored = self._stored_rows(RasterKey.COARSE)
         start = self._pose
-        windows, detail = estimated_before(window, first)
+        windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps)
         self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail)
         data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
         if first is None:
@@ -429,7 +441,9 @@ class ScanJob:
         # planned: the whole stage from where it began, as the first estimate was.
         self._pose = start
         done = [stored, *(self._stored_rows(k) for k in keys)]
-        self._begin_stage("coarse", [first, *fills], done, SECOND_PASS_NOTE)
+        probes = sum(w.by_columns for w in fills)
+        note = SECOND_PASS_NOTE + (", " + PROBES_NOTE.format(n=probes) if probes else "")
+        self._begin_stage("coarse", [first, *fills], done, note)
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
 
@@ -457,7 +471,8 @@ class ScanJob:
         if plan is None:
             return None
         try:
-            check_second_pass(window, plan)
+            step = self._grid().fine_step(1)
+            check_second_pass(window, plan, (step.pan_deg, step.tilt_deg))
         except ValueError as err:
             raise DamagedFileError(self.store.second_pass_path, "second-pass plan", err) from err
         return plan
@@ -484,7 +499,8 @@ class ScanJob:
                 )
 
     def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
-        """The rows between the first pass's, where it returned."""
+        """The rows between the first pass's, where it returned, and with ``[coarse]
+        probe_gaps`` the probe columns through the gaps of its rows."""
         timing = self._device().timing
         settings = self.scans["coarse"]
         if timing is None:
@@ -494,13 +510,19 @@ class ScanJob:
                 "by: resume on a head that reports its speeds and accelerations"
             )
         hit = np.isfinite(first.range_m)
-        return second_pass(
+        grid = self._grid()
+        shots = (first.pan_deg, first.tilt_deg, hit)
+        fills = second_pass(
             window,
-            self._grid().coarse_window.pan_step_deg,
-            (first.pan_deg, first.tilt_deg, hit),
+            grid.coarse_window.pan_step_deg,
+            shots,
             timing_under(timing, settings),
             settings.mode_bits,
         )
+        if not self.config.coarse.probe_gaps:
+            return fills
+        step = grid.fine_step(1)
+        return fills + probe_columns(grid.coarse_window, shots, step.pan_deg, step.tilt_deg)
 
     # ----------------------------------------------------------------- levels
     def _levels(self, coarse: Source) -> list[Source]:
@@ -581,7 +603,7 @@ class ScanJob:
         self._safe_point()
         previous = self.store.read_plan(PlanKey(level - 1)) if level > 1 else None
         plan_sources = [
-            PlanSource(s.roi_id, s.scan, models[s.roi_id], row_shots=s.full)
+            PlanSource(s.roi_id, s.scan, models[s.roi_id], row_shots=s.full, probes=s.probes)
             for s in sources
             if s.roi_id in models
         ]
@@ -679,13 +701,13 @@ class ScanJob:
     def _merge(self, coarse_source: Source, fine: Sequence[Source]) -> None:
         self._safe_point()
         started = time.perf_counter()
-        coarse = coarse_source.level_cloud()
-        parts = [coarse, *(src.level_cloud() for src in fine)]
+        coarse = coarse_source.level_clouds()
+        parts = [*coarse, *(c for src in fine for c in src.level_clouds())]
         merged = merge_clouds(parts, self.config.merge.rule)
         self.merged = merged
         from selscan.cloud_io import write_cloud
 
-        write_stage_cloud(write_cloud, self.store.stage_cloud_path(0), [coarse])
+        write_stage_cloud(write_cloud, self.store.stage_cloud_path(0), coarse)
         for level in sorted({p.level for p in parts if p.level > 0}):
             write_stage_cloud(
                 write_cloud,

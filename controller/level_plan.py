@@ -37,12 +37,14 @@ class PlanSource:
 
     ``row_shots``: every shot of the coarse rows when they were shot at this level's pan step and
     ``scan`` holds only the coarse columns (:mod:`controller.coarse_rows`); else None.
+    ``probes``: the coarse stage's probe columns (:mod:`selscan.gap_probes`), or None.
     """
 
     roi_id: int
     scan: ScanCloud
     model: MapModel
     row_shots: ScanCloud | None = None
+    probes: ScanCloud | None = None
 
 
 @dataclass(frozen=True)
@@ -198,6 +200,7 @@ def _plan_once(
             first_roi_id=next_id,
             fine_tilt_step_deg=step.tilt_deg,
             row_shots=src.row_shots,
+            probe_shots=src.probes,
         )
         selection = strategy.select(src.scan, src.model, request)
         plans.append(selection.plan)

@@ -12,6 +12,7 @@ import numpy as np
 
 from controller.store import RasterData
 from selscan.device_grid import AxisSteps
+from selscan.gap_probes import unseen
 from selscan.geometry import points_from_polar
 from selscan.scan_cloud import ScanCloud
 
@@ -30,8 +31,26 @@ def scan_cloud(
 def coarse_cloud(
     data: Sequence[RasterData], step: AxisSteps, beam_offset_m: tuple[float, float, float]
 ) -> ScanCloud:
-    """The coarse stage's cloud: its one raster as shot, or its two passes' rasters in raster
-    order (by tilt, then pan), as one pass would hold them, so the map trains as on one pass
-    (:meth:`~selscan.scan_cloud.ScanCloud.in_raster_order`)."""
-    cloud = scan_cloud(data, step, beam_offset_m)
-    return cloud.in_raster_order() if len(data) > 1 else cloud
+    """The coarse stage's cloud of rows: its one raster as shot, or its two passes' row
+    rasters in raster order (by tilt, then pan), as one pass would hold them, so the map trains
+    as on one pass (:meth:`~selscan.scan_cloud.ScanCloud.in_raster_order`). Probe columns
+    (:func:`probe_cloud`) are left out: they are not on the coarse grid."""
+    rows = [d for d in data if not d.window.by_columns]
+    cloud = scan_cloud(rows, step, beam_offset_m)
+    return cloud.in_raster_order() if len(rows) > 1 else cloud
+
+
+def probe_cloud(
+    data: Sequence[RasterData], beam_offset_m: tuple[float, float, float]
+) -> ScanCloud | None:
+    """The coarse stage's probe columns (:mod:`selscan.gap_probes`) as one cloud, less the
+    shots where they cross a row the stage shot (those poses are the rows'), or None."""
+    probes = [d for d in data if d.window.by_columns]
+    if not probes:
+        return None
+    step = AxisSteps(probes[0].window.pan_step_deg, probes[0].window.tilt_step_deg)
+    cloud = scan_cloud(probes, step, beam_offset_m)
+    rows = [d for d in data if not d.window.by_columns]
+    seen_pan = np.concatenate([d.pan_deg for d in rows]) if rows else np.zeros(0)
+    seen_tilt = np.concatenate([d.tilt_deg for d in rows]) if rows else np.zeros(0)
+    return cloud.subset(unseen(cloud.pan_deg, cloud.tilt_deg, seen_pan, seen_tilt))

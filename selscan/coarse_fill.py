@@ -10,7 +10,9 @@ outline. The cells left out are *unmeasured* (:mod:`selscan.strategies.range_ima
 misses.
 
 What it cannot see: a part lying wholly between two first-pass rows and more than one coarse
-column beyond their returns (a horizontal bar sticking out sideways between two rows).
+column beyond their returns (a horizontal bar sticking out sideways between two rows). A part
+between two rows inside a gap of the first pass's rows (a frame's rung) is what the probe
+columns of :mod:`selscan.gap_probes` look for; the job appends them to this pass.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy.typing as npt
 
 from selscan.device_time import HeadTiming, plan_time
 from selscan.fine_sweeps import plan_sweeps
+from selscan.gap_probes import check_probe
 from selscan.sweep_plan import FineGrid
 from selscan.windows import ScanWindow
 
@@ -88,10 +91,13 @@ def second_pass(
     return swept.windows
 
 
-def check_second_pass(window: ScanWindow, rasters: Sequence[ScanWindow]) -> None:
+def check_second_pass(
+    window: ScanWindow, rasters: Sequence[ScanWindow], fine_steps: tuple[float, float]
+) -> None:
     """Refuse a second pass that :func:`second_pass` could not have planned for ``window``
     (a plan read back from a file): each raster a row window on the grid of the rows between,
-    at the rows' pan step, inside the window.
+    at the rows' pan step, inside the window, or a probe column at the first fine level's
+    ``fine_steps`` (pan, tilt; :func:`selscan.gap_probes.check_probe`).
 
     Raises
     ------
@@ -100,7 +106,11 @@ def check_second_pass(window: ScanWindow, rasters: Sequence[ScanWindow]) -> None
     """
     grid = fill_grid(window)
     for i, raster in enumerate(rasters, start=1):
-        why = _unplannable(raster, window, grid)
+        why = (
+            check_probe(raster, window, *fine_steps)
+            if raster.by_columns
+            else _unplannable(raster, window, grid)
+        )
         if why is not None:
             raise ValueError(f"raster {i} of the second pass ({raster}) {why}")
 

@@ -77,14 +77,16 @@ class ScanCloud:
             raise ValueError("a sample lies between the scan's pan steps")
         keep = whole.astype(np.int64) % n == 0
         tilt_step = self.step_deg if self.tilt_step_deg is None else self.tilt_step_deg
+        return replace(self.subset(keep), step_deg=self.step_deg * n, tilt_step_deg=tilt_step)
+
+    def subset(self, keep: npt.NDArray[np.bool_] | npt.NDArray[np.int64]) -> ScanCloud:
+        """The samples ``keep`` selects (a mask, or indices in the order wanted)."""
         return replace(
             self,
-            step_deg=self.step_deg * n,
             pan_deg=self.pan_deg[keep],
             tilt_deg=self.tilt_deg[keep],
             range_m=self.range_m[keep],
             points=self.points[keep],
-            tilt_step_deg=tilt_step,
         )
 
     def in_raster_order(self) -> ScanCloud:
@@ -94,14 +96,7 @@ class ScanCloud:
         A coarse stage in two passes (:mod:`selscan.coarse_fill`) is then the one-pass cloud
         less its unshot poses, so a map trained on its returns sees them in the same order.
         """
-        order = np.lexsort((self.pan_deg, self.tilt_deg))
-        return replace(
-            self,
-            pan_deg=self.pan_deg[order],
-            tilt_deg=self.tilt_deg[order],
-            range_m=self.range_m[order],
-            points=self.points[order],
-        )
+        return self.subset(np.lexsort((self.pan_deg, self.tilt_deg)))
 
     def at_level(self, level: int, roi_id: int, windows: tuple[ScanWindow, ...]) -> ScanCloud:
         """The same samples as a part of the merged model: its level, region and windows."""

@@ -143,7 +143,7 @@ def dry_run(args: argparse.Namespace) -> int:
     settings = session_scans(config, info)["coarse"]
     window, _ = coarse_raster_on(config, grid, info, settings)
     first, note = first_pass_of(config, window, info.timing is not None)
-    windows, detail = estimated_before(window, first)
+    windows, detail = estimated_before(window, first, config.coarse.probe_gaps)
     estimate = estimate_stage("coarse", windows, info, settings, detail=detail)
     refused = None
     try:

@@ -16,7 +16,7 @@ import numpy.typing as npt
 
 from controller.artifacts import beam_offset_of
 from controller.errors import NotASessionError, SessionStorageError
-from controller.raster_clouds import coarse_cloud
+from controller.raster_clouds import coarse_cloud, probe_cloud
 from controller.records import LevelPlan
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import DamagedFileError, RasterData, SessionStore
@@ -128,14 +128,17 @@ def load_session(root: Path) -> SessionView:
     raster = store.read_raster(RasterKey.COARSE, on_damaged=damaged.append)
     parts = [raster, *_second_pass(store, damaged)]
     steps = AxisSteps(raster.window.pan_step_deg, raster.window.tilt_step_deg)
-    coarse = _valid(coarse_cloud(parts, steps, offset).points)  # as the session's
+    # As the session's coarse cloud, then its probe columns (as clouds/coarse.ply holds them).
+    probes = probe_cloud(parts, offset)
+    rows = _valid(coarse_cloud(parts, steps, offset).points)
+    coarse = rows if probes is None else np.concatenate([rows, _valid(probes.points)])
     if coarse.shape[0] < 3:
         raise ReportInputError(
             f"{root}: the coarse scan holds {coarse.shape[0]} points with a return, too few to "
             "report on; resume the session or check that the object is in the scan window"
         )
     rays = sum(len(p) for p in parts)
-    view = SessionView(root, manifest, coarse, rays, _map_view(store, manifest, coarse, damaged))
+    view = SessionView(root, manifest, coarse, rays, _map_view(store, manifest, rows, damaged))
     view.coarse_window = raster.window
     view.coarse_passes = 2 if _first_of_two(raster.window, manifest) else 1
     view.plans = _plans(store, damaged)

@@ -9,6 +9,8 @@
   bend, so that a fine level still finds them;
 - :mod:`selscan.strategies.thin_parts`: thin parts between the grid's columns that coarse
   rows shot at the fine pan step hit (``thin_parts``);
+- :mod:`selscan.strategies.hidden_parts`: parts between two coarse rows that the coarse
+  stage's probe columns hit (``hidden_parts``);
 - :mod:`selscan.strategies.map_cues`: cues of the GNG map (edges long against their angular
   separation, node curvature) drawn onto the same grid;
 - :mod:`selscan.strategies.cell_regions`: flagged cells -> connected regions -> fine windows;

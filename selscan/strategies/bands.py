@@ -8,7 +8,8 @@ across it (a diagonal pair by ``band_along`` on both axes: its box already spans
 way). Consecutive pairs along an edge overlap, so the bands of one edge join. Creases and
 curvature cells cannot be placed between two samples (a crease is seen as a bend *at* a
 sample): they keep their cell, widened by ``cell_fine_steps`` fine steps, and so do the thin
-cells of :mod:`selscan.strategies.thin_parts` (``thin_parts``).
+cells of :mod:`selscan.strategies.thin_parts` (``thin_parts``) and the hidden parts' cells of
+:mod:`selscan.strategies.hidden_parts` (``hidden_parts``).
 
 The prototype's w2p3c2 (2 along, 3 across, cells + 2) is the default: margins of 0 or 1 fine
 step lost 3.5-26 points of feature completeness there (``notes/selection.md``). The windows
@@ -28,6 +29,7 @@ from selscan.strategies.base import MapModel, Selection, SelectionRequest
 from selscan.strategies.cell_regions import grow
 from selscan.strategies.curvature import RefineCurvatureStrategy
 from selscan.strategies.curvature_cues import curvature_cells
+from selscan.strategies.hidden_parts import hidden_cells
 from selscan.strategies.range_cues import jump_pairs, miss_pairs, range_cues
 from selscan.strategies.range_image import DIRECTIONS, RangeImage, neighbour, range_image
 from selscan.strategies.scaled_creases import scaled_crease_cells
@@ -73,6 +75,11 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
             thin = thin_cells(image, request.row_shots, self.jump_factor) & ~edges
             cells |= thin
             edges |= thin
+        hidden = np.zeros_like(cells)
+        if self.hidden_parts and request.probe_shots is not None:
+            hidden = hidden_cells(image, request.probe_shots) & ~edges
+            cells |= hidden
+            edges |= hidden
         isolated = np.zeros_like(cells)
         if self.curvature:
             isolated = curvature_cells(image, self.curvature_params()) & ~grow(
@@ -91,6 +98,7 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         counts["crease"] = int(creases.sum())
         counts["curvature"] = int(isolated.sum())
         counts["thin"] = int(thin.sum())
+        counts["hidden"] = int(hidden.sum())
         info = {
             "cues": counts,
             "band_pairs": n_pairs,

@@ -43,7 +43,8 @@ class SelectionRequest:
     ``fine_tilt_step_deg`` is None when the tilt step is the pan step. ``row_shots`` holds
     every shot of the scan when it was shot more densely than the strategy's ``scan`` shows:
     the coarse rows at this level's pan step (``[coarse] dense_rows``), of which ``scan`` holds
-    the coarse columns; None otherwise.
+    the coarse columns; None otherwise. ``probe_shots`` holds the coarse stage's probe columns
+    through the gaps of its rows (:mod:`selscan.gap_probes`), or None.
     """
 
     origin: GridOrigin
@@ -55,6 +56,7 @@ class SelectionRequest:
     first_roi_id: int = 0
     fine_tilt_step_deg: float | None = None
     row_shots: ScanCloud | None = field(default=None, compare=False, repr=False)
+    probe_shots: ScanCloud | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)

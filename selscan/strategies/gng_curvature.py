@@ -130,7 +130,7 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Edge cells plus the isolated curvature cells of the map's Voronoi regions."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image, request.row_shots)
+        flagged, info = self.edge_cells(image, request.row_shots, request.probe_shots)
         curved = np.zeros(image.shape, dtype=bool)
         map_info: dict[str, float] = {}
         if model.neural_map.size >= 4 and model.trained_on.size:

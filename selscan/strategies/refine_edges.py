@@ -25,6 +25,7 @@ from selscan.strategies.directed_margins import (
     directed_selection,
     silhouette_widening,
 )
+from selscan.strategies.hidden_parts import hidden_cells
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
@@ -41,13 +42,16 @@ class RefineEdgesStrategy(RangeCueOptions):
     ``slack_steps`` fine steps all round, see :mod:`selscan.strategies.directed_margins`;
     ``thin_parts``: where the request brings the coarse rows shot at the fine pan step, also
     flag the cells of runs of row returns that hold no grid shot, see
-    :mod:`selscan.strategies.thin_parts`)."""
+    :mod:`selscan.strategies.thin_parts`; ``hidden_parts``: where the request brings the coarse
+    stage's probe columns, also flag the gaps where they found a part between two rows, see
+    :mod:`selscan.strategies.hidden_parts`)."""
 
     max_scale: int = 4
     peak_creases: bool = False
     directed_margin: bool = False
     slack_steps: int = 1
     thin_parts: bool = True
+    hidden_parts: bool = True
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
@@ -60,16 +64,21 @@ class RefineEdgesStrategy(RangeCueOptions):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image, request.row_shots)
+        flagged, info = self.edge_cells(image, request.row_shots, request.probe_shots)
         return self.plan_cells(scan, image, flagged, request, info)
 
     def edge_cells(
-        self, image: RangeImage, row_shots: ScanCloud | None = None
+        self,
+        image: RangeImage,
+        row_shots: ScanCloud | None = None,
+        probe_shots: ScanCloud | None = None,
     ) -> tuple[npt.NDArray[np.bool_], dict[str, Any]]:
         """The cells of this rule's cues, and the per-cue counts for the session log.
 
         ``row_shots``: the coarse rows as shot, when finer along pan than ``image`` (the
         request's ``row_shots``); with ``thin_parts`` the thin runs among them flag cells too.
+        ``probe_shots``: the coarse stage's probe columns (the request's); with
+        ``hidden_parts`` the parts they found between rows flag cells too.
         """
         params = self.cue_params()
         cues = range_cues(image, params)
@@ -84,6 +93,11 @@ class RefineEdgesStrategy(RangeCueOptions):
             thin = thin_cells(image, row_shots, self.jump_factor)
             counts["thin"] = int((thin & ~flagged).sum())
             flagged |= thin
+        counts["hidden"] = 0
+        if self.hidden_parts and probe_shots is not None:
+            hidden = hidden_cells(image, probe_shots)
+            counts["hidden"] = int((hidden & ~flagged).sum())
+            flagged |= hidden
         return flagged, {"cues": counts, "crease_baseline_cells": scale}
 
     def edge_widening(

@@ -38,16 +38,27 @@ class AbortAfterCoarse:
             self.job.request_abort()
 
 
-def coarse_samples(store: SessionStore) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pan, tilt and range (NaN: no return) of every coarse shot, both passes, in the order
-    the session's coarse cloud holds them (one raster's: by tilt, then pan)."""
+def coarse_samples(
+    store: SessionStore, *, probes: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pan, tilt and range (NaN: no return) of every coarse row shot, both passes, in the order
+    the session's coarse cloud holds them (one raster's: by tilt, then pan); with ``probes``,
+    the probe columns' shots after them, as ``clouds/coarse.ply`` holds them."""
     rasters = [store.read_raster(key) for key in store.coarse_rasters()]
+    rows = [r for r in rasters if not r.window.by_columns]
     pan, tilt, rng = (
-        np.concatenate([getattr(r, name) for r in rasters])
+        np.concatenate([getattr(r, name) for r in rows])
         for name in ("pan_deg", "tilt_deg", "range_m")
     )
     order = np.lexsort((pan, tilt))
-    return pan[order], tilt[order], rng[order]
+    pan, tilt, rng = pan[order], tilt[order], rng[order]
+    columns = [r for r in rasters if r.window.by_columns] if probes else []
+    for r in columns:
+        pan, tilt, rng = (
+            np.concatenate([a, b])
+            for a, b in zip((pan, tilt, rng), (r.pan_deg, r.tilt_deg, r.range_m), strict=True)
+        )
+    return pan, tilt, rng
 
 
 def scansim_url(scene: str = "door", seed: int = 3, **options: object) -> str:

@@ -29,7 +29,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _coarse_points(session: Path, offset: list[float]) -> np.ndarray:
-    pan, tilt, rng = coarse_samples(SessionStore.open(session))  # both passes
+    pan, tilt, rng = coarse_samples(SessionStore.open(session), probes=True)  # as coarse.ply
     pts = points_from_polar(pan, tilt, rng, offset)
     return pts[np.isfinite(pts).all(axis=1)]
 

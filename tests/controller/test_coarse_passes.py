@@ -86,7 +86,9 @@ def test_two_passes_shoot_fewer_rays_in_less_time_for_the_same_regions(
 ) -> None:
     two, one = tmp_path / "two", tmp_path / "one"
     selections = _selections(monkeypatch)
-    m_two, m_one = _run(two), _run(one, coarse__two_pass=False)
+    # Without probe columns (tests/controller/test_probe_columns_session.py has them): the
+    # same regions only if the second pass holds nothing the one pass lacks.
+    m_two, m_one = _run(two, coarse__probe_gaps=False), _run(one, coarse__two_pass=False)
     first = json.loads((two / "rasters" / "coarse" / "window.json").read_text())
     whole = json.loads((one / "rasters" / "coarse" / "window.json").read_text())
     assert first["tilt_step_deg"] == pytest.approx(2 * whole["tilt_step_deg"])

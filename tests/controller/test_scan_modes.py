@@ -211,20 +211,21 @@ def test_a_stage_over_the_device_time_budget_is_refused_with_its_estimate(tmp_pa
 
 
 def test_a_fine_stage_over_what_is_left_is_refused(tmp_path: Path):
-    # The coarse stage (31.0 device s) fits and leaves 2 s, which the planner turns into rays
+    # The coarse stage (33.5 device s, its door's window opening probed) fits and leaves 2.5 s,
+    # which the planner turns into rays
     # at the coarse stage's seconds per ray. The fine stage crawls at 2 deg/s, stop-and-shoot:
     # the move to any region's first point alone is over what is left, so however the level
     # is trimmed nothing fits, and the guard refuses it with its estimate.
     config = small_config(
         tmp_path / "s",
-        budget={"device_seconds": 33.0},
+        budget={"device_seconds": 36.0},
         scan={"fine": {"mode": "stop_and_shoot", "sweep_speed_deg_s": 2.0}},
         coarse__step_deg=1.0,
     )
     outcome = start_session(config)
     assert outcome.exit_code == ExitCode.USAGE
     assert "fine stage: " in str(outcome.error)
-    assert "left of the device-time budget (33 s" in str(outcome.error)
+    assert "left of the device-time budget (36 s" in str(outcome.error)
     assert outcome.result["points_coarse"] > 0
 
 

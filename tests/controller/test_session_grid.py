@@ -107,7 +107,10 @@ def test_fine_poses_cover_every_flagged_coarse_cell_to_the_far_side(session: Pat
     assert far_pan > 9.0, "no flagged cell on the far side: the test would not see the drift"
     store = SessionStore.open(session)
     visited: set[tuple[int, int]] = set()
-    for key in (k for k in store.rasters() if k.level == 1):
+    # The fine level's rasters, and the coarse stage's probe columns (at the fine step: the
+    # fine level leaves their poses out).
+    probes = [k for k in store.coarse_rasters() if store.read_window(k).by_columns]
+    for key in [*(k for k in store.rasters() if k.level == 1), *probes]:
         data = store.read_raster(key)
         visited |= set(zip(positions(data.pan_deg), positions(data.tilt_deg), strict=True))
     origin = tuple(positions(np.array([grid.origin.pan_deg, grid.origin.tilt_deg])))

@@ -45,10 +45,12 @@ class OnEvent:
                 self.action(self.job)
 
 
-def coarse_rays(session: Path) -> int:
-    """Rays the coarse stage fired, both passes, counted from the stored rasters."""
+def coarse_rays(session: Path, rows_only: bool = False) -> int:
+    """Rays the coarse stage fired, both passes (``rows_only``: less its probe columns),
+    counted from the stored rasters."""
     store = SessionStore.open(session)
-    return sum(len(store.read_raster(key)) for key in store.coarse_rasters())
+    rasters = [store.read_raster(key) for key in store.coarse_rasters()]
+    return sum(len(r) for r in rasters if not (rows_only and r.window.by_columns))
 
 
 def is_fine_block(event) -> bool:
@@ -66,10 +68,11 @@ def test_complete_session_writes_everything(reference: Path):
     # 2.0 deg is 39 positions (2.00571 deg); [-24, 24] starts at position -467 (-24.017 deg),
     # so 24 columns fit in the window; tilt [-21, 21] from -408 (-20.983 deg): 21 rows. In two
     # passes the rows between are shot only where the first returned (here the door's wall
-    # fills the window: all of them).
+    # fills the window: all of them), then probe columns through the window opening's gap.
     grid = SessionGrid.from_dict(manifest["grid"]).coarse_window
     assert (grid.n_cols, grid.n_rows) == (24, 21)
-    assert manifest["stages"]["coarse"]["rays"] == coarse_rays(reference) <= 24 * 21
+    assert manifest["stages"]["coarse"]["rays"] == coarse_rays(reference)
+    assert coarse_rays(reference, rows_only=True) <= 24 * 21
     assert manifest["points_coarse"] > 100
     assert manifest["points_fine"] > manifest["points_coarse"]
     assert manifest["device_seconds"] > 0

@@ -29,8 +29,8 @@ def _fine_seconds(manifest: dict[str, Any]) -> float:
     return float(manifest["device_seconds"] - manifest["stages"]["coarse"]["device_seconds"])
 
 
-def _poses(session: Path) -> set[tuple[int, int]]:
-    """Every fine pose the session's level-1 plan scans, as grid indices."""
+def _grid_poses(session: Path, windows: list[Any]) -> set[tuple[int, int]]:
+    """The poses of ``windows`` on the session's level-1 grid, as grid indices."""
     grid = json.loads((session / "manifest.json").read_text())["grid"]
     plan = _plan(session)
     fine = FineGrid(
@@ -39,8 +39,21 @@ def _poses(session: Path) -> set[tuple[int, int]]:
         plan["step_deg"],
         plan["tilt_step_deg"],
     )
-    windows = [window_from_dict(w) for r in plan["rois"] for w in r["windows"]]
-    return {(int(p), int(t)) for p, t in fine.cells(windows)}
+    return {(int(p), int(t)) for p, t in fine.cells(windows)} if windows else set()
+
+
+def _poses(session: Path) -> set[tuple[int, int]]:
+    """Every fine pose the session's level-1 plan scans, as grid indices."""
+    plan = _plan(session)
+    return _grid_poses(session, [window_from_dict(w) for r in plan["rois"] for w in r["windows"]])
+
+
+def _probe_poses(session: Path) -> set[tuple[int, int]]:
+    """The level-1 grid poses of the coarse stage's probe columns, as grid indices."""
+    second = json.loads((session / "plans" / "coarse-second-pass.json").read_text())
+    return _grid_poses(
+        session, [window_from_dict(w) for w in second["windows"] if w.get("by_columns")]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +74,9 @@ def test_the_time_aware_plan_scans_every_wanted_pose_in_fewer_device_seconds(
     assert sweep["shape"] != "given"
     assert sweep["model_seconds"] < sweep["strategy_model_seconds"]
     assert _poses(sessions["time_aware"]) >= _poses(sessions["strategy"])
-    assert timed["rays"] == given["rays"] + sweep["extra_poses"]
+    # The time-aware plan leaves out the poses the coarse stage's probe columns shot.
+    probed = _poses(sessions["strategy"]) & _probe_poses(sessions["time_aware"])
+    assert timed["rays"] == given["rays"] + sweep["extra_poses"] - len(probed)
     m_timed = json.loads((sessions["time_aware"] / "manifest.json").read_text())
     m_given = json.loads((sessions["strategy"] / "manifest.json").read_text())
     assert m_timed["stages"]["coarse"] == m_given["stages"]["coarse"]  # the same coarse scan
@@ -110,7 +125,9 @@ class _AbortInColumnWindow:
 def test_a_session_aborted_inside_a_column_window_resumes_to_the_same_model(
     tmp_path: Path,
 ) -> None:
-    config = {"coarse__step_deg": 1.0}
+    # Without probe columns: with them the figurine's fine plan, its probed poses left out,
+    # holds no column window for the test to stop in.
+    config = {"coarse__step_deg": 1.0, "coarse__probe_gaps": False}
     whole = tmp_path / "whole"
     assert start_session(small_config(whole, "figurine", **config)).state == "done"
     plan = _plan(whole)

@@ -226,7 +226,8 @@ def test_a_stored_second_pass_must_be_one_the_planner_could_have_made():
     hits[2:7, 5:15] = True
     samples = _first_samples(window, hits, 5)
     second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
-    check_second_pass(window, second)  # what it planned passes
+    fine = (window.pan_step_deg, window.tilt_step_deg / 5)
+    check_second_pass(window, second, fine)  # what it planned passes
     raster = second[0]
     bad = {
         "other steps": dataclasses.replace(raster, pan_step_deg=2 * raster.pan_step_deg),
@@ -245,9 +246,9 @@ def test_a_stored_second_pass_must_be_one_the_planner_could_have_made():
         "other steps": "other steps",
         "outside": "outside the coarse window",
         "off the grid": "off the grid",
-        "columns": "by columns",
+        "columns": "not one column swept by the tilt",
         "a first-pass row": "off the grid",
     }
     for what, raster in bad.items():
         with pytest.raises(ValueError, match=f"raster 1 of the second pass .* {reasons[what]}"):
-            check_second_pass(window, [raster, *second[1:]])
+            check_second_pass(window, [raster, *second[1:]], fine)

@@ -180,7 +180,7 @@ def test_a_lost_head_names_the_cause_and_the_next_command_and_counts_what_is_sto
 def test_the_summary_after_a_full_disk_counts_what_is_stored(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The disk fills at the third fine chunk: from then on every write fails (the manifest's
+    """The disk fills at the sixth fine chunk: from then on every write fails (the manifest's
     too), yet the summary is the rows stored, not the zeros of a manifest never rewritten."""
     out = tmp_path / "s"
     full = {"fine_chunks": 0}
@@ -189,7 +189,7 @@ def test_the_summary_after_a_full_disk_counts_what_is_stored(
         def write(self: SessionStore, *args: Any, **kwargs: Any) -> Any:
             if name == "write_chunk" and not args[0].is_coarse:
                 full["fine_chunks"] += 1
-            if full["fine_chunks"] > 2:
+            if full["fine_chunks"] > 5:
                 err = OSError(errno.ENOSPC, "No space left on device")
                 raise SessionStorageError(f"{self.root}: cannot write: {err.strerror}") from err
             return real(self, *args, **kwargs)

@@ -1,0 +1,172 @@
+"""Sessions on the emulator with a wire frame whose rungs lie between two coarse rows: the
+second pass's probe columns find them, the fine level rescans them, a resume keeps them
+(``[coarse] probe_gaps``, :mod:`selscan.gap_probes`)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from controller.errors import SessionAborted
+from controller.records import window_from_dict
+from controller.session import resume_session, start_session
+from controller.session_keys import RasterKey
+from controller.store import SessionStore
+from selscan.cloud_io import read_cloud
+from selscan.evaluation import GroundTruth, evaluate_cloud
+from selscan.geometry import points_from_polar, polar_from_points
+from selscan.scan_cloud import ScanCloud
+from selscan.strategies.range_image import range_image
+from sim_device.scenes import build_scene
+
+from session_helpers import assert_same_model, coarse_samples, small_config  # isort: skip
+
+SCENE = "wire:2"  # a frame whose rungs the coarse rows of this grid all miss
+RES = 185.1428 / 3600
+COARSE, FINE = 10 * RES, 2 * RES
+
+
+def _window() -> dict[str, list[float]]:
+    pan, tilt, _ = polar_from_points(np.asarray(build_scene(SCENE).vertices, dtype=np.float64))
+
+    def around(a: np.ndarray) -> list[float]:
+        return [
+            COARSE * (math.floor(a.min() / COARSE) - 2),
+            COARSE * (math.ceil(a.max() / COARSE) + 2),
+        ]
+
+    return {"pan_deg": around(pan), "tilt_deg": around(tilt)}
+
+
+def config(out: Path, probe_gaps: bool = True) -> Any:
+    coarse = {**_window(), "step_deg": COARSE, "probe_gaps": probe_gaps}
+    return small_config(
+        out,
+        driver={"url": f"scansim://?scene={SCENE}&seed=7&noise=0.2,0"},
+        coarse=coarse,
+        fine={"step_deg": FINE},
+        roi={"margin_deg": COARSE / 2},
+    )
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory: pytest.TempPathFactory) -> dict[bool, Path]:
+    out = {}
+    for probes in (True, False):
+        path = tmp_path_factory.mktemp("probes") / f"probes-{probes}"
+        outcome = start_session(config(path, probes))
+        assert outcome.error is None, outcome.error
+        out[probes] = path
+    return out
+
+
+def _hidden_returns(store: SessionStore) -> np.ndarray:
+    """(pan, tilt) of the probe columns' returns between two coarse rows at a grid column where
+    neither row returned: what no row saw."""
+    pan, tilt, rng = coarse_samples(store)
+    rows = ScanCloud(FINE, pan, tilt, rng, points_from_polar(pan, tilt, rng), COARSE)
+    image = range_image(rows.every_nth_column(5, float(pan.min())))
+    found = []
+    for key in store.coarse_rasters():
+        data = store.read_raster(key)
+        if not data.window.by_columns:
+            continue
+        u = (data.tilt_deg - image.tilt0_deg) / image.tilt_step_deg
+        c = np.rint((data.pan_deg - image.pan0_deg) / image.pan_step_deg).astype(int)
+        for k in np.flatnonzero(np.isfinite(data.range_m) & (np.abs(u - np.rint(u)) > 0.15)):
+            r = int(np.floor(u[k]))
+            if not (image.hit[r, c[k]] or image.hit[r + 1, c[k]]):
+                found.append((data.pan_deg[k], data.tilt_deg[k]))
+    return np.asarray(found, dtype=np.float64).reshape(-1, 2)
+
+
+def _covered(session: Path, poses: np.ndarray) -> np.ndarray:
+    plan = json.loads((session / "plans" / "level-1.json").read_text())
+    windows = [window_from_dict(w) for roi in plan["rois"] for w in roi["windows"]]
+    inside = np.zeros(len(poses), dtype=bool)
+    for w in windows:
+        inside |= (
+            (poses[:, 0] >= w.pan_min_deg - 1e-6)
+            & (poses[:, 0] <= w.pan_max_deg + 1e-6)
+            & (poses[:, 1] >= w.tilt_min_deg - 1e-6)
+            & (poses[:, 1] <= w.tilt_max_deg + 1e-6)
+        )
+    return inside
+
+
+def test_the_second_pass_holds_probe_columns_and_the_fine_level_rescans_what_they_found(
+    sessions: dict[bool, Path],
+) -> None:
+    store = SessionStore.open(sessions[True])
+    plan = store.read_second_pass()
+    assert plan is not None
+    columns = [w for w in plan if w.by_columns]
+    assert columns
+    assert all(w.n_cols == 1 and math.isclose(w.tilt_step_deg, FINE, rel_tol=1e-3) for w in columns)
+    assert [store.read_window(k) for k in store.coarse_rasters()[1:]] == list(plan)
+    hidden = _hidden_returns(store)
+    assert len(hidden) > 0
+    # Along the rungs, three fine steps either side of the columns (their own poses are
+    # measured, so the fine level leaves them out): only the probes saw the rungs there.
+    beside = np.concatenate([hidden + np.array([d * FINE, 0.0]) for d in (-3, 3)])
+    with_probes, without_probes = (_covered(sessions[p], beside).mean() for p in (True, False))
+    assert with_probes >= 0.9  # measured: 1.00
+    assert without_probes <= 0.1  # measured: 0.00
+    without = SessionStore.open(sessions[False]).read_second_pass()
+    assert without is not None
+    assert not any(w.by_columns for w in without)
+    # The probe shots are in the coarse stage's cloud, less those where a column crosses a row
+    # (the row shot that pose), and counted in the stage's points.
+    coarse = read_cloud(sessions[True] / "clouds" / "coarse.ply").points
+    rows = np.isfinite(coarse_samples(store)[2]).sum()
+    _, _, with_probes = coarse_samples(store, probes=True)
+    assert rows < len(coarse) < np.isfinite(with_probes).sum()
+    manifest = json.loads((sessions[True] / "manifest.json").read_text())
+    assert manifest["stages"]["coarse"]["points"] == len(coarse)
+    assert len(np.unique(np.round(coarse, 7), axis=0)) == len(coarse)  # no pose twice
+
+
+def test_the_rescanned_rungs_raise_the_feature_completeness(sessions: dict[bool, Path]) -> None:
+    mesh = build_scene(SCENE)
+    truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=200_000)
+    scores = {
+        probes: evaluate_cloud(read_cloud(path / "merged.ply").points, truth).at(0.0025)
+        for probes, path in sessions.items()
+    }
+    assert scores[True].feature_completeness > scores[False].feature_completeness + 0.03
+
+
+class _AbortInProbes:
+    """Asks the job to stop at the first block of a probe column."""
+
+    job: Any = None
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] != "block" or self.job is None:
+            return
+        key = RasterKey.parse(event["key"])
+        if key is not None and self.job.store.read_window(key).by_columns:
+            self.job.request_abort()
+
+
+def test_a_session_stopped_in_its_second_pass_resumes_to_the_same_model(
+    tmp_path: Path, sessions: dict[bool, Path]
+) -> None:
+    out = tmp_path / "s"
+    listener = _AbortInProbes()
+    outcome = start_session(
+        config(out), listeners=[listener], on_job=lambda job: setattr(listener, "job", job)
+    )
+    assert isinstance(outcome.error, SessionAborted)
+    store = SessionStore.open(out)
+    begun = [k for k in store.coarse_rasters() if store.read_window(k).by_columns]
+    assert begun  # stopped among the probe columns
+    assert not store.read_raster(begun[-1]).complete
+    again = resume_session(out)
+    assert again.state == "done", again.error
+    assert_same_model(out, sessions[True])
