@@ -42,6 +42,7 @@ from controller.coarse_rows import (
 from controller.config import SessionConfig, check_against_device, fine_steps
 from controller.errors import (
     ConfigError,
+    DeviceTimeBudgetError,
     EmptyScanError,
     InconsistentSessionError,
     SessionAborted,
@@ -49,12 +50,13 @@ from controller.errors import (
 from controller.level_plan import HeadMotion, PlanSource, level_budget, plan_level
 from controller.machine import ScanMachine
 from controller.modelling import convergence_fields, train_source_map
-from controller.raster_clouds import coarse_cloud, probe_cloud, scan_cloud
+from controller.raster_clouds import coarse_cloud, coarse_returns, probe_cloud, scan_cloud
 from controller.records import LevelPlan, PlannedRoi
 from controller.session_keys import ModelKey, PlanKey, RasterKey
 from controller.stage_time import (
     check_stage,
     estimate_stage,
+    format_seconds,
     legacy_scans,
     session_scans,
     timing_under,
@@ -64,6 +66,7 @@ from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
 from selscan.coarse_fill import check_second_pass, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
+from selscan.device_time import Pose
 from selscan.gap_probes import probe_columns
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -95,17 +98,17 @@ class Source:
     #: Every shot, when ``scan`` shows only some (coarse rows shot at the fine pan step,
     #: :mod:`controller.coarse_rows`); the merge keeps them all.
     full: ScanCloud | None = None
-    #: The coarse stage's probe columns (:mod:`selscan.gap_probes`), if it shot any.
+    #: The coarse stage's probe columns (:mod:`selscan.gap_probes`) and their shots, apart
+    #: from its rows (``windows``, ``scan``), if it shot any.
+    probe_windows: tuple[ScanWindow, ...] = ()
     probes: ScanCloud | None = None
 
     def level_clouds(self) -> list[ScanCloud]:
         """The clouds as the merge takes them (level 0 and ROI -1 for the coarse scan)."""
         cloud = self.scan if self.full is None else self.full
-        rows = [w for w in self.windows if not w.by_columns]
-        clouds = [cloud.at_level(self.level, self.roi_id, tuple(rows))]
+        clouds = [cloud.at_level(self.level, self.roi_id, self.windows)]
         if self.probes is not None:
-            columns = tuple(w for w in self.windows if w.by_columns)
-            clouds.append(self.probes.at_level(self.level, self.roi_id, columns))
+            clouds.append(self.probes.at_level(self.level, self.roi_id, self.probe_windows))
         return clouds
 
 
@@ -398,9 +401,7 @@ class ScanJob:
         scan = full.every_nth_column(factor, window.pan_min_deg) if factor > 1 else full
         rays = sum(len(d) for d in data)
         seconds = sum(d.device_seconds for d in data)
-        self.totals.points_coarse = int(full.valid.sum()) + (
-            0 if probes is None else int(probes.valid.sum())
-        )
+        self.totals.points_coarse = coarse_returns(data)
         self.totals.rays += rays
         self.totals.device_seconds += seconds
         self.emit(
@@ -417,7 +418,9 @@ class ScanJob:
             raise EmptyScanError(
                 empty_coarse_message(c.pan_deg, c.tilt_deg, window, self.totals.points_coarse, rays)
             )
-        return Source(0, -1, scan, shot, full if factor > 1 else None, probes)
+        rows = tuple(w for w in shot if not w.by_columns)
+        columns = tuple(w for w in shot if w.by_columns)
+        return Source(0, -1, scan, rows, full if factor > 1 else None, columns, probes)
 
     def _coarse_rasters(
         self, window: ScanWindow, first: ScanWindow | None
@@ -433,7 +436,7 @@ class ScanJob:
             return data, (window,)
         fills = self._stored(lambda: self._read_second_pass(window))
         if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
-            fills = self._second_pass(window, data[0])
+            fills = self._probes_that_fit(first, self._second_pass(window, data[0]), stored, start)
             self.store.write_second_pass(fills)
         self._check_begun(fills)
         keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
@@ -446,6 +449,31 @@ class ScanJob:
         self._begin_stage("coarse", [first, *fills], done, note)
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
+
+    def _probes_that_fit(
+        self, first: ScanWindow, fills: tuple[ScanWindow, ...], stored: int, start: Pose
+    ) -> tuple[ScanWindow, ...]:
+        """``fills`` less their probe columns where those alone would take the coarse stage
+        over the device-time budget or the 4-hour guard: the stage was judged on its rows
+        before the first pass, and the columns are planned from it (a note says so)."""
+        rows = tuple(w for w in fills if not w.by_columns)
+        if len(rows) == len(fills):
+            return fills
+        windows, done = [first, *fills], [stored] + [0] * len(fills)
+        settings = self.scans["coarse"]
+        estimate = estimate_stage("coarse", windows, self._device(), settings, start, done)
+        try:
+            check_stage(estimate, self.config, self.totals.device_seconds)
+        except DeviceTimeBudgetError:
+            seconds = "?" if estimate.seconds is None else format_seconds(estimate.seconds)
+            self.emit(
+                "note",
+                message=f"the coarse stage's {len(fills) - len(rows)} probe column(s) are left "
+                f"out: with them the stage is estimated at {seconds}, over the device-time "
+                "budget or the 4-hour guard",
+            )
+            return rows
+        return fills
 
     def _first_pass(self, window: ScanWindow) -> ScanWindow | None:
         """The coarse stage's first pass (None: one pass); a session already begun keeps the

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 from controller.store import RasterData
 from selscan.device_grid import AxisSteps
@@ -49,8 +50,28 @@ def probe_cloud(
     if not probes:
         return None
     step = AxisSteps(probes[0].window.pan_step_deg, probes[0].window.tilt_step_deg)
-    cloud = scan_cloud(probes, step, beam_offset_m)
+    return scan_cloud(probes, step, beam_offset_m).subset(_off_the_rows(data))
+
+
+def coarse_returns(data: Sequence[RasterData]) -> int:
+    """The coarse stage's points: its rows' returns and its probe columns' off the rows, as
+    :func:`coarse_cloud` and :func:`probe_cloud` hold them."""
+    rows = sum(int(np.isfinite(d.range_m).sum()) for d in data if not d.window.by_columns)
+    probes = [d for d in data if d.window.by_columns]
+    if not probes:
+        return rows
+    rng = np.concatenate([d.range_m for d in probes])
+    return rows + int(np.isfinite(rng[_off_the_rows(data)]).sum())
+
+
+def _off_the_rows(data: Sequence[RasterData]) -> npt.NDArray[np.bool_]:
+    """Per shot of the probe columns among ``data``, in order: whether no row shot its pose."""
+    probes = [d for d in data if d.window.by_columns]
     rows = [d for d in data if not d.window.by_columns]
-    seen_pan = np.concatenate([d.pan_deg for d in rows]) if rows else np.zeros(0)
-    seen_tilt = np.concatenate([d.tilt_deg for d in rows]) if rows else np.zeros(0)
-    return cloud.subset(unseen(cloud.pan_deg, cloud.tilt_deg, seen_pan, seen_tilt))
+
+    def poses(part: list[RasterData]) -> tuple[npt.NDArray[np.float64], ...]:
+        pan = np.concatenate([d.pan_deg for d in part]) if part else np.zeros(0)
+        tilt = np.concatenate([d.tilt_deg for d in part]) if part else np.zeros(0)
+        return pan, tilt
+
+    return unseen(*poses(probes), *poses(rows))

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from controller.store import DamagedFileError, SessionStore
+from controller.raster_clouds import coarse_returns
+from controller.store import DamagedFileError, RasterData, SessionStore
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,8 @@ class StoredCounts:
     rasters_planned: int = 1
     #: Rasters of the coarse stage's second pass, planned (or begun, while unplanned).
     coarse_second_pass: int = 0
+    #: Of those, the probe columns (:mod:`selscan.gap_probes`).
+    coarse_probes: int = 0
     damaged: tuple[DamagedFileError, ...] = field(default=())
 
     @property
@@ -82,6 +85,7 @@ def stored_counts(store: SessionStore) -> StoredCounts:
     points = {True: 0, False: 0}
     seconds = 0.0
     progress: list[RasterProgress] = []
+    coarse_data: list[RasterData] = []
     for key in store.rasters():
         try:
             data = store.read_raster(key, on_damaged=damaged.append)
@@ -89,9 +93,13 @@ def stored_counts(store: SessionStore) -> StoredCounts:
             damaged.append(err)
             continue
         rays[key.is_coarse] += len(data)
-        points[key.is_coarse] += int(np.isfinite(data.range_m).sum())
+        if key.is_coarse:
+            coarse_data.append(data)
+        else:
+            points[False] += int(np.isfinite(data.range_m).sum())
         seconds += data.device_seconds
         progress.append(RasterProgress(key.name, data.next_row, data.window.n_lines))
+    points[True] = coarse_returns(coarse_data)  # a probe column's shot on a row is the row's
     rois, levels, windows = 0, 0, 0
     for plan_key in store.plans():
         try:
@@ -104,7 +112,7 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         rois += len(plan.rois)
         windows += sum(len(roi.windows) for roi in plan.rois)
         levels += 1
-    coarse = _coarse_planned(store, damaged)
+    coarse, probes = _coarse_planned(store, damaged)
     return StoredCounts(
         rays_coarse=rays[True],
         points_coarse=points[True],
@@ -116,18 +124,20 @@ def stored_counts(store: SessionStore) -> StoredCounts:
         rasters=tuple(progress),
         rasters_planned=coarse + windows,
         coarse_second_pass=coarse - 1,
+        coarse_probes=probes,
         damaged=tuple(damaged),
     )
 
 
-def _coarse_planned(store: SessionStore, damaged: list[DamagedFileError]) -> int:
+def _coarse_planned(store: SessionStore, damaged: list[DamagedFileError]) -> tuple[int, int]:
     """The coarse stage's rasters: one, or the first pass and the second pass as planned (as
-    many as begun while it is unplanned or its plan is damaged)."""
+    many as begun while it is unplanned or its plan is damaged), and of those the probe
+    columns the plan holds."""
     try:
         second = store.read_second_pass()
     except DamagedFileError as err:
         damaged.append(err)
         second = None
     if second is None:
-        return max(1, len(store.coarse_rasters()))
-    return 1 + len(second)
+        return max(1, len(store.coarse_rasters())), 0
+    return 1 + len(second), sum(w.by_columns for w in second)

@@ -18,8 +18,10 @@ columns of :mod:`selscan.gap_probes` look for; the job appends them to this pass
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Sequence
+from dataclasses import astuple
 
 import numpy as np
 import numpy.typing as npt
@@ -28,7 +30,7 @@ from selscan.device_time import HeadTiming, plan_time
 from selscan.fine_sweeps import plan_sweeps
 from selscan.gap_probes import check_probe
 from selscan.sweep_plan import FineGrid
-from selscan.windows import ScanWindow
+from selscan.windows import ScanWindow, grid_angle
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -43,7 +45,7 @@ def first_pass(window: ScanWindow) -> ScanWindow | None:
     last = (window.n_rows - 1) // 2 * 2
     return dataclasses.replace(
         window,
-        tilt_max_deg=_on_grid(window.tilt_min_deg + last * window.tilt_step_deg),
+        tilt_max_deg=grid_angle(window.tilt_min_deg, last, window.tilt_step_deg),
         tilt_step_deg=2 * window.tilt_step_deg,
     )
 
@@ -56,8 +58,8 @@ def every_row_between(window: ScanWindow) -> ScanWindow:
     last = (window.n_rows - 2) // 2 * 2 + 1
     return dataclasses.replace(
         window,
-        tilt_min_deg=_on_grid(window.tilt_min_deg + window.tilt_step_deg),
-        tilt_max_deg=_on_grid(window.tilt_min_deg + last * window.tilt_step_deg),
+        tilt_min_deg=grid_angle(window.tilt_min_deg, 1, window.tilt_step_deg),
+        tilt_max_deg=grid_angle(window.tilt_min_deg, last, window.tilt_step_deg),
         tilt_step_deg=2 * window.tilt_step_deg,
     )
 
@@ -113,12 +115,16 @@ def check_second_pass(
         )
         if why is not None:
             raise ValueError(f"raster {i} of the second pass ({raster}) {why}")
+    columns = sorted((w for w in rasters if w.by_columns), key=lambda w: astuple(w))
+    for a, b in itertools.pairwise(columns):
+        if math.isclose(a.pan_min_deg, b.pan_min_deg, abs_tol=1e-9) and (
+            b.tilt_min_deg <= a.tilt_max_deg + 1e-9
+        ):
+            raise ValueError(f"probe columns {a} and {b} of the second pass shoot the same poses")
 
 
 def _unplannable(raster: ScanWindow, window: ScanWindow, grid: FineGrid) -> str | None:
     """Why :func:`second_pass` could not have planned ``raster`` (None: it could)."""
-    if raster.by_columns:
-        return "is swept by columns"
     if not (
         math.isclose(raster.pan_step_deg, grid.pan_step_deg)
         and math.isclose(raster.tilt_step_deg, grid.tilt_step_deg)
@@ -199,11 +205,11 @@ def fill_rows(
         hi = min(last_col, int(max(hi_by_row[n] for n in near)) + 1)
         if lo > hi:  # returns reported beyond the window's columns: nothing of it to shoot
             continue
-        tilt_r = _on_grid(window.tilt_min_deg + r * window.tilt_step_deg)
+        tilt_r = grid_angle(window.tilt_min_deg, r, window.tilt_step_deg)
         out.append(
             ScanWindow(
-                _on_grid(window.pan_min_deg + lo * column_step_deg),
-                _on_grid(window.pan_min_deg + hi * column_step_deg),
+                grid_angle(window.pan_min_deg, lo, column_step_deg),
+                grid_angle(window.pan_min_deg, hi, column_step_deg),
                 tilt_r,
                 tilt_r,
                 window.pan_step_deg,
@@ -217,9 +223,3 @@ def _one_pass(window: ScanWindow) -> ValueError:
     return ValueError(
         f"a window of {window.n_rows} rows is shot in one pass (two need {MIN_ROWS} rows or more)"
     )
-
-
-def _on_grid(deg: float) -> float:
-    """A computed grid angle without the float dust of its sum (as :class:`FineGrid` does)."""
-    value = round(deg, 12) + 0.0
-    return value if math.isfinite(value) else deg

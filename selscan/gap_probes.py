@@ -25,13 +25,18 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
-from selscan.windows import ColumnWindow, ScanWindow
+from selscan.windows import ColumnWindow, ScanWindow, grid_angle
 
 BoolArray = npt.NDArray[np.bool_]
 FloatArray = npt.NDArray[np.float64]
 
 SPACING_CELLS = 8
 """Coarse columns between two probe columns of a wide gap."""
+MIN_GAP_CELLS = 2
+"""Narrower gaps are not probed: what could hide in them is shorter than two coarse steps."""
+SWEEP_SHARE = 0.25
+"""The probe columns' sweep at most, as a share of the rows' they are planned from (in degrees
+swept: a continuous sweep's time goes with its length)."""
 
 
 def interior_misses(hit: BoolArray, measured: BoolArray) -> BoolArray:
@@ -61,14 +66,26 @@ def _cell_grid(
     return measured, hits, rows
 
 
+def _merged(spans: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Row spans of one column joined where they meet or overlap, so no pose is shot twice."""
+    out: list[tuple[int, int]] = []
+    for top, bottom in sorted(spans):
+        if out and top <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], bottom))
+        else:
+            out.append((top, bottom))
+    return out
+
+
 def probe_columns(
     grid: ScanWindow,
     shots: tuple[FloatArray, FloatArray, BoolArray],
     pan_step_deg: float,
     tilt_step_deg: float,
     spacing: int = SPACING_CELLS,
+    sweep_share: float = SWEEP_SHARE,
 ) -> tuple[ColumnWindow, ...]:
-    """The probe columns through the gaps of the rows ``shots`` holds.
+    """The probe columns through the gaps of the rows ``shots`` holds, in pan order.
 
     ``grid`` is the coarse grid (its columns and rows at the coarse steps); ``shots`` the pan,
     tilt and whether each returned, of rows on that grid (the first pass: every other row);
@@ -76,6 +93,9 @@ def probe_columns(
     a gap's run of missed rows to one below, on the fine grid of ``pan_step_deg`` and
     ``tilt_step_deg`` from the coarse grid's origin (the first fine level's, so that it skips
     the columns' poses): at the fine column nearest the coarse one, its ends rounded inward.
+    Gaps narrower than :data:`MIN_GAP_CELLS` get none. The columns sweep at most
+    ``sweep_share`` of the degrees the rows of ``shots`` swept across the grid (a fence of thin
+    bars is all gaps): those through the widest gaps are kept.
     """
     if spacing < 1:
         raise ValueError(f"probe spacing must be at least 1 coarse column, got {spacing}")
@@ -87,35 +107,36 @@ def probe_columns(
         return ()
     gaps = interior_misses(hits, measured)
     labels, count = ndimage.label(gaps, structure=np.ones((3, 3), dtype=bool))
-    columns: list[ColumnWindow] = []
+    spans: dict[int, list[tuple[int, int]]] = {}  # grid column -> (top, bottom) grid rows
+    widest: dict[int, int] = {}  # grid column -> the widest gap it probes
     for k in range(1, count + 1):
         cols = np.flatnonzero((labels == k).any(axis=0))
         lo, hi = int(cols.min()), int(cols.max())
         width = hi - lo + 1
+        if width < MIN_GAP_CELLS:
+            continue
         picks = [lo + width // 2] if width <= spacing else range(lo + spacing // 2, hi + 1, spacing)
         for c in picks:
-            at = np.flatnonzero(labels[:, c] == k)
-            if at.size == 0:
-                continue
+            at = np.flatnonzero(labels[:, c] == k)  # never empty: the label spans column c
             for run in np.split(at, np.flatnonzero(np.diff(at) > 1) + 1):
-                top = rows[max(int(run.min()) - 1, 0)]
-                bottom = rows[min(int(run.max()) + 1, rows.size - 1)]
-                p = round(c * grid.pan_step_deg / pan_step_deg) * pan_step_deg
-                t0 = math.ceil(top * grid.tilt_step_deg / tilt_step_deg - 1e-6) * tilt_step_deg
-                t1 = math.floor(bottom * grid.tilt_step_deg / tilt_step_deg + 1e-6) * tilt_step_deg
-                if t1 <= t0:
-                    continue
-                columns.append(
-                    ColumnWindow(
-                        grid.pan_min_deg + p,
-                        grid.pan_min_deg + p,
-                        grid.tilt_min_deg + t0,
-                        grid.tilt_min_deg + t1,
-                        pan_step_deg,
-                        tilt_step_deg,
-                    )
-                )
-    return tuple(sorted(set(columns), key=lambda w: (w.pan_min_deg, w.tilt_min_deg)))
+                top = int(rows[max(int(run.min()) - 1, 0)])  # the given row above the run
+                bottom = int(rows[min(int(run.max()) + 1, rows.size - 1)])  # and below it
+                spans.setdefault(int(c), []).append((top, bottom))
+            widest[int(c)] = max(widest.get(int(c), 0), width)
+    budget = sweep_share * rows.size * (grid.pan_max_deg - grid.pan_min_deg)  # degrees
+    kept: list[ColumnWindow] = []
+    for c in sorted(spans, key=lambda c: (-widest[c], c)):
+        p = grid_angle(grid.pan_min_deg, round(c * grid.pan_step_deg / pan_step_deg), pan_step_deg)
+        for top, bottom in _merged(spans[c]):
+            i0 = math.ceil(top * grid.tilt_step_deg / tilt_step_deg - 1e-6)
+            i1 = math.floor(bottom * grid.tilt_step_deg / tilt_step_deg + 1e-6)
+            if i1 <= i0 or budget < (i1 - i0) * tilt_step_deg:
+                continue
+            budget -= (i1 - i0) * tilt_step_deg
+            t0 = grid_angle(grid.tilt_min_deg, i0, tilt_step_deg)
+            t1 = grid_angle(grid.tilt_min_deg, i1, tilt_step_deg)
+            kept.append(ColumnWindow(p, p, t0, t1, pan_step_deg, tilt_step_deg))
+    return tuple(sorted(kept, key=lambda w: (w.pan_min_deg, w.tilt_min_deg)))
 
 
 def unseen(
@@ -138,7 +159,7 @@ def check_probe(
     """Why ``column`` is not a probe column :func:`probe_columns` could have planned in the
     coarse raster ``window`` with the fine steps given (None: it could): one column swept by
     the tilt at those steps, on their grid from the window's origin, inside the window."""
-    if not column.by_columns or column.n_cols != 1:
+    if not column.by_columns or column.pan_max_deg != column.pan_min_deg:
         return "is not one column swept by the tilt"
     if not (
         math.isclose(column.pan_step_deg, pan_step_deg)

@@ -42,7 +42,7 @@ from selscan.device_time import (
     ScanMode,
     row_seconds,
 )
-from selscan.windows import ScanWindow
+from selscan.windows import ScanWindow, grid_angle
 
 IntArray = npt.NDArray[np.int64]
 #: A window in grid indices, inclusive: (sweep lo, sweep hi, step lo, step hi); for row sweeps
@@ -125,10 +125,10 @@ class FineGrid:
         """The row-sweep window of a box (pan lo, pan hi, tilt lo, tilt hi in indices)."""
         p_lo, p_hi, t_lo, t_hi = box
         return ScanWindow(
-            self._deg(self.pan_origin_deg, p_lo, self.pan_step_deg),
-            self._deg(self.pan_origin_deg, p_hi, self.pan_step_deg),
-            self._deg(self.tilt_origin_deg, t_lo, self.tilt_step_deg),
-            self._deg(self.tilt_origin_deg, t_hi, self.tilt_step_deg),
+            grid_angle(self.pan_origin_deg, p_lo, self.pan_step_deg),
+            grid_angle(self.pan_origin_deg, p_hi, self.pan_step_deg),
+            grid_angle(self.tilt_origin_deg, t_lo, self.tilt_step_deg),
+            grid_angle(self.tilt_origin_deg, t_hi, self.tilt_step_deg),
             self.pan_step_deg,
             self.tilt_step_deg,
         )
@@ -142,10 +142,6 @@ class FineGrid:
                 f"{deg:g} deg is not on the level's grid (origin {origin:g}, step {step:g} deg)"
             )
         return int(i)
-
-    @staticmethod
-    def _deg(origin: float, index: int, step: float) -> float:
-        return round(origin + index * step, 12) + 0.0
 
 
 @functools.lru_cache(maxsize=1 << 20)

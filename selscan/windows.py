@@ -19,6 +19,13 @@ import numpy.typing as npt
 _STEP_SLACK = 1e-9
 
 
+def grid_angle(origin_deg: float, index: float, step_deg: float) -> float:
+    """``origin + index * step`` without the float dust of the sum, so that a window computed
+    on a grid equals the same window read back from JSON or planned another way."""
+    value = round(origin_deg + index * step_deg, 12) + 0.0
+    return value if math.isfinite(value) else origin_deg + index * step_deg
+
+
 def axis_values(min_deg: float, max_deg: float, step_deg: float) -> npt.NDArray[np.float64]:
     """Inclusive raster positions ``min, min + step, ...`` not beyond ``max`` (degrees)."""
     count = axis_count(min_deg, max_deg, step_deg)

@@ -53,6 +53,8 @@ def collect(session_dir: Path) -> dict[str, object]:
         **result,
         "coarse_shots_deg": _coarse_shots_deg(store, manifest.get("grid")),
         "coarse_second_pass": counts.coarse_second_pass,
+        "coarse_probes": counts.coarse_probes,
+        "coarse_fill_rows": counts.coarse_second_pass - counts.coarse_probes,
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
@@ -137,11 +139,13 @@ def handle(args: argparse.Namespace) -> int:
         shots = status["coarse_shots_deg"]
         if shots is not None:  # under the coarse line
             lines.insert(1, f"            its rows shot every {shots:.6g} deg (dense rows)")
-        if second := status["coarse_second_pass"]:
+        if status["coarse_second_pass"]:
+            probes = status["coarse_probes"]
             lines.insert(
                 1 + (shots is not None),
-                f"            in two passes: every other row, then {second} raster(s) of the "
-                "rows between where the first returned",
+                f"            in two passes: every other row, then {status['coarse_fill_rows']} "
+                "raster(s) of the rows between where the first returned"
+                + (f" and {probes} probe column(s) through its gaps" if probes else ""),
             )
         for line in lines:
             print(line)

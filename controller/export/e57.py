@@ -112,6 +112,8 @@ def scan_description(scan: RasterScan) -> str:
     key = scan.key
     if key.is_coarse:
         what = "coarse scan" if key.window == 0 else f"coarse scan, second pass {key.window}"
+        if w.by_columns:
+            what += " (a probe column through a gap of the first pass's rows)"
     else:
         what = f"level {key.level} ROI {key.roi_id} window {key.window}"
     returned = int(scan.has_return.sum())

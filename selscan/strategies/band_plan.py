@@ -20,7 +20,7 @@ from scipy import ndimage
 from selscan.planning import Plan, PlannedWindow, mask_rectangles
 from selscan.strategies.base import SelectedRoi, SelectionRequest
 from selscan.strategies.range_image import RangeImage
-from selscan.windows import ScanWindow
+from selscan.windows import ScanWindow, grid_angle
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -92,15 +92,11 @@ class FineMask:
 
     def window(self, r_lo: int, r_hi: int, c_lo: int, c_hi: int) -> ScanWindow:
         """The fine window of an inclusive rectangle of the mask."""
-
-        def at(origin: float, index: int, step: float) -> float:
-            return round(origin + index * step, 12) + 0.0
-
         return ScanWindow(
-            at(self.origin.pan_deg, self.p0 + c_lo, self.fine_pan),
-            at(self.origin.pan_deg, self.p0 + c_hi, self.fine_pan),
-            at(self.origin.tilt_deg, self.t0 + r_lo, self.fine_tilt),
-            at(self.origin.tilt_deg, self.t0 + r_hi, self.fine_tilt),
+            grid_angle(self.origin.pan_deg, self.p0 + c_lo, self.fine_pan),
+            grid_angle(self.origin.pan_deg, self.p0 + c_hi, self.fine_pan),
+            grid_angle(self.origin.tilt_deg, self.t0 + r_lo, self.fine_tilt),
+            grid_angle(self.origin.tilt_deg, self.t0 + r_hi, self.fine_tilt),
             self.fine_pan,
             self.fine_tilt,
         )

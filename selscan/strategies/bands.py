@@ -29,11 +29,9 @@ from selscan.strategies.base import MapModel, Selection, SelectionRequest
 from selscan.strategies.cell_regions import grow
 from selscan.strategies.curvature import RefineCurvatureStrategy
 from selscan.strategies.curvature_cues import curvature_cells
-from selscan.strategies.hidden_parts import hidden_cells
 from selscan.strategies.range_cues import jump_pairs, miss_pairs, range_cues
 from selscan.strategies.range_image import DIRECTIONS, RangeImage, neighbour, range_image
 from selscan.strategies.scaled_creases import scaled_crease_cells
-from selscan.strategies.thin_parts import thin_cells
 
 BoolArray = npt.NDArray[np.bool_]
 FloatArray = npt.NDArray[np.float64]
@@ -70,16 +68,11 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         creases, _ = scaled_crease_cells(image, params, self.max_scale, peak_only=self.peak_creases)
         edges = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         cells = creases.copy()
-        thin = np.zeros_like(cells)
-        if self.thin_parts and request.row_shots is not None:
-            thin = thin_cells(image, request.row_shots, self.jump_factor) & ~edges
-            cells |= thin
-            edges |= thin
-        hidden = np.zeros_like(cells)
-        if self.hidden_parts and request.probe_shots is not None:
-            hidden = hidden_cells(image, request.probe_shots) & ~edges
-            cells |= hidden
-            edges |= hidden
+        thin, hidden = self.shot_cells(image, request.row_shots, request.probe_shots)
+        thin &= ~edges
+        hidden &= ~edges & ~thin
+        cells |= thin | hidden
+        edges |= thin | hidden
         isolated = np.zeros_like(cells)
         if self.curvature:
             isolated = curvature_cells(image, self.curvature_params()) & ~grow(

@@ -26,8 +26,9 @@ def hidden_cells(image: RangeImage, probes: ScanCloud) -> BoolArray:
     """The cells of ``image`` (the coarse grid) to rescan for the hidden parts ``probes`` hit.
 
     A probe return more than :data:`ON_ROW` rows from a row, at a column where neither row
-    around it returned, is hidden. The nearer of the rows measured at that column within one
-    row of the return has its run of missed cells through the column flagged.
+    around it returned, is hidden. The nearer of those two rows that was measured at that
+    column has its run of missed cells through the column flagged (with a margin of half a
+    coarse step its windows then reach the return, at most one row away).
     """
     out = np.zeros(image.shape, dtype=bool)
     h, w = image.shape
@@ -40,14 +41,10 @@ def hidden_cells(image: RangeImage, probes: ScanCloud) -> BoolArray:
     keep &= np.abs(u - np.rint(u)) > ON_ROW
     keep &= (c >= 0) & (c < w) & (u > -1) & (u < h)
     for ui, ci in zip(u[keep], c[keep].astype(np.int64), strict=True):
-        below = int(np.floor(ui))
-        if any(hit[r, ci] for r in (below, below + 1) if 0 <= r < h):
+        around = [r for r in (int(np.floor(ui)), int(np.floor(ui)) + 1) if 0 <= r < h]
+        if any(hit[r, ci] for r in around):
             continue  # a row returned here: what the probe saw is the row's to see
-        rows = [
-            r
-            for r in range(below - 1, below + 3)
-            if 0 <= r < h and measured[r, ci] and not hit[r, ci] and abs(r - ui) <= 1.0
-        ]
+        rows = [r for r in around if measured[r, ci]]  # a second pass leaves rows unmeasured
         if not rows:
             continue
         r = min(rows, key=lambda r: abs(r - ui))

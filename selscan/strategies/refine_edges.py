@@ -88,17 +88,27 @@ class RefineEdgesStrategy(RangeCueOptions):
         flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
-        counts["thin"] = 0
+        thin, hidden = self.shot_cells(image, row_shots, probe_shots)
+        counts["thin"] = int((thin & ~flagged).sum())
+        flagged |= thin
+        counts["hidden"] = int((hidden & ~flagged).sum())
+        flagged |= hidden
+        return flagged, {"cues": counts, "crease_baseline_cells": scale}
+
+    def shot_cells(
+        self, image: RangeImage, row_shots: ScanCloud | None, probe_shots: ScanCloud | None
+    ) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+        """The cells of the cues that read shots off the grid: the thin runs of the coarse rows
+        (``thin_parts``) and the probe columns' hidden parts (``hidden_parts``), each empty
+        where its option is off or the request brings no such shots."""
+        none = np.zeros(image.shape, dtype=bool)
+        thin = none
         if self.thin_parts and row_shots is not None:
             thin = thin_cells(image, row_shots, self.jump_factor)
-            counts["thin"] = int((thin & ~flagged).sum())
-            flagged |= thin
-        counts["hidden"] = 0
+        hidden = none
         if self.hidden_parts and probe_shots is not None:
             hidden = hidden_cells(image, probe_shots)
-            counts["hidden"] = int((hidden & ~flagged).sum())
-            flagged |= hidden
-        return flagged, {"cues": counts, "crease_baseline_cells": scale}
+        return thin, hidden
 
     def edge_widening(
         self, image: RangeImage

@@ -43,7 +43,7 @@ def _window() -> dict[str, list[float]]:
     return {"pan_deg": around(pan), "tilt_deg": around(tilt)}
 
 
-def config(out: Path, probe_gaps: bool = True) -> Any:
+def config(out: Path, probe_gaps: bool = True, **overrides: Any) -> Any:
     coarse = {**_window(), "step_deg": COARSE, "probe_gaps": probe_gaps}
     return small_config(
         out,
@@ -51,6 +51,7 @@ def config(out: Path, probe_gaps: bool = True) -> Any:
         coarse=coarse,
         fine={"step_deg": FINE},
         roi={"margin_deg": COARSE / 2},
+        **overrides,
     )
 
 
@@ -127,8 +128,18 @@ def test_the_second_pass_holds_probe_columns_and_the_fine_level_rescans_what_the
     _, _, with_probes = coarse_samples(store, probes=True)
     assert rows < len(coarse) < np.isfinite(with_probes).sum()
     manifest = json.loads((sessions[True] / "manifest.json").read_text())
-    assert manifest["stages"]["coarse"]["points"] == len(coarse)
-    assert len(np.unique(np.round(coarse, 7), axis=0)) == len(coarse)  # no pose twice
+    assert manifest["stages"]["coarse"]["points"] == manifest["points_coarse"] == len(coarse)
+    # No probe pose is shot twice, and none is in the merged model twice.
+    probe_poses = [
+        (round(p, 9), round(t, 9))
+        for w in columns
+        for p, t in zip(np.full(w.n_rows, w.pan_min_deg), w.tilt_values(), strict=True)
+    ]
+    assert len(set(probe_poses)) == len(probe_poses)
+    merged = read_cloud(sessions[True] / "merged.ply")
+    pan, tilt, _ = polar_from_points(np.asarray(merged.points, dtype=np.float64))
+    poses = np.rint(np.column_stack([pan, tilt]) / (RES / 10))
+    assert len(np.unique(poses, axis=0)) == len(poses)
 
 
 def test_the_rescanned_rungs_raise_the_feature_completeness(sessions: dict[bool, Path]) -> None:
@@ -170,3 +181,29 @@ def test_a_session_stopped_in_its_second_pass_resumes_to_the_same_model(
     again = resume_session(out)
     assert again.state == "done", again.error
     assert_same_model(out, sessions[True])
+
+
+def test_columns_that_would_take_the_stage_over_the_budget_are_left_out_with_a_note(
+    tmp_path: Path, sessions: dict[bool, Path]
+) -> None:
+    estimates = [
+        e["device_seconds_estimate"]
+        for e in SessionStore.open(sessions[True]).read_events()
+        if e["kind"] == "estimate" and e["stage"] == "coarse"
+    ]
+    rows_at_most, with_columns = estimates
+    assert rows_at_most < with_columns  # the columns come on top of the first estimate
+    out = tmp_path / "s"
+    budget = (rows_at_most + with_columns) / 2
+    outcome = start_session(config(out, budget={"device_seconds": budget}))
+    # What is left of the budget may not hold the fine stage: then that stage is refused.
+    assert outcome.error is None or "fine stage" in str(outcome.error)
+    events = SessionStore.open(out).read_events()
+    notes = [e["message"] for e in events if e["kind"] == "note"]
+    assert any("probe column(s) are left out" in n for n in notes)
+    plan = SessionStore.open(out).read_second_pass()
+    assert plan is not None
+    assert not any(w.by_columns for w in plan)
+    coarse = [e for e in events if e["kind"] == "stage_summary" and e["stage"] == "coarse"]
+    assert coarse  # the coarse stage ran to its end within the budget
+    assert coarse[0]["device_seconds"] <= budget

@@ -6,10 +6,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from controller.records import plan_from_json, plan_to_json, window_from_dict
 from controller.session import resume_session, start_session
+from selscan.cloud_io import read_cloud
+from selscan.geometry import polar_from_points
+from selscan.merge import inside_windows
 from selscan.sweep_plan import FineGrid
 from tests.controller.session_helpers import AbortAfterCoarse, assert_same_model, small_config
 
@@ -143,6 +147,12 @@ def test_a_session_aborted_inside_a_column_window_resumes_to_the_same_model(
     assert again.state == "done", again.error
     assert_same_model(cut, whole)
     assert _plan(cut) == plan
+    # Merged by `replace`: no coarse point is left inside a fine window, columns included.
+    merged = read_cloud(whole / "merged.ply")
+    pan, tilt, _ = polar_from_points(np.asarray(merged.points, dtype=np.float64))
+    windows = [window_from_dict(w) for r in plan["rois"] for w in r["windows"]]
+    coarse = merged.attributes["level"] == 0
+    assert not (inside_windows(pan, tilt, windows) & coarse).any()
 
 
 def test_a_session_stored_before_the_new_settings_resumes_as_it_began(tmp_path: Path) -> None:

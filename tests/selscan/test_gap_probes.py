@@ -88,6 +88,7 @@ def test_a_frame_seen_by_every_other_row_gets_columns_across_its_gap() -> None:
     assert [c.pan_min_deg for c in middles] == [5 * STEP, 13 * STEP]
     # Fine steps that do not divide the coarse one: on the fine grid, the ends rounded inward.
     odd = probe_columns(GRID, shots_of(first), 0.3, 0.3)
+    assert len(odd) == 2
     for c in odd:
         assert check_probe(c, GRID, 0.3, 0.3) is None
         assert c.tilt_min_deg >= 0.0
@@ -138,13 +139,16 @@ def test_a_probe_return_between_two_rows_that_missed_flags_the_nearer_rows_gap()
 def test_with_a_row_left_unmeasured_the_nearest_measured_row_takes_the_flag() -> None:
     # Rows 0, 2, 4, ... in full; row 3 shot only near the posts (a second pass's fill).
     range_m = frame()
-    cloud = cloud_of(range_m, rows=[0, 1, 2, 4, 5, 6, 7, 8, 9, 10])
+    cloud = cloud_of(range_m)
     keep = ~((np.isclose(cloud.tilt_deg, 3 * STEP)) & (cloud.pan_deg > 4 * STEP))
-    part = ScanCloud(STEP, cloud.pan_deg[keep], cloud.tilt_deg[keep], cloud.range_m[keep],
-                     cloud.points[keep], STEP)  # fmt: skip
-    image = range_image(part)
+    image = range_image(cloud.subset(keep))
+    assert image.measured[3, 3]
+    assert not image.measured[3, 7]
     flagged = hidden_cells(image, probes_at(7 * STEP, [3.3 * STEP]))
-    assert set(np.nonzero(flagged)[0]) == {4}  # row 3 is unmeasured at column 7: row 4 it is
+    assert np.argwhere(flagged).tolist() == [[4, c] for c in range(3, 17)]  # row 4 it is
+    # Where row 3 was shot, the nearer row takes it.
+    flagged = hidden_cells(image, probes_at(3 * STEP, [3.3 * STEP]))
+    assert np.argwhere(flagged).tolist() == [[3, 3], [3, 4]]  # row 3's run of misses
 
 
 @settings(max_examples=60, deadline=None)
@@ -196,3 +200,38 @@ def test_the_rules_rescan_a_hidden_part_when_the_request_brings_the_probes() -> 
     for name in ("refine_curvature", "gng_curvature", "refine_bands"):
         found = make_strategy(name).select(grid, no_map(), with_probes).plan.windows
         assert covers(found, *rung), name
+
+
+def test_a_fence_of_bars_gets_no_column_and_wide_gaps_share_a_capped_sweep() -> None:
+    fence = np.full((11, 21), np.nan)
+    fence[:, ::2] = 1.0  # a bar on every other column: gaps one column wide
+    assert probe_columns(GRID, shots_of(cloud_of(fence, [0, 2, 4, 6, 8, 10])), FINE, FINE) == ()
+    # Three gaps three columns wide and one seven wide: one column each, 5 deg apiece; the six
+    # rows swept 6 x 10 deg, so a quarter of that (15 deg) holds three: the widest, then the
+    # first two of the equal ones.
+    gaps = np.full((11, 21), np.nan)
+    gaps[:, [0, 4, 8, 12, 16, 20]] = 1.0
+    gaps[:, 16] = np.nan  # one gap seven wide at the right: 13-19
+    columns = probe_columns(GRID, shots_of(cloud_of(gaps, [0, 2, 4, 6, 8, 10])), FINE, FINE)
+    swept = sum(c.tilt_max_deg - c.tilt_min_deg for c in columns)
+    assert swept <= 0.25 * 6 * 20 * STEP + 1e-9
+    assert [c.pan_min_deg for c in columns] == [2 * STEP, 6 * STEP, 16 * STEP]
+    unlimited = probe_columns(
+        GRID, shots_of(cloud_of(gaps, [0, 2, 4, 6, 8, 10])), FINE, FINE, sweep_share=1.0
+    )
+    assert len(unlimited) == 4
+
+
+def test_two_gaps_above_each_other_make_one_sweep_of_their_column() -> None:
+    range_m = frame()
+    range_m[6, 2:18] = 1.0  # a rail across the middle: two gaps, one above the other
+    columns = probe_columns(GRID, shots_of(cloud_of(range_m, [0, 2, 4, 6, 8, 10])), FINE, FINE)
+    assert len({c.pan_min_deg for c in columns}) == len(columns)  # one sweep per column
+    poses = [(c.pan_min_deg, t) for c in columns for t in np.round(c.tilt_values(), 9)]
+    assert len(set(poses)) == len(poses)
+    window = ScanWindow(0.0, 20 * STEP, 0.0, 10 * STEP, FINE, STEP)
+    check_second_pass(window, list(columns), (FINE, FINE))
+    top = ColumnWindow(7 * STEP, 7 * STEP, 0.0, 6 * STEP, FINE, FINE)
+    bottom = ColumnWindow(7 * STEP, 7 * STEP, 6 * STEP, 10 * STEP, FINE, FINE)
+    with pytest.raises(ValueError, match="shoot the same poses"):
+        check_second_pass(window, [top, bottom], (FINE, FINE))
