@@ -90,6 +90,7 @@ class SessionView:
     #: passes, the first pass: every other row).
     coarse_window: ScanWindow | None = None
     coarse_passes: int = 1
+    coarse_probes: int = 0  # the second pass's probe columns (selscan.gap_probes)
 
 
 def load_session(root: Path) -> SessionView:
@@ -141,6 +142,7 @@ def load_session(root: Path) -> SessionView:
     view = SessionView(root, manifest, coarse, rays, _map_view(store, manifest, rows, damaged))
     view.coarse_window = raster.window
     view.coarse_passes = 2 if _first_of_two(raster.window, manifest) else 1
+    view.coarse_probes = sum(p.window.by_columns for p in parts)
     view.plans = _plans(store, damaged)
     view.fine = _fine_clouds(store, offset, damaged)
     try:

@@ -57,8 +57,13 @@ def _coarse_steps(view: SessionView) -> str:
         step = view.manifest.get("config", {}).get("coarse", {}).get("step_deg")
         return f", {step:g} deg step" if isinstance(step, int | float) else ""
     rows = w.tilt_step_deg / view.coarse_passes
+    probes = (
+        f", and {view.coarse_probes} probe column(s) through the gaps of its rows"
+        if view.coarse_probes
+        else ""
+    )
     passes = (
-        ", in two passes (every other row, then the rows between where the first returned)"
+        f", in two passes (every other row, then the rows between where the first returned{probes})"
         if view.coarse_passes == 2
         else ""
     )

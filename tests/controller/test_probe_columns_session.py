@@ -12,8 +12,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from controller.commands.status import collect
 from controller.errors import SessionAborted
 from controller.records import window_from_dict
+from controller.report.data import load_session
+from controller.report.figures import coarse_figure
 from controller.session import resume_session, start_session
 from controller.session_keys import RasterKey
 from controller.store import SessionStore
@@ -118,6 +121,14 @@ def test_the_second_pass_holds_probe_columns_and_the_fine_level_rescans_what_the
     with_probes, without_probes = (_covered(sessions[p], beside).mean() for p in (True, False))
     assert with_probes >= 0.9  # measured: 1.00
     assert without_probes <= 0.1  # measured: 0.00
+    # The report's caption and `selscan status` name them.
+    caption = coarse_figure(load_session(sessions[True])).caption
+    assert f"and {len(columns)} probe column(s) through the gaps of its rows" in caption
+    status = collect(sessions[True])
+    assert (status["coarse_probes"], status["coarse_fill_rows"]) == (
+        len(columns),
+        len(plan) - len(columns),
+    )
     without = SessionStore.open(sessions[False]).read_second_pass()
     assert without is not None
     assert not any(w.by_columns for w in without)
