@@ -361,11 +361,14 @@ class ScanJob:
         windows: Sequence[ScanWindow],
         done: Sequence[int],
         detail: str | None = None,
+        stored_s: float = 0.0,
     ) -> None:
         """Estimate the stage (refused if too long, :mod:`controller.stage_time`), then set
         its scan settings on the head.
 
-        ``done`` gives the rows of each window already stored (left out of the estimate).
+        ``done`` gives the rows of each window already stored (left out of the estimate), and
+        ``stored_s`` the device seconds they took (spent, for the budget: a resumed stage's
+        earlier runs).
         """
         settings = self.scans[stage]
         estimate = estimate_stage(
@@ -373,9 +376,22 @@ class ScanJob:
         )
         self._pose = estimate.end
         self.emit("estimate", summary=estimate.describe(), **estimate.to_dict())
-        check_stage(estimate, self.config, self.totals.device_seconds)
+        check_stage(estimate, self.config, self.totals.device_seconds + stored_s)
         self.runner.retry(f"{stage} scan settings", lambda: self.driver.set_scan(settings))
         self.runner.scan = settings
+
+    def _stored_seconds(self, keys: Sequence[RasterKey]) -> float:
+        """Device seconds the stored rows of ``keys`` took (0 for a raster not begun or
+        damaged: the runner sets those aside and shoots them again)."""
+        total = 0.0
+        for key in keys:
+            if not self.store.has_raster(key):
+                continue
+            try:
+                total += self.store.read_raster(key, on_damaged=lambda _: None).device_seconds
+            except DamagedFileError:
+                continue
+        return total
 
     def _stored_rows(self, key: RasterKey) -> int:
         """Rows of ``key`` already stored (0 if damaged: the runner sets those aside)."""
@@ -429,14 +445,16 @@ class ScanJob:
         returns their data and windows in scan order."""
         stored = self._stored_rows(RasterKey.COARSE)
         start = self._pose
+        spent = self._stored_seconds(self.store.coarse_rasters())  # a resume's earlier runs
         windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps)
-        self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail)
+        self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail, spent)
         data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
         if first is None:
             return data, (window,)
         fills = self._stored(lambda: self._read_second_pass(window))
         if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
-            fills = self._probes_that_fit(first, self._second_pass(window, data[0]), stored, start)
+            planned = self._second_pass(window, data[0])
+            fills = self._probes_that_fit(first, planned, stored, start, spent)
             self.store.write_second_pass(fills)
         self._check_begun(fills)
         keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
@@ -446,12 +464,17 @@ class ScanJob:
         done = [stored, *(self._stored_rows(k) for k in keys)]
         probes = sum(w.by_columns for w in fills)
         note = SECOND_PASS_NOTE + (", " + PROBES_NOTE.format(n=probes) if probes else "")
-        self._begin_stage("coarse", [first, *fills], done, note)
+        self._begin_stage("coarse", [first, *fills], done, note, spent)
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
 
     def _probes_that_fit(
-        self, first: ScanWindow, fills: tuple[ScanWindow, ...], stored: int, start: Pose
+        self,
+        first: ScanWindow,
+        fills: tuple[ScanWindow, ...],
+        stored: int,
+        start: Pose,
+        spent_s: float,
     ) -> tuple[ScanWindow, ...]:
         """``fills`` less their probe columns where those alone would take the coarse stage
         over the device-time budget or the 4-hour guard: the stage was judged on its rows
@@ -463,7 +486,7 @@ class ScanJob:
         settings = self.scans["coarse"]
         estimate = estimate_stage("coarse", windows, self._device(), settings, start, done)
         try:
-            check_stage(estimate, self.config, self.totals.device_seconds)
+            check_stage(estimate, self.config, self.totals.device_seconds + spent_s)
         except DeviceTimeBudgetError:
             seconds = "?" if estimate.seconds is None else format_seconds(estimate.seconds)
             self.emit(
@@ -568,7 +591,8 @@ class ScanJob:
             order = plan.windows_in_scan_order()
             keys = [RasterKey.fine(level, r.roi_id, i) for r, i in order]
             done = [self._stored_rows(k) for k in keys]
-            self._begin_stage("fine", [r.windows[i] for r, i in order], done)
+            windows = [r.windows[i] for r, i in order]
+            self._begin_stage("fine", windows, done, stored_s=self._stored_seconds(keys))
             sources = self._fine_level(level, plan)
             fine.extend(sources)
             if level < self.config.levels:

@@ -218,3 +218,41 @@ def test_columns_that_would_take_the_stage_over_the_budget_are_left_out_with_a_n
     coarse = [e for e in events if e["kind"] == "stage_summary" and e["stage"] == "coarse"]
     assert coarse  # the coarse stage ran to its end within the budget
     assert coarse[0]["device_seconds"] <= budget
+
+
+class _AbortInSecondPass:
+    """Asks the job to stop at the second block of the second pass's first raster."""
+
+    job: Any = None
+    blocks = 0
+
+    def on_job_event(self, event: dict[str, Any]) -> None:
+        if event["kind"] == "block" and event["key"] == "coarse-W001" and self.job is not None:
+            self.blocks += 1
+            if self.blocks == 2:
+                self.job.request_abort()
+
+
+def test_a_resumed_stage_counts_the_seconds_its_earlier_runs_spent(tmp_path: Path) -> None:
+    from controller.resume_checks import config_digests
+
+    out = tmp_path / "s"
+    listener = _AbortInSecondPass()
+    outcome = start_session(
+        config(out), listeners=[listener], on_job=lambda job: setattr(listener, "job", job)
+    )
+    assert isinstance(outcome.error, SessionAborted)
+    store = SessionStore.open(out)
+    spent = sum(store.read_raster(k).device_seconds for k in store.coarse_rasters())
+    estimates = [e for e in store.read_events() if e["kind"] == "estimate"]
+    whole = estimates[-1]["device_seconds_estimate"]  # the stage with its second pass planned
+    assert 1.0 < spent < whole - 1.0
+    # A budget the rest of the stage fits in, but not with what its first run spent.
+    manifest = store.read_manifest()
+    manifest["config"]["budget"]["device_seconds"] = whole - 0.5
+    manifest["config_digests"] = config_digests(manifest["config"])
+    store.write_manifest(manifest)
+    again = resume_session(out)
+    assert again.error is not None
+    assert "left of the device-time budget" in str(again.error)
+    assert "coarse stage" in str(again.error)
