@@ -163,29 +163,37 @@ def test_the_rescanned_rungs_raise_the_feature_completeness(sessions: dict[bool,
     assert scores[True].feature_completeness > scores[False].feature_completeness + 0.03
 
 
-class _AbortInProbes:
-    """Asks the job to stop at the first block of a probe column."""
+class _AbortAt:
+    """Asks the job to stop at the ``nth`` block of a raster whose window ``wanted`` accepts."""
 
-    job: Any = None
+    def __init__(self, wanted: Any, nth: int = 1) -> None:
+        self.wanted, self.nth, self.blocks = wanted, nth, 0
+        self.job: Any = None
 
     def on_job_event(self, event: dict[str, Any]) -> None:
         if event["kind"] != "block" or self.job is None:
             return
         key = RasterKey.parse(event["key"])
-        if key is not None and self.job.store.read_window(key).by_columns:
-            self.job.request_abort()
+        if key is not None and self.wanted(key, self.job.store.read_window(key)):
+            self.blocks += 1
+            if self.blocks == self.nth:
+                self.job.request_abort()
+
+
+def _stopped(out: Path, listener: _AbortAt) -> SessionStore:
+    """A session on the wire frame stopped by ``listener``, and its store."""
+    outcome = start_session(
+        config(out), listeners=[listener], on_job=lambda job: setattr(listener, "job", job)
+    )
+    assert isinstance(outcome.error, SessionAborted)
+    return SessionStore.open(out)
 
 
 def test_a_session_stopped_in_its_second_pass_resumes_to_the_same_model(
     tmp_path: Path, sessions: dict[bool, Path]
 ) -> None:
     out = tmp_path / "s"
-    listener = _AbortInProbes()
-    outcome = start_session(
-        config(out), listeners=[listener], on_job=lambda job: setattr(listener, "job", job)
-    )
-    assert isinstance(outcome.error, SessionAborted)
-    store = SessionStore.open(out)
+    store = _stopped(out, _AbortAt(lambda key, window: window.by_columns))
     begun = [k for k in store.coarse_rasters() if store.read_window(k).by_columns]
     assert begun  # stopped among the probe columns
     assert not store.read_raster(begun[-1]).complete
@@ -220,29 +228,11 @@ def test_columns_that_would_take_the_stage_over_the_budget_are_left_out_with_a_n
     assert coarse[0]["device_seconds"] <= budget
 
 
-class _AbortInSecondPass:
-    """Asks the job to stop at the second block of the second pass's first raster."""
-
-    job: Any = None
-    blocks = 0
-
-    def on_job_event(self, event: dict[str, Any]) -> None:
-        if event["kind"] == "block" and event["key"] == "coarse-W001" and self.job is not None:
-            self.blocks += 1
-            if self.blocks == 2:
-                self.job.request_abort()
-
-
 def test_a_resumed_stage_counts_the_seconds_its_earlier_runs_spent(tmp_path: Path) -> None:
     from controller.resume_checks import config_digests
 
     out = tmp_path / "s"
-    listener = _AbortInSecondPass()
-    outcome = start_session(
-        config(out), listeners=[listener], on_job=lambda job: setattr(listener, "job", job)
-    )
-    assert isinstance(outcome.error, SessionAborted)
-    store = SessionStore.open(out)
+    store = _stopped(out, _AbortAt(lambda key, window: key.name == "coarse-W001", nth=2))
     spent = sum(store.read_raster(k).device_seconds for k in store.coarse_rasters())
     estimates = [e for e in store.read_events() if e["kind"] == "estimate"]
     whole = estimates[-1]["device_seconds_estimate"]  # the stage with its second pass planned
