@@ -41,6 +41,8 @@ from sim_device.link import DeviceLink, Outgoing
 log = logging.getLogger(__name__)
 
 _POLL_S = 0.05
+_REFUSE_LINGER_S = 0.5
+"""Longest a refused client's bytes are read before its socket closes."""
 _HIGH_WATER = 16384
 _REALTIME_HIGH_WATER = 2048
 """A real head buffers about a row ahead of the line: an abort then takes effect soon."""
@@ -73,6 +75,19 @@ _BAUD_CONSTANTS = {
     )
     if hasattr(termios, f"B{rate}")
 }
+
+
+def _drain(sock: socket.socket, limit_s: float) -> None:
+    """Read and drop what ``sock`` receives until its peer closes or ``limit_s`` passes."""
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end:
+        try:
+            if not sock.recv(4096):
+                return
+        except TimeoutError:
+            continue
+        except OSError:
+            return
 
 
 class _Outbox:
@@ -284,7 +299,11 @@ class TcpServer:
             with contextlib.suppress(OSError):
                 other.settimeout(_POLL_S)
                 other.sendall(BUSY_LINE)
-                other.shutdown(socket.SHUT_RDWR)
+                # Half-close, then read what the client sent: closing with its query unread
+                # would reset the connection, and a reset can drop BUSY_LINE before the client
+                # reads it (it then sees a lost link instead of the reason).
+                other.shutdown(socket.SHUT_WR)
+                _drain(other, _REFUSE_LINGER_S)
             other.close()
 
     def close(self) -> None:
