@@ -380,27 +380,25 @@ class ScanJob:
         self.runner.retry(f"{stage} scan settings", lambda: self.driver.set_scan(settings))
         self.runner.scan = settings
 
-    def _stored_seconds(self, keys: Sequence[RasterKey]) -> float:
-        """Device seconds the stored rows of ``keys`` took (0 for a raster not begun or
-        damaged: the runner sets those aside and shoots them again)."""
-        total = 0.0
-        for key in keys:
-            if not self.store.has_raster(key):
-                continue
-            try:
-                total += self.store.read_raster(key, on_damaged=lambda _: None).device_seconds
-            except DamagedFileError:
-                continue
-        return total
+    def _stored_progress(self, key: RasterKey) -> tuple[int, float]:
+        """Rows of ``key`` already stored and the device seconds they took, read once (0 and
+        0.0 for a raster not begun or damaged: the runner sets those aside and shoots them
+        again)."""
+        if not self.store.has_raster(key):
+            return 0, 0.0
+        try:
+            data = self.store.read_raster(key, on_damaged=lambda _: None)
+        except DamagedFileError:
+            return 0, 0.0
+        return data.next_row, data.device_seconds
 
     def _stored_rows(self, key: RasterKey) -> int:
-        """Rows of ``key`` already stored (0 if damaged: the runner sets those aside)."""
-        if not self.store.has_raster(key):
-            return 0
-        try:
-            return self.store.read_raster(key, on_damaged=lambda _: None).next_row
-        except DamagedFileError:
-            return 0
+        """Rows of ``key`` already stored (see :meth:`_stored_progress`)."""
+        return self._stored_progress(key)[0]
+
+    def _stored_seconds(self, keys: Sequence[RasterKey]) -> float:
+        """Device seconds the stored rows of ``keys`` took (see :meth:`_stored_progress`)."""
+        return sum(self._stored_progress(key)[1] for key in keys)
 
     # ----------------------------------------------------------------- rasters
     def _coarse(self) -> Source:
@@ -590,9 +588,10 @@ class ScanJob:
             self.machine.send("rois_selected")
             order = plan.windows_in_scan_order()
             keys = [RasterKey.fine(level, r.roi_id, i) for r, i in order]
-            done = [self._stored_rows(k) for k in keys]
+            stored = [self._stored_progress(k) for k in keys]
+            done = [rows for rows, _ in stored]
             windows = [r.windows[i] for r, i in order]
-            self._begin_stage("fine", windows, done, stored_s=self._stored_seconds(keys))
+            self._begin_stage("fine", windows, done, stored_s=sum(s for _, s in stored))
             sources = self._fine_level(level, plan)
             fine.extend(sources)
             if level < self.config.levels:

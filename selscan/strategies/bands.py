@@ -69,8 +69,8 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
         edges = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
         cells = creases.copy()
         thin, hidden = self.shot_cells(image, request.row_shots, request.probe_shots)
-        thin &= ~edges
-        hidden &= ~edges & ~thin
+        thin = thin & ~edges  # new arrays: shot_cells may hand back one zeros array for both
+        hidden = hidden & ~edges & ~thin
         cells |= thin | hidden
         edges |= thin | hidden
         isolated = np.zeros_like(cells)
