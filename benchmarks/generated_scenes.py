@@ -22,11 +22,13 @@ from scipy.spatial import cKDTree
 from selective_vs_uniform import (
     TAU,
     Acquired,
+    CoarseScan,
     Row,
     Scanner,
     Setup,
     coarse_scan,
     coarse_window,
+    fill_cues_of,
     first_step,
     score,
     selective,
@@ -35,7 +37,9 @@ from selective_vs_uniform import (
 )
 
 from selscan.evaluation import GroundTruth
+from selscan.fill_cues import FillCues
 from selscan.scan_cloud import ScanCloud
+from selscan.strategies.base import MapModel
 from selscan.windows import ScanWindow
 from sim_device.generated_scenes import GENERATED, relief_bumps
 from sim_device.scenes import build_scene
@@ -78,8 +82,8 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
     window = coarse_window(mesh, setup.coarse_step)
     scanner = Scanner(f"scansim://?scene={name}&seed={setup.seed}&noise={noise}", mode)
     try:
-        shots = {setup.fine_step: coarse_scan(scanner, window, setup)}
-        model = train_maps(shots[setup.fine_step].cloud, setup.seed)["GNG"]
+        shots: dict[tuple[float, FillCues | None], CoarseScan] = {}
+        models: dict[tuple[float, FillCues | None], MapModel] = {}
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
         dense_row = score("dense", dense, truth)
         lines = [
@@ -89,10 +93,11 @@ def run(name: str, rules: Sequence[str], noise: str, setup: Setup, mode: int = 0
         ]
         cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
         for rule in rules:
-            step = first_step(rule, setup)
-            if step not in shots:
-                shots[step] = coarse_scan(scanner, window, setup, step)
-            sel: Acquired = selective(scanner, shots[step], model, rule, setup, cache)
+            key = (first_step(rule, setup), fill_cues_of(rule, setup))  # as a session shoots
+            if key not in shots:
+                shots[key] = coarse_scan(scanner, window, setup, *key)
+                models[key] = train_maps(shots[key].cloud, setup.seed)["GNG"]
+            sel: Acquired = selective(scanner, shots[key], models[key], rule, setup, cache)
             bumps = bump_completeness(name, truth, sel.points)
             lines.append(row_text(name, rule, score(rule, sel, truth), dense_row, bumps))
     finally:

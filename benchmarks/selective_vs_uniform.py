@@ -40,10 +40,11 @@ from controller.modelling import train_scan_map
 from controller.stage_time import session_scans, timing_under
 from drivers.interface import DeviceInfo, ScanSettings
 from drivers.registry import create_driver
-from selscan.coarse_fill import first_pass, second_pass
+from selscan.coarse_fill import fill_rows, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
+from selscan.fill_cues import FillCues, cue_rows, fill_cues_for
 from selscan.fine_sweeps import sweep_regions
 from selscan.gap_probes import probe_columns, unseen
 from selscan.geometry import points_from_polar, polar_from_points
@@ -110,6 +111,8 @@ class Setup:
     two_pass: bool = True
     #: With two passes, probe columns through the first pass's gaps (:mod:`selscan.gap_probes`).
     probe_gaps: bool = True
+    #: Where the second pass shoots the rows between (a session's ``[coarse] second_pass``).
+    second_pass: str = "cues"
 
     @property
     def coarse_step(self) -> float:
@@ -273,11 +276,32 @@ def first_step(strategy: str, setup: Setup) -> float:
     return int(ratio) * setup.fine_step if ratio else setup.fine_step
 
 
+#: The first pass's cues of ``refine_edges`` with its defaults (a session's default rule).
+EDGE_CUES = FillCues()
+
+
+def fill_cues_of(spec: str, setup: Setup | None = None) -> FillCues | None:
+    """The cues a session with rule ``spec`` (``NAME:options@K``; its first level's rule)
+    reads the coarse stage's first pass with, None where it shoots the rows between wherever
+    the first pass returned (``--second-pass returns``, or a rule whose cues the first pass
+    cannot stand in for: :func:`selscan.fill_cues.fill_cues_for`)."""
+    if setup is not None and setup.second_pass != "cues":
+        return None
+    first_rule = spec.partition("@")[0].split("|")[0]
+    return fill_cues_for(make_strategy(*parse_spec(first_rule)))
+
+
 def coarse_scan(
-    scanner: Scanner, window: ScanWindow, setup: Setup, level_one_step: float | None = None
+    scanner: Scanner,
+    window: ScanWindow,
+    setup: Setup,
+    level_one_step: float | None = None,
+    cues: FillCues | None = EDGE_CUES,
 ) -> CoarseScan:
     """The coarse raster of ``window`` as a session with the default config shoots it, its
-    first fine level at ``level_one_step`` (default: the fine step)."""
+    first fine level at ``level_one_step`` (default: the fine step), the rows between of its
+    second pass where its first pass shows ``cues`` (default: ``refine_edges``'), or wherever
+    the first pass returned where ``cues`` is None (:func:`fill_cues_of`)."""
     res = scanner.info.pan.resolution_deg
     step = setup.fine_step if level_one_step is None else level_one_step
     fine = AxisSteps(step, step)
@@ -292,9 +316,12 @@ def coarse_scan(
     else:
         one, seconds = scanner.raster(first)
         shots = (one.pan_deg, one.tilt_deg, one.valid)
-        fills = second_pass(
-            raster, window.pan_step_deg, shots, scanner.head_timing, scanner.mode_bits
-        )
+        column = window.pan_step_deg
+        if cues is not None and setup.second_pass == "cues":  # as a session's [coarse]
+            wanted = cue_rows(raster, column, (one.pan_deg, one.tilt_deg, one.range_m), cues)
+        else:
+            wanted = fill_rows(raster, column, *shots)
+        fills = second_pass(raster, wanted, scanner.head_timing, scanner.mode_bits)
         if setup.probe_gaps:  # as a session's [coarse] probe_gaps
             fills += probe_columns(grid.coarse_window, shots, step, step)
         clouds, columns = [one], []
@@ -556,8 +583,9 @@ def run_object(
     scanner = Scanner(f"scansim://?{source}&seed={setup.seed}&noise={noise}")
     result = ObjectResult(name)
     try:
-        shots = {setup.fine_step: coarse_scan(scanner, window, setup)}
-        maps = train_maps(shots[setup.fine_step].cloud, setup.seed)
+        default = (setup.fine_step, fill_cues_of("refine_edges", setup))
+        shots = {default: coarse_scan(scanner, window, setup)}
+        maps = {default: train_maps(shots[default].cloud, setup.seed)}
         if not math.isclose(scanner.info.pan.resolution_deg, RESOLUTION_DEG, rel_tol=1e-6):
             raise RuntimeError(f"the head's resolution is not {RESOLUTION_DEG} deg")
         dense = uniform(scanner, window, setup.fine_pos, setup.fine_pos)
@@ -565,7 +593,7 @@ def run_object(
         cache: dict[tuple[ScanWindow, ...], list[tuple[ScanCloud, float]]] = {}
         uniforms: dict[tuple[int, int], Acquired] = {}
         noise_m = float(noise.split(",")[0]) / 1000
-        for map_name, model in maps.items():
+        for map_name in maps[default]:
             for spec in strategies:
                 strategy = spec.replace(AUTO_NOISE, f"range_noise_m={noise_m:g}")
                 if map_name == "NG" and not flags.ng:
@@ -574,10 +602,12 @@ def run_object(
                     ("range_edges", "refine_edges", "refine_curvature", "refine_bands")
                 ):
                     continue  # it reads no map: the same windows as with GNG
-                step = first_step(strategy, setup)
-                if step not in shots:  # the cloud the map reads is the same: noise is per pose
-                    shots[step] = coarse_scan(scanner, window, setup, step)
-                sel = selective(scanner, shots[step], model, strategy, setup, cache)
+                key = (first_step(strategy, setup), fill_cues_of(strategy, setup))
+                if key not in shots:  # noise is per pose: the same poses, the same returns
+                    shots[key] = coarse_scan(scanner, window, setup, *key)
+                    maps[key] = train_maps(shots[key].cloud, setup.seed)
+                model = maps[key][map_name]
+                sel = selective(scanner, shots[key], model, strategy, setup, cache)
                 label = f"{spec} ({map_name})"
                 result.rows.append(score(label, sel, truth))
                 if not flags.uniform:
@@ -751,6 +781,8 @@ def command_line(args: argparse.Namespace, default: Setup) -> str:
         command += " --one-pass"
     if args.no_probes:
         command += " --no-probes"
+    if args.second_pass != default.second_pass:
+        command += f" --second-pass {args.second_pass}"
     if args.no_ng:
         command += " --no-ng"
     if args.no_uniform:
@@ -812,6 +844,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="no probe columns in the second pass (a session's [coarse] probe_gaps = false)",
     )
+    parser.add_argument(
+        "--second-pass",
+        choices=("cues", "returns"),
+        default=Setup.second_pass,
+        help="where the second pass shoots the rows between (a session's [coarse] second_pass)",
+    )
     parser.add_argument("--no-uniform", action="store_true", help="skip equal-count uniforms")
     parser.add_argument("--no-ng", action="store_true", help="skip the NG selector")
     parser.add_argument("--write", action="store_true", help="write docs/results.md")
@@ -825,6 +863,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         max_samples=args.max_samples or (200_000 if args.quick else default.max_samples),
         two_pass=not args.one_pass,
         probe_gaps=not args.no_probes,
+        second_pass=args.second_pass,
     )
     if not setup.fine_pos < setup.coarse_pos:
         parser.error(f"--coarse-pos must exceed the fine step's {setup.fine_pos} positions")
@@ -902,6 +941,18 @@ TARGETS = (
 )
 
 
+#: What the second pass shoots, by ``--second-pass`` (a session's ``[coarse] second_pass``).
+SECOND_PASS_WORDS = {
+    "cues": (
+        'only where the first pass\'s rows show a cue (`[coarse] second_pass = "cues"`: '
+        "silhouettes, depth steps, creases at half the rule's angle, thin parts and gaps, at "
+        "the first pass's spacing, one coarse column each side; `--second-pass returns` "
+        "shoots them wherever the first returned)"
+    ),
+    "returns": "where the first returned (`--second-pass returns`)",
+}
+
+
 def intro(setup: Setup, command: str, elapsed: float) -> str:
     """What was run, how, and what the columns mean."""
     return (
@@ -916,10 +967,10 @@ def intro(setup: Setup, command: str, elapsed: float) -> str:
         "went through the serial driver on the in-process emulator, scanned as a session scans "
         "by default (continuous serpentine at the top speed, the head's factory acceleration "
         "and base speed), the coarse raster in two passes (`[coarse] two_pass`: every other "
-        "row, then the rows between where the first returned, and probe columns at the fine "
-        "tilt step through the gaps of the first pass's rows, `[coarse] probe_gaps`, whose "
-        "shots feed the rule's `hidden_parts` cue; `--one-pass` shoots it whole, `--no-probes` "
-        "leaves the columns out) "
+        f"row, then the rows between {SECOND_PASS_WORDS[setup.second_pass]}, and probe "
+        "columns at the fine tilt step through the gaps of the first pass's rows, `[coarse] "
+        "probe_gaps`, whose shots feed the rule's `hidden_parts` cue; `--one-pass` shoots it "
+        "whole, `--no-probes` leaves the columns out) "
         "with its rows shot at the first fine level's pan step where that "
         "divides the coarse one (`[coarse] dense_rows`; the rule and the map read every "
         "fifth column, the coarse grid, and the rule's `thin_parts` cue every shot), each "
@@ -933,7 +984,9 @@ def intro(setup: Setup, command: str, elapsed: float) -> str:
         "Seeds 3-5 of the generated kinds (`--held-out`) were held out of design: no "
         "threshold was chosen on them, except that `wire:3` showed the gap the `thin_parts` "
         "cue closes and its variants were compared there (so `wire:3` is seen, not held out; "
-        "the cue has no threshold of its own). "
+        "the cue has no threshold of its own), and the second pass's `cues` form was compared "
+        "on every object here, its one threshold (the crease angle at half the rule's) taken "
+        "from the door at a 1.03 deg coarse step; seeds 6-8 were its held-out check. "
         "Completeness and feature completeness at tau = 0.25 % D; FDR = feature density ratio "
         "(1 for uniform sampling). Points are the merged model's (coarse points included); rays "
         "and device seconds are the emulated head's, coarse scan included."

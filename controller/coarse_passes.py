@@ -1,7 +1,9 @@
 """Whether the coarse stage is shot in two passes, and what the operator is told of each.
 
 The passes are :mod:`selscan.coarse_fill`'s: every other coarse row over the whole window, then
-the rows between only where the first pass returned. ``[coarse] two_pass = true`` (the default)
+the rows between only where they are wanted (``[coarse] second_pass``: where the first pass's
+rows show a cue, :mod:`selscan.fill_cues`, or wherever they returned). ``[coarse] two_pass =
+true`` (the default)
 asks for it; it applies when the window has at least three rows and the head reports its
 timing (the second pass is swept as the device-time model finds fastest). A session begun
 before two passes existed is resumed in one (``controller.resume_checks.STARTED_WITHOUT``).
@@ -9,14 +11,57 @@ before two passes existed is resumed in one (``controller.resume_checks.STARTED_
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 from controller.config import SessionConfig
 from selscan.coarse_fill import MIN_ROWS, every_row_between, first_pass
+from selscan.fill_cues import FillCues, fill_cues_for
+from selscan.selection import make_strategy
 from selscan.windows import ScanWindow
 
-FIRST_PASS_NOTE = (
-    "at most: every other row first, then the rows between only where the first returned"
-)
-SECOND_PASS_NOTE = "with the rows between the first pass's, where it returned"
+#: Where the second pass shoots the rows between: by the first pass's cues, or wherever it
+#: returned (:func:`second_pass_cues`).
+ROWS_BETWEEN = {
+    "cues": "where the first pass's rows show an edge, a crease, a thin part or a gap",
+    "returns": "where the first pass returned",
+}
+
+
+def second_pass_cues(config: SessionConfig) -> FillCues | None:
+    """The cues the second pass reads the first pass's rows with, or None where it shoots the
+    rows between wherever the first pass returned: ``[coarse] second_pass = "returns"``, or a
+    ROI rule whose cues the first pass cannot stand in for
+    (:func:`selscan.fill_cues.fill_cues_for`)."""
+    if config.coarse.second_pass != "cues":
+        return None
+    return fill_cues_for(make_strategy(config.roi.strategy, dict(config.roi.options)))
+
+
+def rows_between(config: Mapping[str, Any] | None) -> str:
+    """How the second pass of a session's recorded config chose its rows (a config recorded
+    before ``[coarse] second_pass`` existed shot them wherever the first pass returned)."""
+    recorded = config or {}
+    coarse, roi = recorded.get("coarse") or {}, recorded.get("roi") or {}
+    if coarse.get("second_pass", "returns") != "cues":
+        return ROWS_BETWEEN["returns"]
+    try:
+        rule = make_strategy(roi.get("strategy", "refine_edges"), dict(roi.get("options") or {}))
+    except (TypeError, ValueError):
+        return ROWS_BETWEEN["returns"]
+    return ROWS_BETWEEN["returns" if fill_cues_for(rule) is None else "cues"]
+
+
+def first_pass_note(where: str) -> str:
+    """The first estimate's note: the second pass is bounded by every row between."""
+    return f"at most: every other row first, then the rows between only {ROWS_BETWEEN[where]}"
+
+
+def second_pass_note(where: str) -> str:
+    """The note of the estimate made once the second pass is planned."""
+    return f"with the rows between, {ROWS_BETWEEN[where]}"
+
+
 PROBES_NOTE = "and {n} probe column(s) through the gaps of its rows"
 PROBES_LATER_NOTE = "; probe columns through the first pass's gaps, if any, are estimated with it"
 
@@ -44,15 +89,16 @@ def first_pass_of(
 
 
 def estimated_before(
-    window: ScanWindow, first: ScanWindow | None, probes: bool = False
+    window: ScanWindow, first: ScanWindow | None, probes: bool = False, where: str = "cues"
 ) -> tuple[list[ScanWindow], str | None]:
     """What the coarse stage is estimated on before it moves, and the note that goes with it:
     the raster; or its first pass and every row between in full, which the second pass's rows
-    cost at most (it shoots them only where the first pass returned). Its probe columns
+    cost at most (it shoots them only where ``where``, ``[coarse] second_pass``, wants). Its
+    probe columns
     (``probes``: ``[coarse] probe_gaps``) are planned from the first pass, so they are first
     estimated with the second pass (:data:`PROBES_LATER_NOTE`)."""
     if first is None:
         return [window], None
-    return [first, every_row_between(window)], FIRST_PASS_NOTE + (
+    return [first, every_row_between(window)], first_pass_note(where) + (
         PROBES_LATER_NOTE if probes else ""
     )

@@ -75,9 +75,15 @@ class CoarseConfig(_Section):
     #: Shoot the coarse rows at the first fine level's pan step when the coarse stage scans
     #: continuously and that costs no head time (:mod:`controller.coarse_rows`).
     dense_rows: bool = True
-    #: Shoot every other coarse row first, then the rows between only where the first pass
-    #: returned (:mod:`controller.coarse_passes`).
+    #: Shoot every other coarse row first, then the rows between only where they are wanted
+    #: (:mod:`controller.coarse_passes`).
     two_pass: bool = True
+    #: Where the second pass shoots the rows between: ``"cues"``, only across the columns where
+    #: the first pass's rows show an edge, a crease, a thin part or a gap, read with the ROI
+    #: rule's thresholds (:mod:`selscan.fill_cues`; an edge rule's: with a curvature or map
+    #: rule it shoots them as ``"returns"`` does); ``"returns"``, across every column where
+    #: they returned (:func:`selscan.coarse_fill.fill_rows`).
+    second_pass: Literal["cues", "returns"] = "cues"
     #: With two passes, also sweep probe columns through the gaps of the first pass's rows,
     #: for parts that lie wholly between two rows (:mod:`selscan.gap_probes`).
     probe_gaps: bool = True
@@ -592,8 +598,11 @@ tilt_deg = [-15.0, 15.0]
 step_deg = 1.0               # snapped to whole head positions: 0.977 deg (19) on a PTU-D46
 dense_rows = true            # continuous: shoot the rows at the fine pan step when it is free
 #                            # (a fine step whose positions divide the coarse step's)
-two_pass = true              # every other row first, then the rows between only where the
-#                            # first pass returned (plus one coarse step each side)
+two_pass = true              # every other row first, then the rows between only where wanted:
+second_pass = "cues"         # where the first pass's rows show an edge, crease, thin part or
+#                            # gap (plus one coarse step each side), read with the [roi] edge
+#                            # rule's thresholds; "returns": wherever the first pass returned
+#                            # (what a curvature or map rule, e.g. paper, always gets)
 probe_gaps = true            # with two passes: a column through each gap of the first pass's
 #                            # rows, for parts lying wholly between two rows (a rung, a wire)
 

@@ -29,9 +29,10 @@ import numpy as np
 from controller.artifacts import device_to_dict, limits_of, model_attributes, write_stage_cloud
 from controller.coarse_passes import (
     PROBES_NOTE,
-    SECOND_PASS_NOTE,
     estimated_before,
     first_pass_of,
+    second_pass_cues,
+    second_pass_note,
 )
 from controller.coarse_rows import (
     coarse_raster,
@@ -64,9 +65,10 @@ from controller.stage_time import (
 from controller.store import DamagedFileError, RasterData, SessionStore
 from controller.window_runner import WindowRunner
 from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
-from selscan.coarse_fill import check_second_pass, first_pass, second_pass
+from selscan.coarse_fill import check_second_pass, fill_rows, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.device_time import Pose
+from selscan.fill_cues import cue_rows
 from selscan.gap_probes import probe_columns
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -444,7 +446,8 @@ class ScanJob:
         stored = self._stored_rows(RasterKey.COARSE)
         start = self._pose
         spent = self._stored_seconds(self.store.coarse_rasters())  # a resume's earlier runs
-        windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps)
+        where = "returns" if second_pass_cues(self.config) is None else "cues"
+        windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps, where)
         self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail, spent)
         data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
         if first is None:
@@ -461,7 +464,7 @@ class ScanJob:
         self._pose = start
         done = [stored, *(self._stored_rows(k) for k in keys)]
         probes = sum(w.by_columns for w in fills)
-        note = SECOND_PASS_NOTE + (", " + PROBES_NOTE.format(n=probes) if probes else "")
+        note = second_pass_note(where) + (", " + PROBES_NOTE.format(n=probes) if probes else "")
         self._begin_stage("coarse", [first, *fills], done, note, spent)
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
@@ -548,8 +551,8 @@ class ScanJob:
                 )
 
     def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
-        """The rows between the first pass's, where it returned, and with ``[coarse]
-        probe_gaps`` the probe columns through the gaps of its rows."""
+        """The rows between the first pass's where ``[coarse] second_pass`` wants them, and
+        with ``[coarse] probe_gaps`` the probe columns through the gaps of its rows."""
         timing = self._device().timing
         settings = self.scans["coarse"]
         if timing is None:
@@ -558,19 +561,19 @@ class ScanJob:
                 "second pass is not planned yet, but the head reports no timing to plan it "
                 "by: resume on a head that reports its speeds and accelerations"
             )
-        hit = np.isfinite(first.range_m)
         grid = self._grid()
-        shots = (first.pan_deg, first.tilt_deg, hit)
-        fills = second_pass(
-            window,
-            grid.coarse_window.pan_step_deg,
-            shots,
-            timing_under(timing, settings),
-            settings.mode_bits,
-        )
+        column = grid.coarse_window.pan_step_deg
+        hit = np.isfinite(first.range_m)
+        cues = second_pass_cues(self.config)
+        if cues is not None:
+            rows = cue_rows(window, column, (first.pan_deg, first.tilt_deg, first.range_m), cues)
+        else:
+            rows = fill_rows(window, column, first.pan_deg, first.tilt_deg, hit)
+        fills = second_pass(window, rows, timing_under(timing, settings), settings.mode_bits)
         if not self.config.coarse.probe_gaps:
             return fills
         step = grid.fine_step(1)
+        shots = (first.pan_deg, first.tilt_deg, hit)
         return fills + probe_columns(grid.coarse_window, shots, step.pan_deg, step.tilt_deg)
 
     # ----------------------------------------------------------------- levels

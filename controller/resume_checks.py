@@ -61,6 +61,7 @@ STARTED_WITHOUT: tuple[tuple[str, str, Any], ...] = (
     ("coarse", "dense_rows", False),  # its coarse rows were shot at the coarse step
     ("coarse", "two_pass", False),  # its coarse raster was shot in one pass
     ("coarse", "probe_gaps", False),  # its second pass had no probe columns
+    ("coarse", "second_pass", "returns"),  # its rows between were shot wherever it returned
 )
 
 

@@ -1,13 +1,15 @@
 """A coarse raster in two passes: every other row over the whole window, then the rows between
-only where the object is.
+only where the object is (:func:`fill_rows`) or only where the first pass's cues fire
+(:mod:`selscan.fill_cues`, ``[coarse] second_pass = "cues"``, a session's default).
 
 A coarse row costs its span, background included, and a coarse raster is a fifth of a dense
 raster's head time (its rows are as ramp-bound as dense ones). The first pass shoots every
 other coarse row; each row between two of them is then shot only across the pan span where
-either neighbour returned, widened by one coarse column on each side, so every cell beside a
-first-pass return keeps its eight neighbours measured and the cue detectors see the same
-outline. The cells left out are *unmeasured* (:mod:`selscan.strategies.range_image`), never
-misses.
+either neighbour returned (``"returns"``), widened by one coarse column on each side, so every
+cell beside a first-pass return keeps its eight neighbours measured and the cue detectors see
+the same outline; or only across the columns where either neighbour holds a cue cell
+(``"cues"``), so the smooth parts of the surface are read at the first pass's spacing. The
+cells left out are *unmeasured* (:mod:`selscan.strategies.range_image`), never misses.
 
 What it cannot see: a part lying wholly between two first-pass rows and more than one coarse
 column beyond their returns (a horizontal bar sticking out sideways between two rows). A part
@@ -66,20 +68,17 @@ def every_row_between(window: ScanWindow) -> ScanWindow:
 
 def second_pass(
     window: ScanWindow,
-    column_step_deg: float,
-    first: tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]],
+    rows: Sequence[ScanWindow],
     timing: HeadTiming,
     mode: int,
 ) -> tuple[ScanWindow, ...]:
-    """The second pass's rasters, swept as the device-time model finds fastest from where the
-    first pass of ``window`` ends (:func:`selscan.fine_sweeps.plan_sweeps` on the rows
-    between, or :func:`every_row_between` where that is no slower, so the second pass never
-    costs more than the estimate made before the first; the same first pass always gives the
-    same rasters, so a resumed or rebuilt session plans them again identically).
-
-    ``first`` is the first pass's (pan, tilt, hit) per sample; see :func:`fill_rows`.
-    """
-    rows = fill_rows(window, column_step_deg, *first)
+    """The second pass's rasters: the wanted ``rows`` between the first pass's (from
+    :func:`fill_rows` or :func:`selscan.fill_cues.cue_rows`), swept as the device-time model
+    finds fastest from where the first pass of ``window`` ends
+    (:func:`selscan.fine_sweeps.plan_sweeps`), or :func:`every_row_between` where that is no
+    slower, so the second pass never costs more than the estimate made before the first; the
+    same rows always give the same rasters, so a resumed or rebuilt session plans them again
+    identically."""
     if not rows:
         return ()
     pass_one = first_pass(window)

@@ -57,7 +57,8 @@ def _benchmark_points(strategy: str) -> np.ndarray:
     window = svu.coarse_window(mesh, SETUP.coarse_step)
     scanner = svu.Scanner(f"scansim://?scene={SCENE}&seed={SEED}&noise={NOISE}")
     try:
-        shot = svu.coarse_scan(scanner, window, SETUP, svu.first_step(strategy, SETUP))
+        step, cues = svu.first_step(strategy, SETUP), svu.fill_cues_of(strategy, SETUP)
+        shot = svu.coarse_scan(scanner, window, SETUP, step, cues)
         model = svu.train_maps(shot.cloud, SEED)["GNG"]
         acquired = svu.selective(scanner, shot, model, strategy, SETUP, {})
     finally:

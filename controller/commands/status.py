@@ -117,6 +117,7 @@ def grid_lines(grid: dict[str, Any], config: dict[str, Any]) -> list[str]:
 
 def handle(args: argparse.Namespace) -> int:
     """Print the status."""
+    from controller.coarse_passes import rows_between
     from controller.store import SessionStore
 
     try:
@@ -144,7 +145,7 @@ def handle(args: argparse.Namespace) -> int:
             lines.insert(
                 1 + (shots is not None),
                 f"            in two passes: every other row, then {status['coarse_fill_rows']} "
-                "raster(s) of the rows between where the first returned"
+                f"raster(s) of the rows between {rows_between(config)}"
                 + (f" and {probes} probe column(s) through its gaps" if probes else ""),
             )
         for line in lines:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controller.coarse_passes import rows_between
 from controller.report.data import SessionView
 from controller.report.scene import RGB, ColorBar, FigureSpec, FloatArray, LineLayer, PointLayer
 
@@ -62,8 +63,9 @@ def _coarse_steps(view: SessionView) -> str:
         if view.coarse_probes
         else ""
     )
+    where = rows_between(view.manifest.get("config"))
     passes = (
-        f", in two passes (every other row, then the rows between where the first returned{probes})"
+        f", in two passes (every other row, then the rows between {where}{probes})"
         if view.coarse_passes == 2
         else ""
     )

@@ -164,6 +164,8 @@ def neighbour(values: npt.NDArray[Any], d_row: int, d_col: int, fill: Any) -> np
     """
     h, w = values.shape[:2]
     out = np.full_like(values, fill)
+    if abs(d_row) >= h or abs(d_col) >= w:
+        return out  # every neighbour is off the grid (slices would wrap)
     rs = slice(max(0, -d_row), h - max(0, d_row))
     cs = slice(max(0, -d_col), w - max(0, d_col))
     rn = slice(max(0, d_row), h - max(0, -d_row))

@@ -1,15 +1,18 @@
 """The coarse stage in two passes (``[coarse] two_pass``), on the emulated head.
 
 The first pass shoots every other coarse row, the second the rows between only where the first
-returned: fewer rays and less head time for the same regions; a session interrupted in either
-pass resumes to the model an uninterrupted one makes; a session begun before two passes existed
-ends in one.
+returned (``[coarse] second_pass = "returns"``): fewer rays and less head time for the same
+regions; or only where the first pass's rows show a cue (``"cues"``, the default): fewer still,
+for the same feature completeness; a session interrupted in either pass resumes to the model an
+uninterrupted one makes; a session begun before two passes existed ends in one, and one begun
+before the cues plans its rows between where the first pass returned.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +31,8 @@ from controller.session import driver_from_config, resume_session, start_session
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
 from selscan.cloud_io import read_cloud
+from selscan.evaluation import GroundTruth, evaluate_cloud
+from sim_device.scenes import build_scene
 from tests.controller.session_helpers import (
     AbortAfterCoarse,
     WrappedDriver,
@@ -88,7 +93,8 @@ def test_two_passes_shoot_fewer_rays_in_less_time_for_the_same_regions(
     selections = _selections(monkeypatch)
     # Without probe columns (tests/controller/test_probe_columns_session.py has them): the
     # same regions only if the second pass holds nothing the one pass lacks.
-    m_two, m_one = _run(two, coarse__probe_gaps=False), _run(one, coarse__two_pass=False)
+    m_two = _run(two, coarse__probe_gaps=False, coarse__second_pass="returns")
+    m_one = _run(one, coarse__two_pass=False)
     first = json.loads((two / "rasters" / "coarse" / "window.json").read_text())
     whole = json.loads((one / "rasters" / "coarse" / "window.json").read_text())
     assert first["tilt_step_deg"] == pytest.approx(2 * whole["tilt_step_deg"])
@@ -316,3 +322,91 @@ def test_a_second_pass_left_unplanned_needs_a_head_that_reports_timing(tmp_path:
     assert again.exit_code == ExitCode.USAGE
     assert not (out / "plans" / "coarse-second-pass.json").exists()
     assert resume_session(out).state == "done"  # on a head that reports it, it goes on
+
+
+def _feature_completeness(out: Path, scene: str) -> float:
+    """The merged model's feature completeness at tau = 0.25 % D against the scene's mesh."""
+    mesh = build_scene(scene)
+    truth = GroundTruth(mesh.vertices, mesh.triangles, seed=0, max_samples=100_000)
+    points = np.asarray(read_cloud(out / "merged.ply").points, dtype=np.float64)
+    return 100 * evaluate_cloud(points, truth).at(0.0025).feature_completeness
+
+
+def test_the_cue_second_pass_skips_smooth_parts_for_the_same_feature_completeness(
+    tmp_path: Path,
+) -> None:
+    # The door's panels are flat: between two first-pass rows across a panel, the row between
+    # adds a sample no cue would flag.
+    cues, returns = tmp_path / "cues", tmp_path / "returns"
+    m_cues = _run_scene(cues, "door")
+    m_returns = _run_scene(returns, "door", coarse__second_pass="returns")
+    assert m_cues["config"]["coarse"]["second_pass"] == "cues"  # the default, recorded
+    c_cues, c_returns = m_cues["stages"]["coarse"], m_returns["stages"]["coarse"]
+    assert c_cues["rays"] < 0.9 * c_returns["rays"]
+    assert c_cues["device_seconds"] < c_returns["device_seconds"]
+    # The rows between are where the two differ (the first passes are the same).
+    assert len(_second_pass_poses(cues)) < 0.8 * len(_second_pass_poses(returns))
+    # The session is faster, and its model as complete on the door's features.
+    assert m_cues["device_seconds"] < m_returns["device_seconds"]
+    fc_cues = _feature_completeness(cues, "door")
+    fc_returns = _feature_completeness(returns, "door")
+    assert fc_cues >= fc_returns - 1.0
+    status = collect(cues)
+    assert status["coarse_second_pass"] >= 1
+    assert "show an edge, a crease" in coarse_figure(load_session(cues)).caption
+
+
+def _run_scene(out: Path, scene: str, **overrides: Any) -> dict[str, Any]:
+    outcome = start_session(small_config(out, scene, **{**STEPS, **overrides}))
+    assert outcome.state == "done", outcome.error
+    return _manifest(out)
+
+
+def _second_pass_poses(out: Path) -> set[tuple[float, float]]:
+    """The (pan, tilt) poses of a session's second-pass rows, rounded to micro-degrees."""
+    poses = set()
+    store = SessionStore.open(out)
+    for key in store.coarse_rasters()[1:]:
+        w = store.read_window(key)
+        if w is None or w.by_columns:
+            continue
+        for t in w.tilt_values():
+            for p in w.pan_values():
+                poses.add((round(p, 6), round(t, 6)))
+    return poses
+
+
+def test_a_session_begun_before_the_cues_plans_its_rows_between_where_it_returned(
+    tmp_path: Path,
+) -> None:
+    # Stopped after its first pass, before its second was planned, by a selscan that shot the
+    # rows between wherever the first pass returned: it resumes as it began.
+    reference, out = tmp_path / "ref", tmp_path / "old"
+    _run_scene(reference, "door", coarse__second_pass="returns")
+    listener = AbortInSecondPass()
+    config = small_config(out, "door", **STEPS, coarse__second_pass="returns")
+    assert start_session(config, listeners=[listener], on_job=listener.attach).state == "aborted"
+    for raster in out.glob("rasters/coarse-W*"):
+        shutil.rmtree(raster)
+    (out / "plans" / "coarse-second-pass.json").unlink()
+    manifest = _manifest(out)
+    del manifest["config"]["coarse"]["second_pass"]  # as a selscan before the cues wrote it
+    manifest["config_digests"] = config_digests(manifest["config"])
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    assert resume_session(out).state == "done"
+    assert_same_model(reference, out)
+
+
+def test_a_map_rule_shoots_the_rows_between_wherever_the_first_pass_returned(
+    tmp_path: Path,
+) -> None:
+    # The paper's rule reads a map of every coarse return: the cue form would thin it where the
+    # surface is smooth, so `second_pass = "cues"` shoots what "returns" does for it.
+    cues, returns = tmp_path / "cues", tmp_path / "returns"
+    _run_scene(cues, "door", roi__strategy="paper")
+    _run_scene(returns, "door", roi__strategy="paper", coarse__second_pass="returns")
+    assert _second_pass_poses(cues) == _second_pass_poses(returns)
+    assert_same_model(cues, returns)
+    notes = [e.get("detail") or "" for e in _events(cues) if e["kind"] == "estimate"]
+    assert any("where the first pass returned" in n for n in notes), notes
+    assert "where the first pass returned" in coarse_figure(load_session(cues)).caption

@@ -49,6 +49,10 @@ def test_overrides_beat_the_file(tmp_path):
         ("[budget]\npoints = 10\n", r"budget.points \(10\) is below the coarse scan"),
         ("levels = 0\n", "levels"),
         ("[coarse]\nstep_deg = -1\n", "coarse.step_deg"),
+        (
+            "[coarse]\nsecond_pass = 'everywhere'\n",
+            "coarse.second_pass: Input should be 'cues' or 'returns'",
+        ),
     ],
 )
 def test_bad_configs_name_the_problem(tmp_path, text, message):

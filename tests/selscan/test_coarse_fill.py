@@ -1,5 +1,6 @@
 """The coarse raster in two passes: the first shoots every other row, the second the rows
-between only where the first returned, so every cell beside a return keeps its neighbours."""
+between only where the first returned (``"returns"``), so every cell beside a return keeps its
+neighbours; the rows the ``"cues"`` form wants are tested in ``test_fill_cues.py``."""
 
 from __future__ import annotations
 
@@ -132,7 +133,7 @@ def test_every_cell_beside_a_return_stays_measured(cols: int, rows: int, k: int,
     hits = np.array(flat, dtype=bool).reshape(rows, cols)
     samples = _first_samples(window, hits, k)
     wanted = fill_rows(window, window.tilt_step_deg, *samples)
-    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    second = second_pass(window, wanted, TIMING, CONTINUOUS_SERPENTINE)
     first = first_pass(window)
     assert first is not None
     measured = _cells_of([first, *second], window, k)
@@ -193,7 +194,9 @@ def test_the_second_pass_falls_back_to_every_row_between_where_that_is_cheaper()
     wanted = fill_rows(window, window.tilt_step_deg, *samples)
     swept = plan_sweeps(wanted, fill_grid(window), TIMING, CONTINUOUS_SERPENTINE, end)
     assert swept.seconds > 1.02 * full
-    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    second = second_pass(
+        window, fill_rows(window, window.tilt_step_deg, *samples), TIMING, CONTINUOUS_SERPENTINE
+    )
     assert second == (every_row_between(window),)
 
 
@@ -203,7 +206,9 @@ def test_an_object_in_the_middle_costs_less_in_two_passes_than_in_one():
     yy, xx = np.mgrid[0:40, 0:60]
     hits[(yy - 20) ** 2 / 12**2 + (xx - 30) ** 2 / 18**2 <= 1] = True  # an ellipse
     samples = _first_samples(window, hits, 5)
-    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    second = second_pass(
+        window, fill_rows(window, window.tilt_step_deg, *samples), TIMING, CONTINUOUS_SERPENTINE
+    )
     first = first_pass(window)
     assert first is not None
     two = plan_time([first, *second], TIMING, CONTINUOUS_SERPENTINE).seconds
@@ -225,7 +230,9 @@ def test_a_stored_second_pass_must_be_one_the_planner_could_have_made():
     hits = np.zeros((9, 20), dtype=bool)
     hits[2:7, 5:15] = True
     samples = _first_samples(window, hits, 5)
-    second = second_pass(window, window.tilt_step_deg, samples, TIMING, CONTINUOUS_SERPENTINE)
+    second = second_pass(
+        window, fill_rows(window, window.tilt_step_deg, *samples), TIMING, CONTINUOUS_SERPENTINE
+    )
     fine = (window.pan_step_deg, window.tilt_step_deg / 5)
     check_second_pass(window, second, fine)  # what it planned passes
     raster = second[0]

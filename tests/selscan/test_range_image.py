@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from selscan.geometry import points_from_polar
 from selscan.scan_cloud import ScanCloud
-from selscan.strategies.range_image import range_image
+from selscan.strategies.range_image import neighbour, range_image
 
 
 @given(st.integers(2, 12), st.integers(2, 9), st.integers(2, 8), st.floats(0.02, 0.5))
@@ -40,3 +40,11 @@ def test_a_bad_tilt_step_is_named(tilt_step: float) -> None:
     scan = ScanCloud(0.1, pan, tilt, range_m, points_from_polar(pan, tilt, range_m), tilt_step)
     with pytest.raises(ValueError, match="tilt step"):
         range_image(scan)
+
+
+def test_a_neighbour_farther_than_the_grid_is_the_fill_everywhere():
+    # A crease baseline longer than a small image: before, the slices wrapped and failed.
+    values = np.arange(6.0).reshape(2, 3)
+    for d_row, d_col in ((0, 3), (0, -4), (2, 0), (-3, 1)):
+        np.testing.assert_array_equal(neighbour(values, d_row, d_col, -1.0), np.full((2, 3), -1.0))
+    np.testing.assert_array_equal(neighbour(values, 0, 2, -1.0), [[2.0, -1, -1], [5.0, -1, -1]])
