@@ -687,8 +687,9 @@ def intro(setup: svu.Setup, command: str, elapsed: float, rows: Sequence[Measure
         f"{setup.fine_pos} and {setup.margin / svu.RESOLUTION_DEG:.3g} head positions). "
         f"Selective: the default session (`{STRATEGY}`, one level, converged GNG map, the "
         "time-aware fine plan), coarse stage included: in two passes (`[coarse] two_pass`: "
-        "every other row, then the rows between where the first returned, and probe columns "
-        "through the gaps of the first pass's rows, `[coarse] probe_gaps`), and in continuous "
+        "every other row, then the rows between only where the first pass's rows show a cue, "
+        '`[coarse] second_pass = "cues"`, and probe columns through the gaps of the first '
+        "pass's rows, `[coarse] probe_gaps`), and in continuous "
         "mode its rows shot at the fine pan step (`[coarse] dense_rows`: free, and the fine "
         "level skips those poses). Both clouds of a row scan as a session "
         "does: at the top speed `PU` (2900 positions/s, 149.1 deg/s) with the head's factory "
