@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from controller.artifacts import limits_of
+from controller.coarse_passes import second_pass_cues
 from controller.coarse_rows import coarse_raster_on
 from controller.config import GNGConfig, validate_config
 from controller.modelling import train_scan_map
@@ -44,7 +45,7 @@ from selscan.coarse_fill import fill_rows, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid
 from selscan.device_time import Pose, plan_time
 from selscan.evaluation import GroundTruth, evaluate_cloud
-from selscan.fill_cues import FillCues, cue_rows, fill_cues_for
+from selscan.fill_cues import FillCues, cue_rows
 from selscan.fine_sweeps import sweep_regions
 from selscan.gap_probes import probe_columns, unseen
 from selscan.geometry import points_from_polar, polar_from_points
@@ -285,10 +286,10 @@ def fill_cues_of(spec: str, setup: Setup | None = None) -> FillCues | None:
     reads the coarse stage's first pass with, None where it shoots the rows between wherever
     the first pass returned (``--second-pass returns``, or a rule whose cues the first pass
     cannot stand in for: :func:`selscan.fill_cues.fill_cues_for`)."""
-    if setup is not None and setup.second_pass != "cues":
-        return None
-    first_rule = spec.partition("@")[0].split("|")[0]
-    return fill_cues_for(make_strategy(*parse_spec(first_rule)))
+    name, options = parse_spec(spec.partition("@")[0].split("|")[0])
+    second = "cues" if setup is None else setup.second_pass
+    roi = {"strategy": name, "options": options}
+    return second_pass_cues(validate_config({"coarse": {"second_pass": second}, "roi": roi}))
 
 
 def coarse_scan(
@@ -318,7 +319,7 @@ def coarse_scan(
         shots = (one.pan_deg, one.tilt_deg, one.valid)
         column = window.pan_step_deg
         if cues is not None and setup.second_pass == "cues":  # as a session's [coarse]
-            wanted = cue_rows(raster, column, (one.pan_deg, one.tilt_deg, one.range_m), cues)
+            wanted = cue_rows(raster, column, one, cues)
         else:
             wanted = fill_rows(raster, column, *shots)
         fills = second_pass(raster, wanted, scanner.head_timing, scanner.mode_bits)

@@ -11,8 +11,7 @@ before two passes existed is resumed in one (``controller.resume_checks.STARTED_
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Sequence
 
 from controller.config import SessionConfig
 from selscan.coarse_fill import MIN_ROWS, every_row_between, first_pass
@@ -20,11 +19,13 @@ from selscan.fill_cues import FillCues, fill_cues_for
 from selscan.selection import make_strategy
 from selscan.windows import ScanWindow
 
-#: Where the second pass shoots the rows between: by the first pass's cues, or wherever it
-#: returned (:func:`second_pass_cues`).
+#: How the second pass chose its rows between: by the first pass's cues, wherever it returned
+#: (:func:`second_pass_cues`), or every row in full where that was no slower
+#: (:func:`selscan.coarse_fill.second_pass`); the stored plan records which.
 ROWS_BETWEEN = {
     "cues": "where the first pass's rows show an edge, a crease, a thin part or a gap",
     "returns": "where the first pass returned",
+    "all": "in full (no slower than the rows wanted)",
 }
 
 
@@ -38,18 +39,20 @@ def second_pass_cues(config: SessionConfig) -> FillCues | None:
     return fill_cues_for(make_strategy(config.roi.strategy, dict(config.roi.options)))
 
 
-def rows_between(config: Mapping[str, Any] | None) -> str:
-    """How the second pass of a session's recorded config chose its rows (a config recorded
-    before ``[coarse] second_pass`` existed shot them wherever the first pass returned)."""
-    recorded = config or {}
-    coarse, roi = recorded.get("coarse") or {}, recorded.get("roi") or {}
-    if coarse.get("second_pass", "returns") != "cues":
-        return ROWS_BETWEEN["returns"]
-    try:
-        rule = make_strategy(roi.get("strategy", "refine_edges"), dict(roi.get("options") or {}))
-    except (TypeError, ValueError):
-        return ROWS_BETWEEN["returns"]
-    return ROWS_BETWEEN["returns" if fill_cues_for(rule) is None else "cues"]
+def rows_between_form(
+    window: ScanWindow, planned: Sequence[ScanWindow], cues: FillCues | None
+) -> str:
+    """Which :data:`ROWS_BETWEEN` a second pass ``planned`` for ``window`` is (its rows, not
+    its probe columns)."""
+    rows = tuple(w for w in planned if not w.by_columns)
+    if rows and rows == (every_row_between(window),):
+        return "all"
+    return "returns" if cues is None else "cues"
+
+
+def rows_between_words(form: str | None) -> str:
+    """The words for a stored plan's form (a plan stored before it was recorded: returns)."""
+    return ROWS_BETWEEN.get(form or "returns", ROWS_BETWEEN["returns"])
 
 
 def first_pass_note(where: str) -> str:
@@ -57,9 +60,10 @@ def first_pass_note(where: str) -> str:
     return f"at most: every other row first, then the rows between only {ROWS_BETWEEN[where]}"
 
 
-def second_pass_note(where: str) -> str:
-    """The note of the estimate made once the second pass is planned."""
-    return f"with the rows between, {ROWS_BETWEEN[where]}"
+def second_pass_note(form: str | None) -> str:
+    """The note of the estimate made once the second pass is planned (``form``: the stored
+    plan's, :meth:`controller.store.SessionStore.second_pass_rows_between`)."""
+    return f"with the rows between {rows_between_words(form)}"
 
 
 PROBES_NOTE = "and {n} probe column(s) through the gaps of its rows"

@@ -31,6 +31,7 @@ from controller.coarse_passes import (
     PROBES_NOTE,
     estimated_before,
     first_pass_of,
+    rows_between_form,
     second_pass_cues,
     second_pass_note,
 )
@@ -456,7 +457,9 @@ class ScanJob:
         if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
             planned = self._second_pass(window, data[0])
             fills = self._probes_that_fit(first, planned, stored, start, spent)
-            self.store.write_second_pass(fills)
+            self.store.write_second_pass(
+                fills, rows_between_form(window, fills, second_pass_cues(self.config))
+            )
         self._check_begun(fills)
         keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
         # Estimated (and checked against the budget) again now that the second pass is
@@ -464,7 +467,8 @@ class ScanJob:
         self._pose = start
         done = [stored, *(self._stored_rows(k) for k in keys)]
         probes = sum(w.by_columns for w in fills)
-        note = second_pass_note(where) + (", " + PROBES_NOTE.format(n=probes) if probes else "")
+        note = second_pass_note(self.store.second_pass_rows_between())
+        note += ", " + PROBES_NOTE.format(n=probes) if probes else ""
         self._begin_stage("coarse", [first, *fills], done, note, spent)
         data += [self.runner.run(k, w, "coarse") for k, w in zip(keys, fills, strict=True)]
         return data, (first, *fills)
@@ -566,7 +570,9 @@ class ScanJob:
         hit = np.isfinite(first.range_m)
         cues = second_pass_cues(self.config)
         if cues is not None:
-            rows = cue_rows(window, column, (first.pan_deg, first.tilt_deg, first.range_m), cues)
+            steps = AxisSteps(window.pan_step_deg, 2 * window.tilt_step_deg)
+            shot = scan_cloud([first], steps, self._device().beam_offset_m)
+            rows = cue_rows(window, column, shot, cues)
         else:
             rows = fill_rows(window, column, first.pan_deg, first.tilt_deg, hit)
         fills = second_pass(window, rows, timing_under(timing, settings), settings.mode_bits)

@@ -582,11 +582,23 @@ class SessionStore:
         """The coarse stage's second-pass plan (written once it is planned)."""
         return self.root / SECOND_PASS_PLAN
 
-    def write_second_pass(self, windows: Sequence[ScanWindow]) -> None:
+    def write_second_pass(self, windows: Sequence[ScanWindow], rows_between: str) -> None:
         """Store the coarse stage's second pass as planned (``plans/coarse-second-pass.json``),
-        before its first raster begins."""
-        data = {"windows": [window_to_dict(w) for w in windows]}
+        before its first raster begins, with how it chose its rows between (``"cues"``,
+        ``"returns"`` or ``"all"``: :data:`controller.coarse_passes.ROWS_BETWEEN`)."""
+        data = {"windows": [window_to_dict(w) for w in windows], "rows_between": rows_between}
         write_json_atomic(self.second_pass_path, data)
+
+    def second_pass_rows_between(self) -> str | None:
+        """How the stored second pass chose its rows between (``"returns"`` for a plan stored
+        before that was recorded), or None when it is not planned or its plan is unreadable
+        (:meth:`read_second_pass` says why)."""
+        try:
+            data = load_json(self.second_pass_path, "second-pass plan")
+        except DamagedFileError:  # missing too
+            return None
+        form = data.get("rows_between", "returns") if isinstance(data, dict) else None
+        return form if isinstance(form, str) else None
 
     def read_second_pass(self) -> tuple[ScanWindow, ...] | None:
         """The coarse stage's second pass as planned, or None when it has not been planned.

@@ -35,10 +35,8 @@ import numpy as np
 import numpy.typing as npt
 
 from selscan.gap_probes import interior_misses
-from selscan.geometry import points_from_polar
 from selscan.scan_cloud import ScanCloud
-from selscan.strategies.curvature import RefineCurvatureStrategy
-from selscan.strategies.gng_curvature import GngCurvatureStrategy
+from selscan.strategies.bands import RefineBandsStrategy
 from selscan.strategies.range_cues import RangeCueParams, range_cues
 from selscan.strategies.range_edges import RangeEdgesStrategy
 from selscan.strategies.range_image import neighbour, range_image
@@ -48,7 +46,6 @@ from selscan.strategies.thin_parts import thin_cells
 from selscan.windows import ScanWindow, grid_angle
 
 BoolArray = npt.NDArray[np.bool_]
-FloatArray = npt.NDArray[np.float64]
 
 #: The longest crease baseline, in cells, of a rule that names none (``refine_edges``').
 DEFAULT_MAX_SCALE = 4
@@ -84,43 +81,36 @@ def fill_cues_for(rule: object) -> FillCues | None:
     to ``refine_curvature``, the figurine's smooth part to ``gng_curvature``, 4.6 points of the
     chair to ``paper``; ``docs/experiments.md``), so their sessions shoot the rows between
     wherever the first pass returned."""
-    if isinstance(rule, GngCurvatureStrategy) or not isinstance(
-        rule, RangeEdgesStrategy | RefineEdgesStrategy
+    # The built-in classes themselves: a subclass may add a cue of its own.
+    if type(rule) is RangeEdgesStrategy:
+        return FillCues(rule.cue_params())
+    if type(rule) is RefineEdgesStrategy or (
+        type(rule) is RefineBandsStrategy and not rule.curvature
     ):
-        return None
-    if isinstance(rule, RefineCurvatureStrategy) and getattr(rule, "curvature", True):
-        return None
-    return FillCues(rule.cue_params(), getattr(rule, "max_scale", DEFAULT_MAX_SCALE))
+        return FillCues(rule.cue_params(), rule.max_scale)
+    return None
 
 
 def first_pass_cells(
-    window: ScanWindow,
-    column_step_deg: float,
-    first: tuple[FloatArray, FloatArray, FloatArray],
-    cues: FillCues,
+    window: ScanWindow, column_step_deg: float, first: ScanCloud, cues: FillCues
 ) -> BoolArray:
     """The first pass's cue cells, widened along its rows, on ``window``'s coarse grid: a
     (rows, columns) mask over every row of ``window`` (rows the first pass does not shoot are
     all False), columns every ``column_step_deg`` from its lowest pan.
 
-    ``first`` is the first pass's (pan, tilt, range) per shot as reported, NaN range for a
-    miss; its rows may be shot at ``window.pan_step_deg``, finer than the columns.
+    ``first`` is the first pass as shot (its poses as reported, NaN range for a miss, its
+    points as the session computes them: beam offset included); its rows may be shot at
+    ``window.pan_step_deg``, finer than the columns.
     """
     k = _column_ratio(window, column_step_deg)
     n_cols = (window.n_cols - 1) // k + 1
     cells = np.zeros((window.n_rows, n_cols), dtype=bool)
-    pan, tilt, rng = (np.asarray(a, dtype=np.float64) for a in first)
-    if not (np.isfinite(pan).all() and np.isfinite(tilt).all()):
+    if not (np.isfinite(first.pan_deg).all() and np.isfinite(first.tilt_deg).all()):
         raise ValueError("the first pass has shots with NaN or infinite poses")
-    if pan.size == 0:
+    if first.pan_deg.size == 0:
         return cells
-    rows = ScanCloud(
-        window.pan_step_deg,
-        pan,
-        tilt,
-        rng,
-        points_from_polar(pan, tilt, rng).reshape(-1, 3),
-        2 * window.tilt_step_deg,
+    rows = dataclasses.replace(
+        first, step_deg=window.pan_step_deg, tilt_step_deg=2 * window.tilt_step_deg
     )
     grid = rows.every_nth_column(k, window.pan_min_deg) if k > 1 else rows
     image = range_image(grid)
@@ -149,10 +139,7 @@ def first_pass_cells(
 
 
 def cue_rows(
-    window: ScanWindow,
-    column_step_deg: float,
-    first: tuple[FloatArray, FloatArray, FloatArray],
-    cues: FillCues | None = None,
+    window: ScanWindow, column_step_deg: float, first: ScanCloud, cues: FillCues
 ) -> list[ScanWindow]:
     """The second pass's wanted rows: for each row between two first-pass rows, a single-row
     window over each run of coarse columns where either neighbour holds a cue cell
@@ -164,7 +151,7 @@ def cue_rows(
         If ``column_step_deg`` is not a whole multiple of the window's pan step, or a shot's
         pose is not finite.
     """
-    cells = first_pass_cells(window, column_step_deg, first, cues or FillCues())
+    cells = first_pass_cells(window, column_step_deg, first, cues)
     out: list[ScanWindow] = []
     for r in range(1, window.n_rows, 2):
         want = cells[r - 1] | (cells[r + 1] if r + 1 < window.n_rows else False)

@@ -55,6 +55,7 @@ def collect(session_dir: Path) -> dict[str, object]:
         "coarse_second_pass": counts.coarse_second_pass,
         "coarse_probes": counts.coarse_probes,
         "coarse_fill_rows": counts.coarse_second_pass - counts.coarse_probes,
+        "coarse_rows_between": store.second_pass_rows_between(),
         "rays": counts.rays_coarse + counts.rays_fine,
         "runs": len(manifest.get("runs", [])),
         "last_error": last_run.get("error"),
@@ -117,7 +118,7 @@ def grid_lines(grid: dict[str, Any], config: dict[str, Any]) -> list[str]:
 
 def handle(args: argparse.Namespace) -> int:
     """Print the status."""
-    from controller.coarse_passes import rows_between
+    from controller.coarse_passes import rows_between_words
     from controller.store import SessionStore
 
     try:
@@ -142,10 +143,12 @@ def handle(args: argparse.Namespace) -> int:
             lines.insert(1, f"            its rows shot every {shots:.6g} deg (dense rows)")
         if status["coarse_second_pass"]:
             probes = status["coarse_probes"]
+            form = status["coarse_rows_between"]
+            where = rows_between_words(form if isinstance(form, str) else None)
             lines.insert(
                 1 + (shots is not None),
                 f"            in two passes: every other row, then {status['coarse_fill_rows']} "
-                f"raster(s) of the rows between {rows_between(config)}"
+                f"raster(s) of the rows between {where}"
                 + (f" and {probes} probe column(s) through its gaps" if probes else ""),
             )
         for line in lines:

@@ -90,6 +90,8 @@ class SessionView:
     #: passes, the first pass: every other row).
     coarse_window: ScanWindow | None = None
     coarse_passes: int = 1
+    #: How the second pass chose its rows between (the stored plan's; None: one pass).
+    coarse_rows_between: str | None = None
     coarse_probes: int = 0  # the second pass's probe columns (selscan.gap_probes)
 
 
@@ -143,6 +145,7 @@ def load_session(root: Path) -> SessionView:
     view.coarse_window = raster.window
     view.coarse_passes = 2 if _first_of_two(raster.window, manifest) else 1
     view.coarse_probes = sum(p.window.by_columns for p in parts)
+    view.coarse_rows_between = store.second_pass_rows_between()
     view.plans = _plans(store, damaged)
     view.fine = _fine_clouds(store, offset, damaged)
     try:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.coarse_passes import rows_between
+from controller.coarse_passes import rows_between_words
 from controller.report.data import SessionView
 from controller.report.scene import RGB, ColorBar, FigureSpec, FloatArray, LineLayer, PointLayer
 
@@ -63,7 +63,7 @@ def _coarse_steps(view: SessionView) -> str:
         if view.coarse_probes
         else ""
     )
-    where = rows_between(view.manifest.get("config"))
+    where = rows_between_words(view.coarse_rows_between)
     passes = (
         f", in two passes (every other row, then the rows between {where}{probes})"
         if view.coarse_passes == 2

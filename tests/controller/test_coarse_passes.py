@@ -21,6 +21,7 @@ import pytest
 
 from controller import job as job_module
 from controller import level_plan
+from controller.coarse_passes import rows_between_form, rows_between_words, second_pass_note
 from controller.commands.status import collect
 from controller.errors import ConfigError
 from controller.exit_codes import ExitCode
@@ -31,7 +32,10 @@ from controller.session import driver_from_config, resume_session, start_session
 from controller.session_keys import ModelKey, RasterKey
 from controller.store import SessionStore
 from selscan.cloud_io import read_cloud
+from selscan.coarse_fill import every_row_between
 from selscan.evaluation import GroundTruth, evaluate_cloud
+from selscan.fill_cues import FillCues
+from selscan.windows import ScanWindow
 from sim_device.scenes import build_scene
 from tests.controller.session_helpers import (
     AbortAfterCoarse,
@@ -353,7 +357,30 @@ def test_the_cue_second_pass_skips_smooth_parts_for_the_same_feature_completenes
     assert fc_cues >= fc_returns - 1.0
     status = collect(cues)
     assert status["coarse_second_pass"] >= 1
+    assert status["coarse_rows_between"] == "cues"  # recorded with the plan
+    assert collect(returns)["coarse_rows_between"] == "returns"
     assert "show an edge, a crease" in coarse_figure(load_session(cues)).caption
+    # A plan stored before the form was recorded was planned where the first pass returned.
+    plan_path = cues / "plans" / "coarse-second-pass.json"
+    plan = json.loads(plan_path.read_text())
+    del plan["rows_between"]
+    plan_path.write_text(json.dumps(plan))
+    assert collect(cues)["coarse_rows_between"] == "returns"
+    assert "where the first pass returned" in coarse_figure(load_session(cues)).caption
+
+
+def test_a_second_pass_of_every_row_between_says_so() -> None:
+    window = ScanWindow(0.0, 10.0, 0.0, 10.0, 0.5, 1.0)
+    every = every_row_between(window)
+    assert rows_between_form(window, (every,), FillCues()) == "all"
+    assert rows_between_form(window, (every,), None) == "all"
+    part = dataclasses.replace(every, pan_max_deg=5.0)
+    assert rows_between_form(window, (part,), FillCues()) == "cues"
+    assert rows_between_form(window, (part,), None) == "returns"
+    assert rows_between_form(window, (), FillCues()) == "cues"
+    assert "in full" in second_pass_note("all")
+    assert rows_between_words(None) == rows_between_words("returns")
+    assert rows_between_words("unheard of") == rows_between_words("returns")
 
 
 def _run_scene(out: Path, scene: str, **overrides: Any) -> dict[str, Any]:

@@ -67,8 +67,8 @@ def test_complete_session_writes_everything(reference: Path):
     assert manifest["versions"]["numpy"] == np.__version__
     # 2.0 deg is 39 positions (2.00571 deg); [-24, 24] starts at position -467 (-24.017 deg),
     # so 24 columns fit in the window; tilt [-21, 21] from -408 (-20.983 deg): 21 rows. In two
-    # passes the rows between are shot only where the first returned (here the door's wall
-    # fills the window: all of them), then probe columns through the window opening's gap.
+    # passes the rows between are shot only where the first pass's rows show a cue, then probe
+    # columns through the window opening's gap.
     grid = SessionGrid.from_dict(manifest["grid"]).coarse_window
     assert (grid.n_cols, grid.n_rows) == (24, 21)
     assert manifest["stages"]["coarse"]["rays"] == coarse_rays(reference)

@@ -4,6 +4,7 @@ surface, and never where the ``"returns"`` form would not shoot."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -11,8 +12,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from selscan import fill_cues
 from selscan.coarse_fill import every_row_between, fill_grid, fill_rows, first_pass
 from selscan.fill_cues import FillCues, cue_rows, fill_cues_for, first_pass_cells
+from selscan.geometry import points_from_polar
+from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
 from selscan.strategies.range_cues import RangeCueParams
 from selscan.windows import ScanWindow
@@ -32,12 +36,21 @@ def _window(cols: int, rows: int, k: int = 5) -> ScanWindow:
     )  # fmt: skip
 
 
-def _first(window: ScanWindow, scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The first pass's (pan, tilt, range) of ``scene``, every shot of its rows."""
+def _first(window: ScanWindow, scene: Scene) -> ScanCloud:
+    """The first pass of ``scene`` as shot, every shot of its rows."""
     one = first_pass(window)
     assert one is not None
     pan, tilt = np.meshgrid(one.pan_values(), one.tilt_values())
-    return pan.ravel(), tilt.ravel(), scene(pan.ravel(), tilt.ravel())
+    return _cloud(window, pan.ravel(), tilt.ravel(), scene(pan.ravel(), tilt.ravel()))
+
+
+def _cloud(window: ScanWindow, pan: np.ndarray, tilt: np.ndarray, rng: np.ndarray) -> ScanCloud:
+    points = points_from_polar(pan, tilt, rng).reshape(-1, 3)
+    return ScanCloud(window.pan_step_deg, pan, tilt, rng, points, 2 * window.tilt_step_deg)
+
+
+def _cue_rows(window: ScanWindow, first: ScanCloud) -> list[ScanWindow]:
+    return cue_rows(window, STEP, first, FillCues())
 
 
 def _wall(distance: float) -> Scene:
@@ -76,9 +89,10 @@ def test_a_smooth_panel_gets_the_rows_between_only_along_its_outline():
     window = _window(40, 31)
     scene = _inside(_wall(0.6), -7.0, 7.0, -5.0, 5.0)
     first = _first(window, scene)
-    shot = _shot_cells(cue_rows(window, STEP, first), window)
-    hit = np.isfinite(first[2])
-    returns = _shot_cells(fill_rows(window, STEP, first[0], first[1], hit), window)
+    shot = _shot_cells(_cue_rows(window, first), window)
+    returns = _shot_cells(
+        fill_rows(window, STEP, first.pan_deg, first.tilt_deg, first.valid), window
+    )
     assert shot < returns
     col = lambda pan: (pan - window.pan_min_deg) / STEP  # noqa: E731
     row = lambda tilt: (tilt - window.tilt_min_deg) / STEP  # noqa: E731
@@ -111,7 +125,7 @@ def test_a_crease_gets_the_rows_between_along_it_and_a_plane_none():
         # Plane z + |x| = 0.6 on each side: t (d_z + sign(d_x) d_x) = 0.6.
         return 0.6 / (d[2] + np.abs(d[0]))
 
-    rows = cue_rows(window, STEP, _first(window, wedge))
+    rows = _cue_rows(window, _first(window, wedge))
     shot = _shot_cells(rows, window)
     ridge = round(-window.pan_min_deg / STEP)
     assert shot, "the ridge wants the rows between"
@@ -120,7 +134,7 @@ def test_a_crease_gets_the_rows_between_along_it_and_a_plane_none():
     assert all(abs(c - ridge) <= 3 for _, c in shot)
     assert {r for r, _ in shot} == set(range(1, window.n_rows, 2))  # along the whole ridge
     # A plane filling the view is smooth everywhere: nothing between.
-    assert cue_rows(window, STEP, _first(window, _wall(0.6))) == []
+    assert _cue_rows(window, _first(window, _wall(0.6))) == []
 
 
 def test_a_depth_step_gets_the_rows_between_beside_it():
@@ -129,7 +143,7 @@ def test_a_depth_step_gets_the_rows_between_beside_it():
     def step(pan: np.ndarray, tilt: np.ndarray) -> np.ndarray:
         return np.where(pan > 2.0, _wall(0.65)(pan, tilt), _wall(0.6)(pan, tilt))
 
-    shot = _shot_cells(cue_rows(window, STEP, _first(window, step)), window)
+    shot = _shot_cells(_cue_rows(window, _first(window, step)), window)
     edge = (2.0 - window.pan_min_deg) / STEP
     assert shot
     assert all(abs(c - edge) <= 2.5 for _, c in shot)
@@ -145,7 +159,7 @@ def test_a_frames_opening_gets_the_rows_between_for_what_may_lie_inside():
         hole = (np.abs(pan) < 4.0) & (np.abs(tilt) < 3.0)
         return np.where(hole, np.nan, wall(pan, tilt))
 
-    shot = _shot_cells(cue_rows(window, STEP, _first(window, frame)), window)
+    shot = _shot_cells(_cue_rows(window, _first(window, frame)), window)
     centre_row = window.n_rows // 2 | 1
     centre_col = round(-window.pan_min_deg / STEP)
     assert (centre_row, centre_col) in shot
@@ -162,9 +176,9 @@ def test_a_thin_bar_between_the_grids_columns_gets_the_rows_between():
         return np.where(on, _wall(0.6)(pan, tilt), np.nan)
 
     first = _first(window, bar)
-    on_grid = np.abs((first[0] - window.pan_min_deg) / STEP % 1) < 1e-6
-    assert not np.isfinite(first[2][on_grid]).any()  # the grid's columns see nothing
-    shot = _shot_cells(cue_rows(window, STEP, first), window)
+    on_grid = np.abs((first.pan_deg - window.pan_min_deg) / STEP % 1) < 1e-6
+    assert not first.valid[on_grid].any()  # the grid's columns see nothing
+    shot = _shot_cells(_cue_rows(window, first), window)
     assert {c for _, c in shot} >= {12, 13}
 
 
@@ -184,8 +198,8 @@ def test_the_cue_rows_are_never_more_than_the_returns_rows(cols: int, rows: int,
     hit = np.array(data.draw(st.lists(st.booleans(), min_size=n, max_size=n)))
     depth = np.array(data.draw(st.lists(st.floats(0.3, 3.0), min_size=n, max_size=n)))
     rng = np.where(hit, depth, np.nan)
-    first = (pan.ravel(), tilt.ravel(), rng)
-    wanted = cue_rows(window, STEP, first)
+    first = _cloud(window, pan.ravel(), tilt.ravel(), rng)
+    wanted = _cue_rows(window, first)
     grid = fill_grid(window)
     poses = {tuple(p) for p in grid.cells(wanted)} if wanted else set()
     returns = fill_rows(window, STEP, pan.ravel(), tilt.ravel(), hit)
@@ -195,7 +209,7 @@ def test_the_cue_rows_are_never_more_than_the_returns_rows(cols: int, rows: int,
     for w in wanted:
         assert w.n_rows == 1
         assert np.isclose(w.pan_step_deg, window.pan_step_deg)
-    assert cue_rows(window, STEP, first) == wanted  # a resume plans the same rows
+    assert _cue_rows(window, first) == wanted  # a resume plans the same rows
 
 
 def test_the_cells_lie_on_the_first_pass_rows_only():
@@ -227,12 +241,70 @@ def test_bad_inputs_are_refused():
     window = _window(10, 5)
     first = _first(window, _wall(0.6))
     with pytest.raises(ValueError, match="whole multiple"):
-        cue_rows(window, STEP * 0.7, first)
-    bad = (first[0].copy(), first[1], first[2])
-    bad[0][0] = np.nan
+        cue_rows(window, STEP * 0.7, first, FillCues())
+    pan = first.pan_deg.copy()
+    pan[0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        cue_rows(window, STEP, bad)
+        cue_rows(window, STEP, dataclasses.replace(first, pan_deg=pan), FillCues())
     with pytest.raises(ValueError, match="max_scale"):
         FillCues(max_scale=0)
     empty = np.zeros(0)
-    assert cue_rows(window, STEP, (empty, empty, empty)) == []
+    assert _cue_rows(window, _cloud(window, empty, empty, empty)) == []
+
+
+def _columns_by_row(rows: list[ScanWindow], window: ScanWindow) -> dict[int, set[int]]:
+    out: dict[int, set[int]] = {}
+    for r, c in _shot_cells(rows, window):
+        out.setdefault(r, set()).add(c)
+    return out
+
+
+def test_a_step_wants_its_two_cells_and_one_column_each_side_in_every_row_between():
+    # A depth step between coarse columns 12 and 13 flags both (the pair's cells); the rows
+    # between take them and one column each way, no more.
+    window = _window(30, 11)
+    at = window.pan_min_deg + 12.5 * STEP
+
+    def step(pan: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        return np.where(pan > at, _wall(0.7)(pan, tilt), _wall(0.6)(pan, tilt))
+
+    columns = _columns_by_row(_cue_rows(window, _first(window, step)), window)
+    assert set(columns) == set(range(1, window.n_rows, 2))
+    for r, cols in columns.items():
+        assert cols == {11, 12, 13, 14}, r
+
+
+def test_a_panels_top_edge_wants_the_rows_above_and_below_it():
+    # The panel's top first-pass row holds its silhouette (a return under a miss): the row
+    # between above it and the one below both cross the whole edge.
+    window = _window(30, 21)
+    top = window.tilt_min_deg + 12 * STEP  # first-pass row 12 is the panel's top row
+    scene = _inside(_wall(0.6), -4.0, 4.0, -20.0, top + 0.3 * STEP)
+    columns = _columns_by_row(_cue_rows(window, _first(window, scene)), window)
+    left = int(np.ceil((-4.0 - window.pan_min_deg) / STEP))
+    right = int(np.floor((4.0 - window.pan_min_deg) / STEP))
+    for r in (11, 13):
+        assert set(range(left, right + 1)) <= columns.get(r, set()), r
+
+
+def test_a_crease_along_the_rows_between_two_first_pass_rows_is_read_at_half_its_angle(
+    monkeypatch: pytest.MonkeyPatch,
+):
+    # A horizontal ridge (two planes meeting at 50 deg of bend) midway between two first-pass
+    # rows bends each of them by about 25 deg: under the rule's 35, over half of it.
+    window = _window(20, 21)
+    ridge_tilt = window.tilt_min_deg + 11 * STEP  # between first-pass rows 10 and 12
+    slope = np.tan(np.radians(25.0))
+    y0 = 0.6 * np.tan(np.radians(ridge_tilt))
+
+    def ridge(pan: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        ct, st_, cp = np.cos(np.radians(tilt)), np.sin(np.radians(tilt)), np.cos(np.radians(pan))
+        above = (0.6 + slope * y0) / (ct * cp + slope * st_)
+        below = (0.6 - slope * y0) / (ct * cp - slope * st_)
+        return np.where(above * st_ >= y0, above, below)
+
+    first = _first(window, ridge)
+    rows = {r for r, _ in _shot_cells(_cue_rows(window, first), window)}
+    assert {9, 11, 13} <= rows
+    monkeypatch.setattr(fill_cues, "CREASE_SHARE", 1.0)
+    assert not {r for r, _ in _shot_cells(_cue_rows(window, first), window)} & {11}
