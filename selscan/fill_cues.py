@@ -8,7 +8,7 @@ shoots a row between two first-pass rows only across the columns where either of
 cue cell, at the first pass's own spacing (its rows at the coarse pan step, every other row),
 widened by :attr:`FillCues.grow_columns` coarse columns on each side:
 
-- the cues of the session's range-cue rule (silhouettes, depth steps, creases over noise-safe
+- the cues of the session's edge rule (silhouettes, depth steps, creases over noise-safe
   baselines: :func:`selscan.strategies.range_cues.range_cues`,
   :func:`selscan.strategies.scaled_creases.scaled_crease_cells`), with its thresholds but for
   the crease angle, taken at :data:`CREASE_SHARE` of the rule's: a crease that runs between two
