@@ -158,6 +158,7 @@ def dry_run(args: argparse.Namespace) -> int:
                     "coarse_rays": estimate.rays,
                     "coarse_device_seconds_estimate": estimate.to_dict()["device_seconds_estimate"],
                     "coarse_passes": 1 if first is None else 2,
+                    "rows_between": None if first is None else where,
                     "note": note,
                     **estimate.settings.to_dict(),
                     "device": info.model,

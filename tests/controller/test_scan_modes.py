@@ -150,6 +150,11 @@ def test_dry_run_estimates_the_coarse_stage_and_moves_nothing(tmp_path: Path):
     code, out, err = _selscan(*argv, "--out", str(tmp_path / "s"), "--dry-run", "--json")
     assert code == ExitCode.OK, err
     printed = json.loads(out)
+    rule = tmp_path / "paper.toml"
+    rule.write_text('[roi]\nstrategy = "paper"\noptions = {}\n')
+    paper = _selscan(*argv, "--config", str(rule), "--dry-run", "--json")
+    assert paper[0] == ExitCode.OK, paper[2]
+    assert json.loads(paper[1])["rows_between"] == "returns"  # a map rule needs every row
     info = _head_info("dryrun")
     config = validate_config(
         {"coarse": {"pan_deg": [-22, 24], "tilt_deg": [-22, 22], "step_deg": 1.0}}
@@ -161,6 +166,7 @@ def test_dry_run_estimates_the_coarse_stage_and_moves_nothing(tmp_path: Path):
     worst = [first, every_row_between(window)]
     expected = estimate_stage("coarse", worst, info, session_scans(config, info)["coarse"])
     assert printed["coarse_passes"] == 2
+    assert printed["rows_between"] == "cues"  # the default rule reads the first pass's cues
     assert printed["note"] is None
     assert printed["coarse_rays"] == window.n_points == expected.rays
     assert printed["coarse_device_seconds_estimate"] == pytest.approx(expected.seconds, abs=1e-3)
