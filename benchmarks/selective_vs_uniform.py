@@ -318,7 +318,7 @@ def coarse_scan(
         one, seconds = scanner.raster(first)
         shots = (one.pan_deg, one.tilt_deg, one.valid)
         column = window.pan_step_deg
-        if cues is not None and setup.second_pass == "cues":  # as a session's [coarse]
+        if cues is not None:  # as a session's [coarse] second_pass (fill_cues_of)
             wanted = cue_rows(raster, column, one, cues)
         else:
             wanted = fill_rows(raster, column, *shots)
@@ -585,7 +585,7 @@ def run_object(
     result = ObjectResult(name)
     try:
         default = (setup.fine_step, fill_cues_of("refine_edges", setup))
-        shots = {default: coarse_scan(scanner, window, setup)}
+        shots = {default: coarse_scan(scanner, window, setup, *default)}
         maps = {default: train_maps(shots[default].cloud, setup.seed)}
         if not math.isclose(scanner.info.pan.resolution_deg, RESOLUTION_DEG, rel_tol=1e-6):
             raise RuntimeError(f"the head's resolution is not {RESOLUTION_DEG} deg")

@@ -47,6 +47,11 @@ def rows_between_form(
     rows = tuple(w for w in planned if not w.by_columns)
     if rows and rows == (every_row_between(window),):
         return "all"
+    return rows_between_of(cues)
+
+
+def rows_between_of(cues: FillCues | None) -> str:
+    """The :data:`ROWS_BETWEEN` the second pass is planned by, before it is planned."""
     return "returns" if cues is None else "cues"
 
 
@@ -93,16 +98,19 @@ def first_pass_of(
 
 
 def estimated_before(
-    window: ScanWindow, first: ScanWindow | None, probes: bool = False, where: str = "cues"
+    window: ScanWindow,
+    first: ScanWindow | None,
+    probes: bool = False,
+    cues: FillCues | None = None,
 ) -> tuple[list[ScanWindow], str | None]:
     """What the coarse stage is estimated on before it moves, and the note that goes with it:
     the raster; or its first pass and every row between in full, which the second pass's rows
-    cost at most (it shoots them only where ``where``, ``[coarse] second_pass``, wants). Its
-    probe columns
+    cost at most (it shoots them only where the first pass's ``cues`` show, or, None,
+    wherever it returned: :func:`second_pass_cues`). Its probe columns
     (``probes``: ``[coarse] probe_gaps``) are planned from the first pass, so they are first
     estimated with the second pass (:data:`PROBES_LATER_NOTE`)."""
     if first is None:
         return [window], None
-    return [first, every_row_between(window)], first_pass_note(where) + (
+    return [first, every_row_between(window)], first_pass_note(rows_between_of(cues)) + (
         PROBES_LATER_NOTE if probes else ""
     )

@@ -69,7 +69,7 @@ from drivers.interface import DeviceInfo, ScannerDriver, ScanSettings
 from selscan.coarse_fill import check_second_pass, fill_rows, first_pass, second_pass
 from selscan.device_grid import AxisSteps, SessionGrid, step_notes
 from selscan.device_time import Pose
-from selscan.fill_cues import cue_rows
+from selscan.fill_cues import FillCues, cue_rows
 from selscan.gap_probes import probe_columns
 from selscan.merge import MergedModel, merge_clouds
 from selscan.planning import check_limits as check_window_limits
@@ -447,19 +447,17 @@ class ScanJob:
         stored = self._stored_rows(RasterKey.COARSE)
         start = self._pose
         spent = self._stored_seconds(self.store.coarse_rasters())  # a resume's earlier runs
-        where = "returns" if second_pass_cues(self.config) is None else "cues"
-        windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps, where)
+        cues = second_pass_cues(self.config)
+        windows, detail = estimated_before(window, first, self.config.coarse.probe_gaps, cues)
         self._begin_stage("coarse", windows, [stored] + [0] * (len(windows) - 1), detail, spent)
         data = [self.runner.run(RasterKey.COARSE, window if first is None else first, "coarse")]
         if first is None:
             return data, (window,)
         fills = self._stored(lambda: self._read_second_pass(window))
         if fills is None:  # planned once, so a resume or a rebuild shoots the same rasters
-            planned = self._second_pass(window, data[0])
+            planned = self._second_pass(window, data[0], cues)
             fills = self._probes_that_fit(first, planned, stored, start, spent)
-            self.store.write_second_pass(
-                fills, rows_between_form(window, fills, second_pass_cues(self.config))
-            )
+            self.store.write_second_pass(fills, rows_between_form(window, fills, cues))
         self._check_begun(fills)
         keys = [RasterKey.coarse_pass(i) for i in range(1, len(fills) + 1)]
         # Estimated (and checked against the budget) again now that the second pass is
@@ -554,9 +552,12 @@ class ScanJob:
                     "again"
                 )
 
-    def _second_pass(self, window: ScanWindow, first: RasterData) -> tuple[ScanWindow, ...]:
-        """The rows between the first pass's where ``[coarse] second_pass`` wants them, and
-        with ``[coarse] probe_gaps`` the probe columns through the gaps of its rows."""
+    def _second_pass(
+        self, window: ScanWindow, first: RasterData, cues: FillCues | None
+    ) -> tuple[ScanWindow, ...]:
+        """The rows between the first pass's where its ``cues`` show (None: wherever it
+        returned; :func:`~controller.coarse_passes.second_pass_cues`), and with ``[coarse]
+        probe_gaps`` the probe columns through the gaps of its rows."""
         timing = self._device().timing
         settings = self.scans["coarse"]
         if timing is None:
@@ -568,7 +569,6 @@ class ScanJob:
         grid = self._grid()
         column = grid.coarse_window.pan_step_deg
         hit = np.isfinite(first.range_m)
-        cues = second_pass_cues(self.config)
         if cues is not None:
             steps = AxisSteps(window.pan_step_deg, 2 * window.tilt_step_deg)
             shot = scan_cloud([first], steps, self._device().beam_offset_m)

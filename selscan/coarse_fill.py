@@ -174,13 +174,7 @@ def fill_rows(
         If ``column_step_deg`` is not a whole multiple of the window's pan step, or a return's
         pose is not finite.
     """
-    ratio = column_step_deg / window.pan_step_deg
-    k = round(ratio)
-    if k < 1 or abs(ratio - k) > 1e-6:
-        raise ValueError(
-            f"the column step {column_step_deg:g} deg is not a whole multiple of the window's "
-            f"pan step {window.pan_step_deg:g} deg"
-        )
+    k = column_ratio(window, column_step_deg)
     hits = np.asarray(hit, dtype=bool)
     pan = np.asarray(pan_deg, dtype=np.float64)[hits]
     tilt = np.asarray(tilt_deg, dtype=np.float64)[hits]
@@ -204,18 +198,43 @@ def fill_rows(
         hi = min(last_col, int(max(hi_by_row[n] for n in near)) + 1)
         if lo > hi:  # returns reported beyond the window's columns: nothing of it to shoot
             continue
-        tilt_r = grid_angle(window.tilt_min_deg, r, window.tilt_step_deg)
-        out.append(
-            ScanWindow(
-                grid_angle(window.pan_min_deg, lo, column_step_deg),
-                grid_angle(window.pan_min_deg, hi, column_step_deg),
-                tilt_r,
-                tilt_r,
-                window.pan_step_deg,
-                2 * window.tilt_step_deg,
-            )
-        )
+        out.append(row_between(window, r, lo, hi, column_step_deg))
     return out
+
+
+def column_ratio(window: ScanWindow, column_step_deg: float) -> int:
+    """How many of the window's pan steps make a coarse column of ``column_step_deg``.
+
+    Raises
+    ------
+    ValueError
+        If that is not a whole number.
+    """
+    ratio = column_step_deg / window.pan_step_deg
+    k = round(ratio)
+    if k < 1 or abs(ratio - k) > 1e-6:
+        raise ValueError(
+            f"the column step {column_step_deg:g} deg is not a whole multiple of the window's "
+            f"pan step {window.pan_step_deg:g} deg"
+        )
+    return k
+
+
+def row_between(
+    window: ScanWindow, row: int, lo: int, hi: int, column_step_deg: float
+) -> ScanWindow:
+    """A wanted row of the second pass: ``window``'s row ``row`` (one between two first-pass
+    rows) from coarse column ``lo`` to ``hi`` (inclusive, every ``column_step_deg``), at the
+    window's pan step, on the grid of the rows between (:func:`fill_grid`)."""
+    tilt = grid_angle(window.tilt_min_deg, row, window.tilt_step_deg)
+    return ScanWindow(
+        grid_angle(window.pan_min_deg, lo, column_step_deg),
+        grid_angle(window.pan_min_deg, hi, column_step_deg),
+        tilt,
+        tilt,
+        window.pan_step_deg,
+        2 * window.tilt_step_deg,
+    )
 
 
 def _one_pass(window: ScanWindow) -> ValueError:

@@ -28,12 +28,12 @@ two coarse steps, or a bump lower than the crease threshold bends two coarse ste
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
+from selscan.coarse_fill import column_ratio, row_between
 from selscan.gap_probes import interior_misses
 from selscan.scan_cloud import ScanCloud
 from selscan.strategies.bands import RefineBandsStrategy
@@ -43,7 +43,7 @@ from selscan.strategies.range_image import neighbour, range_image
 from selscan.strategies.refine_edges import RefineEdgesStrategy
 from selscan.strategies.scaled_creases import scaled_crease_cells
 from selscan.strategies.thin_parts import thin_cells
-from selscan.windows import ScanWindow, grid_angle
+from selscan.windows import ScanWindow
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -102,7 +102,7 @@ def first_pass_cells(
     points as the session computes them: beam offset included); its rows may be shot at
     ``window.pan_step_deg``, finer than the columns.
     """
-    k = _column_ratio(window, column_step_deg)
+    k = column_ratio(window, column_step_deg)
     n_cols = (window.n_cols - 1) // k + 1
     cells = np.zeros((window.n_rows, n_cols), dtype=bool)
     if not (np.isfinite(first.pan_deg).all() and np.isfinite(first.tilt_deg).all()):
@@ -159,28 +159,6 @@ def cue_rows(
         if cols.size == 0:
             continue
         cuts = np.flatnonzero(np.diff(cols) > 1)
-        tilt = grid_angle(window.tilt_min_deg, r, window.tilt_step_deg)
         for lo, hi in zip(cols[np.r_[0, cuts + 1]], cols[np.r_[cuts, cols.size - 1]], strict=True):
-            out.append(
-                ScanWindow(
-                    grid_angle(window.pan_min_deg, int(lo), column_step_deg),
-                    grid_angle(window.pan_min_deg, int(hi), column_step_deg),
-                    tilt,
-                    tilt,
-                    window.pan_step_deg,
-                    2 * window.tilt_step_deg,
-                )
-            )
+            out.append(row_between(window, r, int(lo), int(hi), column_step_deg))
     return out
-
-
-def _column_ratio(window: ScanWindow, column_step_deg: float) -> int:
-    """How many of the window's pan steps make a coarse column (a whole number)."""
-    ratio = column_step_deg / window.pan_step_deg
-    k = round(ratio)
-    if k < 1 or not math.isclose(ratio, k, rel_tol=0, abs_tol=1e-6):
-        raise ValueError(
-            f"the column step {column_step_deg:g} deg is not a whole multiple of the window's "
-            f"pan step {window.pan_step_deg:g} deg"
-        )
-    return k

@@ -121,7 +121,12 @@ def dry_run(args: argparse.Namespace) -> int:
     Exits 0 with the estimate; ``refused`` says what the budget or the 4-hour guard would
     say of it (the real run would exit 2).
     """
-    from controller.coarse_passes import estimated_before, first_pass_of, second_pass_cues
+    from controller.coarse_passes import (
+        estimated_before,
+        first_pass_of,
+        rows_between_of,
+        second_pass_cues,
+    )
     from controller.coarse_rows import coarse_raster_on
     from controller.config import check_against_device, load_config
     from controller.errors import CliError, ConfigError
@@ -143,8 +148,8 @@ def dry_run(args: argparse.Namespace) -> int:
     settings = session_scans(config, info)["coarse"]
     window, _ = coarse_raster_on(config, grid, info, settings)
     first, note = first_pass_of(config, window, info.timing is not None)
-    where = "returns" if second_pass_cues(config) is None else "cues"
-    windows, detail = estimated_before(window, first, config.coarse.probe_gaps, where)
+    cues = second_pass_cues(config)
+    windows, detail = estimated_before(window, first, config.coarse.probe_gaps, cues)
     estimate = estimate_stage("coarse", windows, info, settings, detail=detail)
     refused = None
     try:
@@ -158,7 +163,7 @@ def dry_run(args: argparse.Namespace) -> int:
                     "coarse_rays": estimate.rays,
                     "coarse_device_seconds_estimate": estimate.to_dict()["device_seconds_estimate"],
                     "coarse_passes": 1 if first is None else 2,
-                    "rows_between": None if first is None else where,
+                    "rows_between": None if first is None else rows_between_of(cues),
                     "note": note,
                     **estimate.settings.to_dict(),
                     "device": info.model,
