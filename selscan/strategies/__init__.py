@@ -20,6 +20,9 @@
   neighbourhood, kept where it is local and no edge cue lies near;
 - :mod:`selscan.strategies.band_plan`: fine windows drawn on the fine grid itself (sub-cell
   bands and widened cells, cut into rectangles);
+- :mod:`selscan.strategies.row_bands`: silhouettes and depth steps placed to the fine step by
+  the coarse rows shot at it, so their cells are rescanned only in a band round the edge
+  (``row_bands``);
 - :mod:`selscan.strategies.directed_margins`: cells widened by the margin only toward the
   neighbour their edge cue points at (``directed_margin``);
 - :mod:`selscan.strategies.range_edges`, :mod:`selscan.strategies.gng_edges`,

@@ -11,6 +11,7 @@ the head's limits, largest part first under the point budget.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -45,6 +46,12 @@ class FineMask:
         self.shape = (rows - self.t0 + 1, cols - self.p0 + 1)
         self._diff = np.zeros((self.shape[0] + 1, self.shape[1] + 1), dtype=np.int32)
 
+    def empty_like(self) -> FineMask:
+        """A mask over the same positions with nothing marked."""
+        other = copy.copy(self)
+        other._diff = np.zeros_like(self._diff)
+        return other
+
     def _span(
         self, lo: FloatArray, hi: FloatArray, origin: float, step: float, first: int
     ) -> tuple[IntArray, IntArray]:
@@ -52,18 +59,40 @@ class FineMask:
         b = np.floor((hi - origin) / step + _EPS).astype(np.int64) - first + 1
         return a, b
 
+    def box_spans(
+        self, pan_lo: FloatArray, pan_hi: FloatArray, tilt_lo: FloatArray, tilt_hi: FloatArray
+    ) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+        """Per box (degrees, inclusive): the mask's rows ``[r0, r1)`` and columns ``[c0, c1)``
+        it covers, clipped to the mask (empty where ``r0 >= r1`` or ``c0 >= c1``)."""
+        c0, c1 = self._span(pan_lo, pan_hi, self.origin.pan_deg, self.fine_pan, self.p0)
+        r0, r1 = self._span(tilt_lo, tilt_hi, self.origin.tilt_deg, self.fine_tilt, self.t0)
+        h, w = self.shape
+        return np.clip(r0, 0, h), np.clip(r1, 0, h), np.clip(c0, 0, w), np.clip(c1, 0, w)
+
     def add_boxes(
         self, pan_lo: FloatArray, pan_hi: FloatArray, tilt_lo: FloatArray, tilt_hi: FloatArray
     ) -> None:
         """Mark every fine position inside each box (degrees, inclusive)."""
-        c0, c1 = self._span(pan_lo, pan_hi, self.origin.pan_deg, self.fine_pan, self.p0)
-        r0, r1 = self._span(tilt_lo, tilt_hi, self.origin.tilt_deg, self.fine_tilt, self.t0)
-        h, w = self.shape
-        c0, c1 = np.clip(c0, 0, w), np.clip(c1, 0, w)
-        r0, r1 = np.clip(r0, 0, h), np.clip(r1, 0, h)
+        r0, r1, c0, c1 = self.box_spans(pan_lo, pan_hi, tilt_lo, tilt_hi)
         ok = (c0 < c1) & (r0 < r1)
         for rr, cc, sign in ((r0, c0, 1), (r0, c1, -1), (r1, c0, -1), (r1, c1, 1)):
             np.add.at(self._diff, (rr[ok], cc[ok]), sign)
+
+    def boxes_holding(
+        self,
+        mask: npt.NDArray[np.bool_],
+        pan_lo: FloatArray,
+        pan_hi: FloatArray,
+        tilt_lo: FloatArray,
+        tilt_hi: FloatArray,
+    ) -> npt.NDArray[np.bool_]:
+        """Per box (degrees, inclusive): whether ``mask`` (this grid's shape) marks a position
+        inside it."""
+        table = np.zeros((self.shape[0] + 1, self.shape[1] + 1), dtype=np.int64)
+        table[1:, 1:] = np.cumsum(np.cumsum(mask, axis=0), axis=1)
+        r0, r1, c0, c1 = self.box_spans(pan_lo, pan_hi, tilt_lo, tilt_hi)
+        total = table[r1, c1] - table[r0, c1] - table[r1, c0] + table[r0, c0]
+        return np.asarray((total > 0) & (r0 < r1) & (c0 < c1), dtype=bool)
 
     @property
     def mask(self) -> npt.NDArray[np.bool_]:
@@ -100,6 +129,73 @@ class FineMask:
             self.fine_pan,
             self.fine_tilt,
         )
+
+
+def window_span(fine: FineMask, window: ScanWindow) -> tuple[int, int, int, int]:
+    """(row_lo, row_hi, col_lo, col_hi) of a window of the fine grid, inclusive, in the mask's
+    indices (they may fall outside it)."""
+    c_lo = round((window.pan_min_deg - fine.origin.pan_deg) / fine.fine_pan) - fine.p0
+    c_hi = round((window.pan_max_deg - fine.origin.pan_deg) / fine.fine_pan) - fine.p0
+    r_lo = round((window.tilt_min_deg - fine.origin.tilt_deg) / fine.fine_tilt) - fine.t0
+    r_hi = round((window.tilt_max_deg - fine.origin.tilt_deg) / fine.fine_tilt) - fine.t0
+    return r_lo, r_hi, c_lo, c_hi
+
+
+def trim_plan(plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_]) -> Plan:
+    """``plan`` with only the poses ``keep`` marks (positions outside the mask are kept), each
+    region's rest cut into rectangles again; a region left with none is ``empty``.
+
+    Raises
+    ------
+    ValueError
+        If a window is not on ``fine``'s grid (another step).
+    """
+    h, w = fine.shape
+    windows: list[PlannedWindow] = []
+    roi_points: dict[int, int] = {}
+    empty = list(plan.empty)
+    rois = list(dict.fromkeys(pw.roi_id for pw in plan.windows))
+    for roi in rois:
+        spans = []
+        for win in plan.windows_of(roi):
+            if not (
+                math.isclose(win.pan_step_deg, fine.fine_pan, rel_tol=1e-6)
+                and math.isclose(win.tilt_step_deg, fine.fine_tilt, rel_tol=1e-6)
+            ):
+                raise ValueError(f"window {win} is not on the fine grid being trimmed")
+            spans.append(window_span(fine, win))
+        r0 = min(s[0] for s in spans)
+        c0 = min(s[2] for s in spans)
+        local = np.zeros(
+            (max(s[1] for s in spans) - r0 + 1, max(s[3] for s in spans) - c0 + 1), bool
+        )
+        for r_lo, r_hi, c_lo, c_hi in spans:
+            local[r_lo - r0 : r_hi - r0 + 1, c_lo - c0 : c_hi - c0 + 1] = True
+        rr = np.arange(r0, r0 + local.shape[0])
+        cc = np.arange(c0, c0 + local.shape[1])
+        inside = ((rr >= 0) & (rr < h))[:, None] & ((cc >= 0) & (cc < w))[None, :]
+        allowed = np.ones(local.shape, dtype=bool)
+        allowed[inside] = keep[np.clip(rr, 0, h - 1)[:, None], np.clip(cc, 0, w - 1)[None, :]][
+            inside
+        ]
+        local &= allowed
+        own = [
+            PlannedWindow(roi, fine.window(r0 + a, r0 + b, c0 + c, c0 + d))
+            for a, b, c, d in mask_rectangles(local)
+        ]
+        if not own:
+            empty.append(roi)
+            continue
+        windows += own
+        roi_points[roi] = sum(pw.window.n_points for pw in own)
+    return Plan(
+        tuple(windows),
+        plan.order,
+        skipped_small=plan.skipped_small,
+        over_budget=plan.over_budget,
+        empty=tuple(empty),
+        roi_points=roi_points,
+    )
 
 
 def mask_parts(mask: npt.NDArray[np.bool_]) -> tuple[IntArray, int]:

@@ -70,11 +70,14 @@ class RefineCurvatureStrategy(RefineEdgesStrategy):
         flagged: npt.NDArray[np.bool_],
         request: SelectionRequest,
         info: dict[str, Any],
+        *,
+        banded: npt.NDArray[np.bool_] | None = None,
     ) -> Selection:
         """Plan ``flagged`` (the cells of ``refine_edges``, whose :meth:`select` this rule
-        inherits and which calls this) plus the isolated curvature cells."""
+        inherits and which calls this) plus the isolated curvature cells (never banded: they
+        lie away from every edge cue)."""
         curved = curvature_cells(image, self.curvature_params())
         isolated = curved & ~grow(flagged, self.isolation_cells)
         info["cues"]["curvature"] = int(isolated.sum())
         info["cues"]["curvature_near_edges"] = int((curved & ~isolated).sum())
-        return super().plan_cells(scan, image, flagged | isolated, request, info)
+        return super().plan_cells(scan, image, flagged | isolated, request, info, banded=banded)

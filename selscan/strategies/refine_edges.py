@@ -19,6 +19,7 @@ import numpy.typing as npt
 
 from selscan.scan_cloud import ScanCloud
 from selscan.strategies.base import MapModel, Selection, SelectionRequest
+from selscan.strategies.cell_regions import grow
 from selscan.strategies.directed_margins import (
     Offset,
     crease_widening,
@@ -29,6 +30,7 @@ from selscan.strategies.hidden_parts import hidden_cells
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
+from selscan.strategies.row_bands import banded_selection
 from selscan.strategies.scaled_creases import crease_directions, scaled_crease_cells
 from selscan.strategies.thin_parts import thin_cells
 
@@ -44,7 +46,10 @@ class RefineEdgesStrategy(RangeCueOptions):
     flag the cells of runs of row returns that hold no grid shot, see
     :mod:`selscan.strategies.thin_parts`; ``hidden_parts``: where the request brings the coarse
     stage's probe columns, also flag the gaps where they found a part between two rows, see
-    :mod:`selscan.strategies.hidden_parts`)."""
+    :mod:`selscan.strategies.hidden_parts`; ``row_bands``: where the request brings the coarse
+    rows shot at the fine pan step, rescan a silhouette's or a depth step's cells only in the
+    bands round the pairs of shots the edge lies between, see
+    :mod:`selscan.strategies.row_bands`)."""
 
     max_scale: int = 4
     peak_creases: bool = False
@@ -52,6 +57,7 @@ class RefineEdgesStrategy(RangeCueOptions):
     slack_steps: int = 1
     thin_parts: bool = True
     hidden_parts: bool = True
+    row_bands: bool = True
     name: str = "refine_edges"
 
     def __post_init__(self) -> None:
@@ -64,8 +70,9 @@ class RefineEdgesStrategy(RangeCueOptions):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image, request.row_shots, request.probe_shots)
-        return self.plan_cells(scan, image, flagged, request, info)
+        cues = self.cue_cells(image, request.row_shots, request.probe_shots)
+        banded = cues.banded if self.row_bands and request.row_shots is not None else None
+        return self.plan_cells(scan, image, cues.flagged, request, cues.info, banded=banded)
 
     def edge_cells(
         self,
@@ -80,20 +87,34 @@ class RefineEdgesStrategy(RangeCueOptions):
         ``probe_shots``: the coarse stage's probe columns (the request's); with
         ``hidden_parts`` the parts they found between rows flag cells too.
         """
+        cues = self.cue_cells(image, row_shots, probe_shots)
+        return cues.flagged, cues.info
+
+    def cue_cells(
+        self,
+        image: RangeImage,
+        row_shots: ScanCloud | None = None,
+        probe_shots: ScanCloud | None = None,
+    ) -> EdgeCues:
+        """The cells of this rule's cues (:meth:`edge_cells`), and which of them only a
+        silhouette or a depth step flagged (what ``row_bands`` may band)."""
         params = self.cue_params()
         cues = range_cues(image, params)
         creases, scale = scaled_crease_cells(
             image, params, self.max_scale, peak_only=self.peak_creases
         )
-        flagged = np.asarray(cues.silhouette | cues.depth_step | creases, dtype=bool)
+        edges = np.asarray(cues.silhouette | cues.depth_step, dtype=bool)
+        flagged = edges | creases
         counts = cues.counts()
         counts["crease"] = int(creases.sum())
         thin, hidden = self.shot_cells(image, row_shots, probe_shots)
         counts["thin"] = int((thin & ~flagged).sum())
-        flagged |= thin
+        flagged = flagged | thin
         counts["hidden"] = int((hidden & ~flagged).sum())
-        flagged |= hidden
-        return flagged, {"cues": counts, "crease_baseline_cells": scale}
+        flagged = flagged | hidden
+        banded = edges & ~(creases | thin | hidden)
+        info = {"cues": counts, "crease_baseline_cells": scale}
+        return EdgeCues(np.asarray(flagged, dtype=bool), np.asarray(banded, dtype=bool), info)
 
     def shot_cells(
         self, image: RangeImage, row_shots: ScanCloud | None, probe_shots: ScanCloud | None
@@ -136,21 +157,48 @@ class RefineEdgesStrategy(RangeCueOptions):
         flagged: npt.NDArray[np.bool_],
         request: SelectionRequest,
         info: dict[str, Any],
+        *,
+        banded: npt.NDArray[np.bool_] | None = None,
     ) -> Selection:
         """Plan ``flagged`` with the margin all round, or with ``directed_margin`` toward the
-        cues (cells of other cues, e.g. curvature, keep the margin all round)."""
+        cues (cells of other cues, e.g. curvature, keep the margin all round); with
+        ``banded`` (cells only a silhouette or a depth step flagged), rescan those only in the
+        rows' bands (:func:`selscan.strategies.row_bands.banded_selection`)."""
         if not self.directed_margin:
-            return super().plan_cells(scan, image, flagged, request, info)
-        edge, widen = self.edge_widening(image)
-        return directed_selection(
-            scan,
+            selection = super().plan_cells(scan, image, flagged, request, info)
+        else:
+            edge, widen = self.edge_widening(image)
+            selection = directed_selection(
+                scan,
+                image,
+                flagged,
+                edge,
+                widen,
+                request,
+                info,
+                grow_cells=self.grow_cells,
+                min_cells=self.min_cells,
+                slack_steps=self.slack_steps,
+            )
+        if banded is None:
+            return selection
+        whole = grow(flagged & image.measured, self.grow_cells) & image.measured & ~banded
+        return banded_selection(
+            selection,
             image,
-            flagged,
-            edge,
-            widen,
+            whole,
+            banded & image.measured,
             request,
-            info,
-            grow_cells=self.grow_cells,
-            min_cells=self.min_cells,
-            slack_steps=self.slack_steps,
+            self.jump_factor,
+            silhouettes=self.silhouettes,
         )
+
+
+@dataclass(frozen=True)
+class EdgeCues:
+    """The cells a rule's cues flag, those only a silhouette or a depth step flagged, and the
+    per-cue counts for the session log."""
+
+    flagged: npt.NDArray[np.bool_]
+    banded: npt.NDArray[np.bool_]
+    info: dict[str, Any]

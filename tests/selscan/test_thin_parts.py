@@ -7,35 +7,15 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from shot_rows import COARSE, FINE, RATIO, no_map, rows_of
 
-from selscan.geometry import points_from_polar
-from selscan.neural_map import NeuralMap
-from selscan.normalize import Normalization
 from selscan.planning import GridOrigin
-from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
-from selscan.strategies.base import MapModel, SelectionRequest
+from selscan.strategies.base import SelectionRequest
 from selscan.strategies.range_image import range_image
 from selscan.strategies.thin_parts import thin_cells, thin_runs
 
-FINE = 0.1
-RATIO = 5
-COARSE = RATIO * FINE
 JUMP = 3.0
-
-
-def rows_of(range_m: np.ndarray, pan0: float = 0.0) -> ScanCloud:
-    """Rows (tilt ``COARSE`` apart) shot every ``FINE`` deg from ``pan0``, serpentine:
-    ``range_m[row, col]`` is the return (NaN: none)."""
-    h, w = range_m.shape
-    pans, tilts, ranges = [], [], []
-    for r in range(h):
-        cols = np.arange(w) if r % 2 == 0 else np.arange(w)[::-1]
-        pans.append(pan0 + cols * FINE)
-        tilts.append(np.full(w, r * COARSE))
-        ranges.append(range_m[r, cols])
-    pan, tilt, rng_m = np.concatenate(pans), np.concatenate(tilts), np.concatenate(ranges)
-    return ScanCloud(FINE, pan, tilt, rng_m, points_from_polar(pan, tilt, rng_m), COARSE)
 
 
 def bar_between_columns(h: int = 7, w: int = 41, col: int = 17) -> np.ndarray:
@@ -43,12 +23,6 @@ def bar_between_columns(h: int = 7, w: int = 41, col: int = 17) -> np.ndarray:
     range_m = np.full((h, w), np.nan)
     range_m[:, col : col + 2] = 0.6
     return range_m
-
-
-def no_map() -> MapModel:
-    nm = NeuralMap(np.zeros((0, 3)), np.zeros((0, 2), np.int64), np.zeros(0, np.int64),
-                   np.zeros(0), 0, 0.0, 0.0, "none")  # fmt: skip
-    return MapModel(nm, Normalization(np.zeros(3), np.ones(3)), np.zeros(0, np.int64))
 
 
 def test_a_bar_between_the_grid_columns_flags_the_cells_it_lies_in() -> None:
