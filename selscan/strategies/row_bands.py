@@ -2,7 +2,7 @@
 
 With ``[coarse] dense_rows`` every coarse row is shot at the fine pan step and a rule reads
 every ``k``-th shot: the coarse grid. The grid's silhouette and depth-step cues flag the coarse
-cells beside an edge, and a cell rescanned with its margin spans a cell and a half each side
+cells beside an edge, and a cell rescanned with its margin spans a coarse cell each side
 of its ray, wherever in the cell the edge lies: on a silhouette half of that is background,
 which returns nothing and costs the head as much as the surface does.
 
@@ -13,17 +13,21 @@ two rows disagree at each fine column it runs along. A **row band** is the box r
 pair:
 
 - a pair along a row: the fine rows of the gaps either side of the row (an edge that crosses
-  a row crosses the gaps next to it), from one coarse cell inside the surface (never past the
-  run of returns: a bar thinner than a cell ends at its other edge) to ``outward_steps``
-  fine steps past the first miss (a depth step has surface on both sides: a cell each way);
+  a row crosses the gaps next to it), from ``inward_cells`` coarse cells inside the surface
+  (never past the run of returns: a bar thinner than that ends at its other edge) to
+  ``outward_steps`` fine steps past the first miss (a depth step has surface on both sides:
+  the inward reach each way);
 - a pair across the rows (same column, neighbouring rows): every fine row between them, plus
-  the gap on the surface's side of the returning row (both gaps for a depth step), and
-  ``along_steps`` fine steps each way along the edge.
+  the inward reach on the surface's side of the returning row (both sides for a depth step),
+  and ``along_steps`` fine steps each way along the edge.
 
-A slanted edge makes pairs of both kinds, so its bands join. The cell inside the surface is
-where a feature's own surface lies: a cue's margin covers it, and on 32 objects a band of 3
-or 4 fine steps lost up to 3 points of feature completeness where one coarse cell lost none
-beyond 1.4 (``docs/experiments.md``, "Row bands").
+A slanted edge makes pairs of both kinds, so its bands join. The inward reach is a cell and a
+half: what a cell's box reached past the edge on average (the cell's ray lies 0 to 1 cell from
+the edge, its box a cell beyond the ray). A feature's own surface lies there, and shorter
+reaches lost it on rounded ends whose features lie two cells in: at one cell the sofa lost 2.6
+points of feature completeness and ``dome:1`` 1.4, at 0.6-0.8 cells up to 5.1
+(``docs/experiments.md``, "Row bands"). What the bands save is the background beyond a
+silhouette and the placing of the edge within its cell.
 
 :func:`row_band_mask` marks the bands on a :class:`~selscan.strategies.band_plan.FineMask`;
 :class:`~selscan.strategies.refine_edges.RefineEdgesStrategy` keeps, of the poses its cells
@@ -54,7 +58,7 @@ IntArray = npt.NDArray[np.int64]
 class BandWidths:
     """How far a row band reaches from its pair (see the module docstring)."""
 
-    inward_cells: float = 1.0
+    inward_cells: float = 1.5
     outward_steps: int = 1
     along_steps: int = 2
 

@@ -50,19 +50,17 @@ def test_a_silhouette_crossing_the_rows_is_banded_a_cell_inside_and_a_step_outsi
     range_m[:, :18] = 0.6  # returns up to fine column 17, misses from 18 on
     fine, mask = band_of(range_m)
     for between in (6, 7, 8, 9):  # the fine rows between coarse rows 1 and 2
-        # inside: a coarse cell (5 fine steps) from 17; outside: one fine step past 18
-        assert marked(fine, mask, between) == list(range(12, 20))
+        # inside: a cell and a half (7.5 fine steps) from 17; outside: a fine step past 18
+        assert marked(fine, mask, between) == list(range(10, 20))
 
 
 def test_a_silhouette_between_two_rows_bands_the_gap_and_the_surface_side() -> None:
     range_m = np.full((6, 41), np.nan)
     range_m[:3] = 0.6  # coarse rows 0..2 return, 3..5 miss: the edge lies between rows 2 and 3
     fine, mask = band_of(range_m)
-    for t in range(5, 15):  # the gap between rows 1 and 2 (surface side) and between 2 and 3
+    for t in range(3, 16):  # a cell and a half inside row 2 (fine row 10), on to row 3
         assert marked(fine, mask, t) == list(range(-2, 43)), t
-    for t in range(16, 20):  # beyond row 3, background: nothing
-        assert marked(fine, mask, t) == [], t
-    for t in range(0, 5):  # two gaps inside the surface: no band there either
+    for t in (*range(0, 3), *range(16, 20)):  # deeper inside, and beyond row 3: nothing
         assert marked(fine, mask, t) == [], t
 
 
@@ -86,11 +84,11 @@ def test_the_inward_reach_stops_at_a_step_but_not_at_an_unshot_cell() -> None:
     range_m[:, 20:] = np.nan  # a silhouette between fine columns 19 and 20 ...
     range_m[:, 17:20] = 0.6  # ... on a ledge three shots wide, a step off the wall behind
     fine, mask = band_of(range_m)
-    # the step's band: a cell each side, clipped to the ledge on its far side (11..19); the
-    # silhouette's: from the ledge's step (17) to a step past the first miss (21)
-    assert marked(fine, mask, 7) == list(range(11, 22))
+    # the step's band: a cell and a half each side, clipped to the ledge on its far side
+    # (9..19); the silhouette's: from the ledge's step (17) to a step past the first miss (21)
+    assert marked(fine, mask, 7) == list(range(9, 22))
     # Only coarse row 1 sees the edge, and it was not shot at fine columns 12..16: an unshot
-    # cell may hold surface, so the band still reaches a whole cell in (14), not 17.
+    # cell may hold surface, so the band still reaches a cell and a half in (12), not 17.
     range_m = np.full((5, 41), 0.6)
     range_m[1, 20:] = np.nan
     rows = rows_of(range_m)
@@ -102,14 +100,14 @@ def test_the_inward_reach_stops_at_a_step_but_not_at_an_unshot_cell() -> None:
     fine = FineMask(SelectionRequest(ORIGIN, None, FINE, MARGIN), pan[grid.measured],
                     tilt[grid.measured])  # fmt: skip
     mask = row_band_mask(rows, grid, fine, JUMP)
-    assert marked(fine, mask, 2) == list(range(14, 43))
+    assert marked(fine, mask, 2) == list(range(12, 43))
 
 
 def test_a_depth_step_is_banded_a_cell_to_each_side() -> None:
     range_m = np.full((5, 41), 1.2)
     range_m[:, :20] = 0.6  # a step between fine columns 19 and 20
     fine, mask = band_of(range_m)
-    assert marked(fine, mask, 7) == list(range(14, 26))
+    assert marked(fine, mask, 7) == list(range(12, 28))
 
 
 def test_a_smooth_surface_has_no_band() -> None:
@@ -139,15 +137,16 @@ def select(range_m: np.ndarray, **options: object) -> tuple[Selection, Selection
 
 def test_refine_edges_spends_fewer_rays_on_a_silhouette_and_keeps_the_edge() -> None:
     range_m = np.full((9, 61), np.nan)
-    range_m[:, :28] = 0.6  # edge between fine columns 27 and 28, off the grid's columns
+    range_m[:, :26] = 0.6  # edge between fine columns 25 (a grid column) and 26
     banded, whole, _ = select(range_m)
     kept, full = plan_poses(banded), plan_poses(whole)
+    assert {p for p, _ in full} == set(range(20, 30))  # the hit cell 25 and its margin
     assert kept < full
     assert banded.info["row_bands"]["poses_after"] < banded.info["row_bands"]["poses_before"]
     for t in range(5, 35):  # every fine row between the first and the last coarse row
-        for p in range(23, 30):  # a cell inside the edge, a step beyond the first miss
+        for p in range(20, 28):  # inside, as far as the cell's box; a step past the miss
             assert (p, t) in kept, (p, t)
-    assert not any(p >= 30 for p, _ in kept)  # nothing farther out than that step
+    assert not any(p >= 28 for p, _ in kept)  # nothing farther out than that step
     assert [r.roi_id for r in banded.rois] == [r.roi_id for r in whole.rois]
 
 
