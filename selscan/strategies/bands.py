@@ -48,12 +48,18 @@ class RefineBandsStrategy(RefineCurvatureStrategy):
     band_across: int = 3
     cell_fine_steps: int = 2
     curvature: bool = True
+    row_bands: bool = False
     name: str = "refine_bands"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if min(self.band_along, self.band_across, self.cell_fine_steps) < 0:
             raise ValueError("band_along, band_across and cell_fine_steps must be >= 0")
+        if self.row_bands:
+            raise ValueError(
+                "refine_bands cuts its own bands between the coarse grid's samples; row_bands "
+                "is an option of refine_edges, refine_curvature, gng_curvature"
+            )
         if self.directed_margin:
             raise ValueError(
                 "refine_bands widens its bands in fine steps and has no margin to direct; "

@@ -130,7 +130,8 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
     def select(self, scan: ScanCloud, model: MapModel, request: SelectionRequest) -> Selection:
         """Edge cells plus the isolated curvature cells of the map's Voronoi regions."""
         image = range_image(scan)
-        flagged, info = self.edge_cells(image, request.row_shots, request.probe_shots)
+        cues = self.cue_cells(image, request.row_shots, request.probe_shots)
+        flagged, info = cues.flagged, cues.info
         curved = np.zeros(image.shape, dtype=bool)
         map_info: dict[str, float] = {}
         if model.neural_map.size >= 4 and model.trained_on.size:
@@ -148,4 +149,5 @@ class GngCurvatureStrategy(RefineEdgesStrategy):
         info["cues"]["curvature"] = int(isolated.sum())
         info["cues"]["curvature_near_edges"] = int((curved & ~isolated).sum())
         info["map"] = map_info
-        return self.plan_cells(scan, image, flagged | isolated, request, info)
+        banded = self.bandable(cues, request)
+        return self.plan_cells(scan, image, flagged | isolated, request, info, banded=banded)

@@ -71,8 +71,13 @@ class RefineEdgesStrategy(RangeCueOptions):
         """Regions of discontinuous cells at any level (``model`` is not used)."""
         image = range_image(scan)
         cues = self.cue_cells(image, request.row_shots, request.probe_shots)
-        banded = cues.banded if self.row_bands and request.row_shots is not None else None
+        banded = self.bandable(cues, request)
         return self.plan_cells(scan, image, cues.flagged, request, cues.info, banded=banded)
+
+    def bandable(self, cues: EdgeCues, request: SelectionRequest) -> npt.NDArray[np.bool_] | None:
+        """The cells :meth:`plan_cells` may rescan in row bands: ``cues.banded`` where
+        ``row_bands`` is on and the request brings the rows, else None."""
+        return cues.banded if self.row_bands and request.row_shots is not None else None
 
     def edge_cells(
         self,

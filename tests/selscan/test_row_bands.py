@@ -228,3 +228,18 @@ def test_trim_plan_keeps_order_ids_and_empties_what_it_takes_whole() -> None:
     coarse = Plan((PlannedWindow(0, ScanWindow(0.0, 1.0, 0.0, 1.0, 0.5, 0.5)),), (0,))
     with pytest.raises(ValueError, match="not on the fine grid"):
         trim_plan(coarse, fine, everything)
+
+
+def test_the_curvature_rules_band_too_and_refine_bands_refuses_the_option() -> None:
+    range_m = np.full((9, 61), np.nan)
+    range_m[:, :26] = 0.6
+    rows = rows_of(range_m)
+    grid = rows.every_nth_column(RATIO, 0.0)
+    request = SelectionRequest(ORIGIN, None, FINE, MARGIN, row_shots=rows)
+    for name in ("refine_curvature", "gng_curvature"):
+        on = make_strategy(name).select(grid, no_map(), request)
+        off = make_strategy(name, {"row_bands": False}).select(grid, no_map(), request)
+        assert plan_poses(on) < plan_poses(off), name
+        assert on.info["row_bands"]["poses_after"] < on.info["row_bands"]["poses_before"]
+    with pytest.raises(ValueError, match="row_bands is an option of refine_edges"):
+        make_strategy("refine_bands", {"row_bands": True})
