@@ -211,3 +211,21 @@ def test_only_the_first_level_is_handed_the_rows(
     assert first[1] is not None
     assert later  # the second level selected on the first level's clouds, without rows
     assert all(rows is None for _, rows in later)
+
+
+def test_row_bands_rescan_fewer_poses_for_the_same_regions(tmp_path: Path) -> None:
+    """The rule places the door's silhouettes and steps by the dense rows (``row_bands``, on by
+    default): the same regions, fewer fine rays, less head time."""
+    banded, whole = tmp_path / "banded", tmp_path / "whole"
+    m_banded = _run(banded)
+    m_whole = _run(whole, roi__options={"row_bands": False})
+    plans = [_plan(out) for out in (banded, whole)]
+    assert [(r["roi_id"], r["value"]) for r in plans[0]["rois"]] == [
+        (r["roi_id"], r["value"]) for r in plans[1]["rois"]
+    ]
+    assert plans[0]["rays"] < plans[1]["rays"]
+    fine = [
+        sum(r["device_seconds"] for r in m["stages"]["fine_scanning"].values())
+        for m in (m_banded, m_whole)
+    ]
+    assert fine[0] < fine[1]
