@@ -149,8 +149,11 @@ def row_band_mask(
     reach = w.inward_cells * grid.pan_step_deg
     r, c = np.nonzero((step | here)[:, :-1])
     inner = np.maximum(pan[c] - reach, pan[first[r, c]])  # into the run the return at j ends
-    outer = np.where(step[r, c], np.minimum(pan[c + 1] + reach, pan[last[r, c + 1]]), 0.0)
-    outer = np.where(step[r, c], outer, pan[c + 1] + out_pan)
+    # a step: into the run the return at j + 1 starts; a silhouette: a step past the miss
+    # (``last`` is -1 at a miss: its pan is read and not used)
+    outer = np.where(
+        step[r, c], np.minimum(pan[c + 1] + reach, pan[last[r, c + 1]]), pan[c + 1] + out_pan
+    )
     band.add_boxes(inner, outer, tilt[r] - gap, tilt[r] + gap)
     r, c = np.nonzero(there[:, :-1])
     band.add_boxes(
@@ -169,9 +172,7 @@ def row_band_mask(
     r, c = np.nonzero((step | here)[:-1])
     inner = np.maximum(tilt[r] - reach, tilt[below[r, c]])  # into the run row i ends
     outer = np.where(
-        step[r, c],
-        np.minimum(tilt[r + 1] + reach, tilt[above[np.minimum(r + 1, h - 1), c]]),
-        tilt[r + 1],
+        step[r, c], np.minimum(tilt[r + 1] + reach, tilt[above[r + 1, c]]), tilt[r + 1]
     )
     band.add_boxes(pan[c] - along, pan[c] + along, inner, outer)
     r, c = np.nonzero(there[:-1])
