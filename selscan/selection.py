@@ -36,6 +36,8 @@ be added without touching the controller (``register_strategy``). Shipped strate
 
 from __future__ import annotations
 
+import dataclasses
+import typing
 from collections.abc import Callable
 from typing import Any
 
@@ -91,7 +93,30 @@ def make_strategy(name: str, options: dict[str, Any] | None = None) -> Selection
         raise ValueError(
             f"unknown ROI strategy {name!r}; available: {', '.join(available_strategies())}"
         )
+    factory = _REGISTRY[name]
+    wrong = _mistyped_options(factory, options or {})
+    if wrong:
+        raise ValueError(f"ROI strategy {name!r}: bad options: {'; '.join(wrong)}")
     try:
-        return _REGISTRY[name](**(options or {}))
+        return factory(**(options or {}))
     except TypeError as err:
         raise ValueError(f"ROI strategy {name!r}: bad options {options!r}: {err}") from err
+
+
+def _mistyped_options(factory: StrategyFactory, options: dict[str, Any]) -> list[str]:
+    """What is wrong with the options' types, for a dataclass strategy's bool, int and float
+    fields: nothing is coerced, so ``row_bands = "false"`` (truthy) or ``max_scale = 2.5``
+    is named instead of run. Other factories check their own options."""
+    if not (isinstance(factory, type) and dataclasses.is_dataclass(factory)):
+        return []
+    hints = typing.get_type_hints(factory)
+    wrong: list[str] = []
+    for key, value in options.items():
+        kind = hints.get(key)
+        if kind is bool and not isinstance(value, bool):
+            wrong.append(f"{key} must be true or false, not {value!r}")
+        elif kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+            wrong.append(f"{key} must be a whole number, not {value!r}")
+        elif kind is float and (isinstance(value, bool) or not isinstance(value, int | float)):
+            wrong.append(f"{key} must be a number, not {value!r}")
+    return wrong

@@ -110,6 +110,15 @@ def test_round_trip_through_json():
             "[driver]\noptions = { baudrate = nan }\n",
             "driver.options.baudrate must be a string, an integer, a finite number",
         ),
+        (
+            '[roi]\noptions = { row_bands = "false" }\n',
+            "ROI strategy 'refine_edges': bad options: row_bands must be true or false, "
+            "not 'false'",
+        ),
+        (
+            "[roi]\noptions = { max_scale = 2.5 }\n",
+            "bad options: max_scale must be a whole number, not 2.5",
+        ),
     ],
 )
 def test_values_of_the_wrong_type_are_refused_not_coerced(

@@ -71,6 +71,30 @@ def test_registry_names_and_errors():
         register_strategy("paper", PaperStrategy)
 
 
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"row_bands": "false"}, "row_bands must be true or false, not 'false'"),
+        ({"thin_parts": 0}, "thin_parts must be true or false, not 0"),
+        ({"max_scale": 2.5}, "max_scale must be a whole number, not 2.5"),
+        ({"grow_cells": True}, "grow_cells must be a whole number, not True"),
+        ({"jump_factor": "3"}, "jump_factor must be a number, not '3'"),
+        ({"crease_deg": False}, "crease_deg must be a number, not False"),
+    ],
+)
+def test_a_strategy_option_of_the_wrong_type_is_named_not_coerced(
+    options: dict[str, object], message: str
+) -> None:
+    with pytest.raises(ValueError, match=f"ROI strategy 'refine_edges': bad options: {message}"):
+        make_strategy("refine_edges", options)
+
+
+def test_options_of_the_right_type_pass_and_an_integer_is_a_number() -> None:
+    rule = make_strategy("refine_edges", {"crease_deg": 40, "row_bands": False, "max_scale": 2})
+    assert rule.crease_deg == 40
+    assert make_strategy("refine_curvature", {"max_growth": float("inf")})
+
+
 def test_strategies_package_lists_every_module():
     import selscan.strategies as package
 
