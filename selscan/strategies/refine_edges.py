@@ -30,7 +30,7 @@ from selscan.strategies.hidden_parts import hidden_cells
 from selscan.strategies.range_cue_options import RangeCueOptions
 from selscan.strategies.range_cues import range_cues
 from selscan.strategies.range_image import RangeImage, range_image
-from selscan.strategies.row_bands import banded_selection
+from selscan.strategies.row_bands import RowBands, banded_selection
 from selscan.strategies.scaled_creases import crease_directions, scaled_crease_cells
 from selscan.strategies.thin_parts import thin_cells
 
@@ -188,15 +188,8 @@ class RefineEdgesStrategy(RangeCueOptions):
         if banded is None:
             return selection
         whole = grow(flagged & image.measured, self.grow_cells) & image.measured & ~banded
-        return banded_selection(
-            selection,
-            image,
-            whole,
-            banded & image.measured,
-            request,
-            self.jump_factor,
-            silhouettes=self.silhouettes,
-        )
+        rule = RowBands(self.jump_factor, self.silhouettes)
+        return banded_selection(selection, image, whole, banded & image.measured, request, rule)
 
 
 @dataclass(frozen=True)

@@ -55,14 +55,20 @@ IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True)
-class BandWidths:
-    """How far a row band reaches from its pair (see the module docstring)."""
+class RowBands:
+    """How a rule bands its edges: what it calls a depth step (``jump_factor``) and whether it
+    flags silhouettes, as its own cues do, and how far a band reaches from its pair (see the
+    module docstring)."""
 
+    jump_factor: float = 3.0
+    silhouettes: bool = True
     inward_cells: float = 1.5
     outward_steps: int = 1
     along_steps: int = 2
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.jump_factor) and self.jump_factor > 1.0):
+            raise ValueError(f"jump_factor must be a number above 1, got {self.jump_factor}")
         if not (math.isfinite(self.inward_cells) and self.inward_cells >= 0):
             raise ValueError(f"inward_cells must be >= 0, got {self.inward_cells}")
         if self.outward_steps < 0 or self.along_steps < 0:
@@ -103,17 +109,11 @@ def _runs(hit: BoolArray, apart: BoolArray) -> tuple[IntArray, IntArray]:
 
 
 def row_band_mask(
-    row_shots: ScanCloud,
-    grid: RangeImage,
-    fine: FineMask,
-    jump_factor: float,
-    *,
-    silhouettes: bool = True,
-    widths: BandWidths | None = None,
+    row_shots: ScanCloud, grid: RangeImage, fine: FineMask, rule: RowBands | None = None
 ) -> BoolArray:
     """The fine positions of ``fine`` inside a row band of ``row_shots`` (module docstring).
 
-    A band reaches inside the surface by ``widths.inward_cells`` coarse cells, but never past
+    A band reaches inside the surface by ``rule.inward_cells`` coarse cells, but never past
     the run of returns it starts in (a bar thinner than a cell ends at its other edge).
 
     Parameters
@@ -124,10 +124,11 @@ def row_band_mask(
         The coarse grid the rule read (its steps set the inward reach and what a step is).
     fine
         The level's fine grid (its steps and extent); the result has its shape.
-    jump_factor, silhouettes
-        The rule's depth-step factor and whether it flags silhouettes.
+    rule
+        The rule's depth-step factor, whether it flags silhouettes, and the reaches (default:
+        :class:`RowBands`' defaults).
     """
-    w = widths or BandWidths()
+    w = rule or RowBands()
     # The rows' tilt spacing is the grid's: say so, in case the cloud does not.
     rows = range_image(replace(row_shots, tilt_step_deg=grid.tilt_step_deg))
     band = fine.empty_like()
@@ -142,7 +143,7 @@ def row_band_mask(
 
     # Along a row: the pair (j, j + 1) at the grid's spacing.
     step, here, there = _pair_kinds(
-        rows, 0, 1, jump_factor, math.radians(grid.pan_step_deg), silhouettes
+        rows, 0, 1, w.jump_factor, math.radians(grid.pan_step_deg), w.silhouettes
     )
     open_ = rows.hit | ~rows.measured  # an unshot cell may hold surface: no run ends there
     first, last = _runs(open_, step)
@@ -164,7 +165,7 @@ def row_band_mask(
     )
     # Across the rows: the pair (i, i + 1) at one column, at the rows' own spacing.
     step, here, there = _pair_kinds(
-        rows, 1, 0, jump_factor, math.radians(rows.tilt_step_deg), silhouettes
+        rows, 1, 0, w.jump_factor, math.radians(rows.tilt_step_deg), w.silhouettes
     )
     below, above = _runs(open_.T, step.T)
     below, above = below.T, above.T
@@ -191,10 +192,7 @@ def banded_selection(
     whole: BoolArray,
     banded: BoolArray,
     request: SelectionRequest,
-    jump_factor: float,
-    *,
-    silhouettes: bool = True,
-    widths: BandWidths | None = None,
+    rule: RowBands | None = None,
 ) -> Selection:
     """``selection`` (planned on the cells of ``grid``) less the poses only ``banded`` cells
     wanted outside every row band of ``request.row_shots``.
@@ -209,7 +207,7 @@ def banded_selection(
         return selection
     pan, tilt = cell_poses(grid)
     fine = FineMask(request, pan[grid.measured], tilt[grid.measured])
-    bands = row_band_mask(rows, grid, fine, jump_factor, silhouettes=silhouettes, widths=widths)
+    bands = row_band_mask(rows, grid, fine, rule)
     half_p = grid.pan_step_deg / 2 + request.margin_deg + fine.fine_pan / 2
     half_t = grid.tilt_step_deg / 2 + request.margin_deg + fine.fine_tilt / 2
     p, t = pan[banded], tilt[banded]

@@ -15,7 +15,7 @@ from selscan.selection import make_strategy
 from selscan.strategies.band_plan import FineMask, cell_poses, trim_plan
 from selscan.strategies.base import Selection, SelectionRequest
 from selscan.strategies.range_image import range_image
-from selscan.strategies.row_bands import BandWidths, row_band_mask
+from selscan.strategies.row_bands import RowBands, row_band_mask
 from selscan.sweep_plan import FineGrid
 from selscan.windows import ScanWindow
 
@@ -25,14 +25,14 @@ MARGIN = COARSE / 2
 GRID = FineGrid(0.0, 0.0, FINE, FINE)
 
 
-def band_of(range_m: np.ndarray, widths: BandWidths | None = None) -> tuple[FineMask, np.ndarray]:
+def band_of(range_m: np.ndarray, rule: RowBands | None = None) -> tuple[FineMask, np.ndarray]:
     """The fine mask and the row bands of rows shot over ``range_m``."""
     rows = rows_of(range_m)
     grid = range_image(rows.every_nth_column(RATIO, 0.0))
     pan, tilt = cell_poses(grid)
     request = SelectionRequest(ORIGIN, None, FINE, MARGIN)
     fine = FineMask(request, pan[grid.measured], tilt[grid.measured])
-    return fine, row_band_mask(rows, grid, fine, JUMP, widths=widths)
+    return fine, row_band_mask(rows, grid, fine, rule or RowBands(JUMP))
 
 
 def marked(fine: FineMask, mask: np.ndarray, tilt_index: int) -> list[int]:
@@ -74,7 +74,7 @@ def test_a_bar_thinner_than_a_cell_is_banded_to_its_own_width() -> None:
 def test_a_bar_along_a_row_is_banded_to_its_own_rows_at_any_reach() -> None:
     range_m = np.full((9, 41), np.nan)
     range_m[4] = 0.6  # a rail that only coarse row 4 (fine row 20) hits
-    fine, mask = band_of(range_m, BandWidths(inward_cells=2.0))
+    fine, mask = band_of(range_m, RowBands(JUMP, inward_cells=2.0))
     rows = [t + fine.t0 for t in range(mask.shape[0]) if mask[t].any()]
     assert rows == list(range(15, 26))  # the gaps either side of the rail, not two cells
 
@@ -99,7 +99,7 @@ def test_the_inward_reach_stops_at_a_step_but_not_at_an_unshot_cell() -> None:
     pan, tilt = cell_poses(grid)
     fine = FineMask(SelectionRequest(ORIGIN, None, FINE, MARGIN), pan[grid.measured],
                     tilt[grid.measured])  # fmt: skip
-    mask = row_band_mask(rows, grid, fine, JUMP)
+    mask = row_band_mask(rows, grid, fine, RowBands(JUMP))
     assert marked(fine, mask, 2) == list(range(12, 43))
 
 
@@ -116,11 +116,13 @@ def test_a_smooth_surface_has_no_band() -> None:
     assert not mask.any()
 
 
-def test_the_widths_are_checked() -> None:
+def test_the_band_rule_is_checked() -> None:
     with pytest.raises(ValueError, match="inward_cells"):
-        BandWidths(inward_cells=-1.0)
+        RowBands(inward_cells=-1.0)
     with pytest.raises(ValueError, match="outward_steps"):
-        BandWidths(outward_steps=-1)
+        RowBands(outward_steps=-1)
+    with pytest.raises(ValueError, match="jump_factor"):
+        RowBands(jump_factor=1.0)
 
 
 def select(range_m: np.ndarray, **options: object) -> tuple[Selection, Selection, ScanCloud]:
