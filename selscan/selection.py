@@ -37,9 +37,12 @@ be added without touching the controller (``register_strategy``). Shipped strate
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import typing
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 from selscan.strategies.bands import RefineBandsStrategy
 from selscan.strategies.base import SelectionStrategy
@@ -109,14 +112,18 @@ def _mistyped_options(factory: StrategyFactory, options: dict[str, Any]) -> list
     is named instead of run. Other factories check their own options."""
     if not (isinstance(factory, type) and dataclasses.is_dataclass(factory)):
         return []
-    hints = typing.get_type_hints(factory)
+    try:
+        hints = typing.get_type_hints(factory)
+    except (NameError, TypeError):  # a plug-in's annotation names a type only type checkers see
+        return []
     wrong: list[str] = []
     for key, value in options.items():
         kind = hints.get(key)
-        if kind is bool and not isinstance(value, bool):
+        flag = isinstance(value, bool | np.bool_)
+        if kind is bool and not flag:
             wrong.append(f"{key} must be true or false, not {value!r}")
-        elif kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+        elif kind is int and (flag or not isinstance(value, numbers.Integral)):
             wrong.append(f"{key} must be a whole number, not {value!r}")
-        elif kind is float and (isinstance(value, bool) or not isinstance(value, int | float)):
+        elif kind is float and (flag or not isinstance(value, numbers.Real)):
             wrong.append(f"{key} must be a number, not {value!r}")
     return wrong

@@ -141,9 +141,12 @@ def window_span(fine: FineMask, window: ScanWindow) -> tuple[int, int, int, int]
     return r_lo, r_hi, c_lo, c_hi
 
 
-def trim_plan(plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_]) -> Plan:
+def trim_plan(
+    plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_], min_window_points: int = 1
+) -> Plan:
     """``plan`` with only the poses ``keep`` marks (positions outside the mask are kept), each
-    region's rest cut into rectangles again; a region left with none is ``empty``.
+    region's rest cut into rectangles again, those under ``min_window_points`` left out (and
+    counted in ``skipped_small``, as the planner does); a region left with none is ``empty``.
 
     Raises
     ------
@@ -154,6 +157,7 @@ def trim_plan(plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_]) -> Plan:
     windows: list[PlannedWindow] = []
     roi_points: dict[int, int] = {}
     empty = list(plan.empty)
+    skipped = plan.skipped_small
     rois = list(dict.fromkeys(pw.roi_id for pw in plan.windows))
     for roi in rois:
         spans = []
@@ -179,10 +183,12 @@ def trim_plan(plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_]) -> Plan:
             inside
         ]
         local &= allowed
-        own = [
-            PlannedWindow(roi, fine.window(r0 + a, r0 + b, c0 + c, c0 + d))
-            for a, b, c, d in mask_rectangles(local)
-        ]
+        own: list[PlannedWindow] = []
+        for a, b, c, d in mask_rectangles(local):
+            if (b - a + 1) * (d - c + 1) < min_window_points:
+                skipped += 1
+                continue
+            own.append(PlannedWindow(roi, fine.window(r0 + a, r0 + b, c0 + c, c0 + d)))
         if not own:
             empty.append(roi)
             continue
@@ -191,7 +197,7 @@ def trim_plan(plan: Plan, fine: FineMask, keep: npt.NDArray[np.bool_]) -> Plan:
     return Plan(
         tuple(windows),
         plan.order,
-        skipped_small=plan.skipped_small,
+        skipped_small=skipped,
         over_budget=plan.over_budget,
         empty=tuple(empty),
         roi_points=roi_points,

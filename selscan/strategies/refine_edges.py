@@ -189,7 +189,13 @@ class RefineEdgesStrategy(RangeCueOptions):
             return selection
         whole = grow(flagged & image.measured, self.grow_cells) & image.measured & ~banded
         rule = RowBands(self.jump_factor, self.silhouettes)
-        return banded_selection(selection, image, whole, banded & image.measured, request, rule)
+        reach = request.margin_deg
+        if self.directed_margin:  # its slack reaches every edge cell's every side
+            fine = max(request.fine_step_deg, request.fine_tilt_step_deg or 0.0)
+            reach = max(reach, self.slack_steps * fine)
+        return banded_selection(
+            selection, image, whole, banded & image.measured, request, rule, reach_deg=reach
+        )
 
 
 @dataclass(frozen=True)

@@ -193,14 +193,19 @@ def banded_selection(
     banded: BoolArray,
     request: SelectionRequest,
     rule: RowBands | None = None,
+    *,
+    reach_deg: float | None = None,
 ) -> Selection:
     """``selection`` (planned on the cells of ``grid``) less the poses only ``banded`` cells
     wanted outside every row band of ``request.row_shots``.
 
     ``whole``: the cells to keep whole (every planned cell another cue flagged); each keeps
-    its box, the cell plus the request's margin. A banded cell whose box holds no band (an
-    edge the rows do not place: a slope the grid calls a step that no two neighbouring shots
-    do) is kept whole too. Regions, their order and ids stay those of ``selection``.
+    its box, the cell plus ``reach_deg`` (how far the plan reaches past a cell: by default the
+    request's margin; a directed margin's slack may reach farther). A banded cell whose box
+    holds no band, its own or a neighbour's (an edge the rows do not place: a slope the grid
+    calls a step that no two neighbouring shots do), is kept whole too. Regions, their order
+    and ids stay those of ``selection``; a rectangle left smaller than the request's
+    ``min_window_points`` is dropped, as the planner drops one (``skipped_small``).
     """
     rows = request.row_shots
     if rows is None or not banded.any() or not selection.plan.windows:
@@ -208,8 +213,9 @@ def banded_selection(
     pan, tilt = cell_poses(grid)
     fine = FineMask(request, pan[grid.measured], tilt[grid.measured])
     bands = row_band_mask(rows, grid, fine, rule)
-    half_p = grid.pan_step_deg / 2 + request.margin_deg + fine.fine_pan / 2
-    half_t = grid.tilt_step_deg / 2 + request.margin_deg + fine.fine_tilt / 2
+    reach = request.margin_deg if reach_deg is None else reach_deg
+    half_p = grid.pan_step_deg / 2 + reach + fine.fine_pan / 2
+    half_t = grid.tilt_step_deg / 2 + reach + fine.fine_tilt / 2
     p, t = pan[banded], tilt[banded]
     unplaced = ~fine.boxes_holding(bands, p - half_p, p + half_p, t - half_t, t + half_t)
     keep = fine.empty_like()
@@ -217,7 +223,7 @@ def banded_selection(
     keep.add_boxes(
         pan[cells] - half_p, pan[cells] + half_p, tilt[cells] - half_t, tilt[cells] + half_t
     )
-    plan = trim_plan(selection.plan, fine, bands | keep.mask)
+    plan = trim_plan(selection.plan, fine, bands | keep.mask, request.min_window_points)
     info = {
         **selection.info,
         "row_bands": {

@@ -245,3 +245,39 @@ def test_the_curvature_rules_band_too_and_refine_bands_refuses_the_option() -> N
         assert on.info["row_bands"]["poses_after"] < on.info["row_bands"]["poses_before"]
     with pytest.raises(ValueError, match="row_bands is an option of refine_edges"):
         make_strategy("refine_bands", {"row_bands": True})
+
+
+@pytest.mark.parametrize(("margin", "slack"), [(MARGIN, 3), (0.0, 1), (0.0, 3)])
+def test_a_directed_margins_slack_keeps_a_crease_whole(margin: float, slack: int) -> None:
+    """A roof ridge (a crease: never banded) and a silhouette far from it: with
+    ``directed_margin`` every edge cell gets ``slack_steps`` fine steps all round, which can
+    reach past the margin, and the ridge keeps all of them."""
+    pan = np.arange(101) * FINE
+    range_m = 0.6 + 0.002 * np.abs(pan - 3.0)[None, :].repeat(9, axis=0)
+    range_m[:, 85:] = np.nan  # the silhouette, so that the bands run
+    rows = rows_of(range_m)
+    grid = rows.every_nth_column(RATIO, 0.0)
+    request = SelectionRequest(ORIGIN, None, FINE, margin, row_shots=rows)
+    options = {"crease_deg": 10.0, "directed_margin": True, "slack_steps": slack}
+    banded = make_strategy("refine_edges", options).select(grid, no_map(), request)
+    whole = make_strategy("refine_edges", {**options, "row_bands": False}).select(
+        grid, no_map(), request
+    )
+    assert banded.info["row_bands"]["banded_cells"] > 0
+    ridge = {(p, t) for p, t in plan_poses(whole) if p < 60}
+    assert ridge
+    assert ridge <= plan_poses(banded)
+
+
+def test_trim_plan_leaves_out_rectangles_under_the_minimum_and_counts_them() -> None:
+    a = ScanWindow(0.0, 1.0, 0.0, 0.4, FINE, FINE)
+    plan = Plan((PlannedWindow(3, a),), (3,), skipped_small=2)
+    fine = FineMask(SelectionRequest(ORIGIN, None, FINE), np.array([0.0, 1.0]),
+                    np.array([0.0, 0.4]))  # fmt: skip
+    keep = fine.empty_like()
+    keep.add_boxes(
+        np.array([0.0, 0.5]), np.array([0.1, 1.0]), np.array([0.0, 0.0]), np.array([0.0, 0.4])
+    )  # fmt: skip  (2 poses, then 6 x 5)
+    trimmed = trim_plan(plan, fine, keep.mask, min_window_points=4)
+    assert [pw.window for pw in trimmed.windows] == [ScanWindow(0.5, 1.0, 0.0, 0.4, FINE, FINE)]
+    assert trimmed.skipped_small == 3

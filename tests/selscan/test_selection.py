@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
 
+import selscan.selection as selection_module
 from selscan.geometry import points_from_polar
 from selscan.gng import GNGParams, train_gng
 from selscan.merge import inside_windows
@@ -17,6 +20,9 @@ from selscan.scan_cloud import ScanCloud
 from selscan.selection import available_strategies, make_strategy, register_strategy
 from selscan.strategies.base import MapModel, SelectionRequest
 from selscan.strategies.paper import PaperStrategy
+
+if TYPE_CHECKING:  # only type checkers see this name: get_type_hints cannot resolve it
+    from selscan.strategies.base import Selection as _HiddenRequest
 
 
 def bumpy_raster(step: float = 1.0) -> ScanCloud:
@@ -103,3 +109,37 @@ def test_strategies_package_lists_every_module():
     listed = set(re.findall(r":mod:`selscan\.strategies\.(\w+)`", package.__doc__ or ""))
     assert modules - listed == set(), "add them to selscan/strategies/__init__.py's docstring"
     assert listed - modules == set(), "the docstring names modules that do not exist"
+
+
+def test_numpy_scalars_are_options_of_their_kind() -> None:
+    rule = make_strategy(
+        "refine_edges",
+        {"max_scale": np.int64(3), "crease_deg": np.float32(40.0), "row_bands": np.False_},
+    )
+    assert rule.max_scale == 3
+    with pytest.raises(ValueError, match="max_scale must be a whole number"):
+        make_strategy("refine_edges", {"max_scale": np.float64(2.5)})
+
+
+def test_a_plug_in_whose_annotations_name_type_checking_imports_still_builds() -> None:
+    """``typing.get_type_hints`` cannot resolve a name imported under ``TYPE_CHECKING``: the
+    type check steps aside and the plug-in checks its own options."""
+    register_strategy("hinted_rule_for_test", _HintedRule)
+    try:
+        rule = make_strategy("hinted_rule_for_test", {"size": 2})
+        assert isinstance(rule, _HintedRule)
+        assert rule.size == 2
+    finally:
+        del selection_module._REGISTRY["hinted_rule_for_test"]
+
+
+@dataclass(frozen=True)
+class _HintedRule:
+    """A plug-in rule whose field names a type only type checkers import."""
+
+    hint: _HiddenRequest | None = None
+    size: int = 1
+    name: str = "hinted"
+
+    def select(self, scan: Any, model: Any, request: Any) -> Any:
+        raise NotImplementedError
