@@ -134,11 +134,33 @@ class FineMask:
 def window_span(fine: FineMask, window: ScanWindow) -> tuple[int, int, int, int]:
     """(row_lo, row_hi, col_lo, col_hi) of a window of the fine grid, inclusive, in the mask's
     indices (they may fall outside it)."""
-    c_lo = round((window.pan_min_deg - fine.origin.pan_deg) / fine.fine_pan) - fine.p0
-    c_hi = round((window.pan_max_deg - fine.origin.pan_deg) / fine.fine_pan) - fine.p0
-    r_lo = round((window.tilt_min_deg - fine.origin.tilt_deg) / fine.fine_tilt) - fine.t0
-    r_hi = round((window.tilt_max_deg - fine.origin.tilt_deg) / fine.fine_tilt) - fine.t0
-    return r_lo, r_hi, c_lo, c_hi
+    rows, cols = fine.pose_index(
+        np.array([window.pan_min_deg, window.pan_max_deg]),
+        np.array([window.tilt_min_deg, window.tilt_max_deg]),
+    )
+    return int(rows[0]), int(rows[1]), int(cols[0]), int(cols[1])
+
+
+def mask_windows(
+    fine: FineMask,
+    mask: npt.NDArray[np.bool_],
+    row0: int,
+    col0: int,
+    roi_id: int,
+    min_window_points: int,
+) -> tuple[list[PlannedWindow], int]:
+    """The windows of region ``roi_id`` that cover ``mask`` (a part of ``fine``'s grid whose
+    cell (0, 0) is ``fine``'s (``row0``, ``col0``)), cut into rectangles, and how many were
+    left out for holding fewer than ``min_window_points`` poses (as the planner leaves them)."""
+    own: list[PlannedWindow] = []
+    skipped = 0
+    for r_lo, r_hi, c_lo, c_hi in mask_rectangles(mask):
+        if (r_hi - r_lo + 1) * (c_hi - c_lo + 1) < min_window_points:
+            skipped += 1
+            continue
+        window = fine.window(row0 + r_lo, row0 + r_hi, col0 + c_lo, col0 + c_hi)
+        own.append(PlannedWindow(roi_id, window))
+    return own, skipped
 
 
 def trim_plan(
@@ -183,12 +205,8 @@ def trim_plan(
             inside
         ]
         local &= allowed
-        own: list[PlannedWindow] = []
-        for a, b, c, d in mask_rectangles(local):
-            if (b - a + 1) * (d - c + 1) < min_window_points:
-                skipped += 1
-                continue
-            own.append(PlannedWindow(roi, fine.window(r0 + a, r0 + b, c0 + c, c0 + d)))
+        own, small = mask_windows(fine, local, r0, c0, roi, min_window_points)
+        skipped += small
         if not own:
             empty.append(roi)
             continue
@@ -271,13 +289,11 @@ def plan_mask(
         if box is None:
             empty.append(roi_id)
             continue
-        own: list[PlannedWindow] = []
-        for r_lo, r_hi, c_lo, c_hi in mask_rectangles(labels[box] == label):
-            if (r_hi - r_lo + 1) * (c_hi - c_lo + 1) < request.min_window_points:
-                skipped += 1
-                continue
-            r, c = box[0].start, box[1].start
-            own.append(PlannedWindow(roi_id, fine.window(r + r_lo, r + r_hi, c + c_lo, c + c_hi)))
+        part = labels[box] == label
+        own, small = mask_windows(
+            fine, part, box[0].start, box[1].start, roi_id, request.min_window_points
+        )
+        skipped += small
         n = sum(w.window.n_points for w in own)
         if not own:
             empty.append(roi_id)

@@ -188,7 +188,7 @@ class RefineEdgesStrategy(RangeCueOptions):
         if banded is None:
             return selection
         whole = grow(flagged & image.measured, self.grow_cells) & image.measured & ~banded
-        rule = RowBands(self.jump_factor, self.silhouettes)
+        rule = RowBands(self.cue_params())
         reach = request.margin_deg
         if self.directed_margin:  # its slack reaches every edge cell's every side
             fine = max(request.fine_step_deg, request.fine_tilt_step_deg or 0.0)

@@ -38,7 +38,7 @@ curvature): the bands only ever take poses away.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -46,7 +46,7 @@ import numpy.typing as npt
 from selscan.scan_cloud import ScanCloud
 from selscan.strategies.band_plan import FineMask, cell_poses, trim_plan
 from selscan.strategies.base import Selection, SelectionRequest
-from selscan.strategies.range_cues import depth_steps, miss_pairs
+from selscan.strategies.range_cues import RangeCueParams, depth_steps, miss_pairs
 from selscan.strategies.range_image import RangeImage, neighbour, range_image
 
 BoolArray = npt.NDArray[np.bool_]
@@ -56,19 +56,16 @@ IntArray = npt.NDArray[np.int64]
 
 @dataclass(frozen=True)
 class RowBands:
-    """How a rule bands its edges: what it calls a depth step (``jump_factor``) and whether it
-    flags silhouettes, as its own cues do, and how far a band reaches from its pair (see the
-    module docstring)."""
+    """How a rule bands its edges: what its cues call a depth step and whether they flag
+    silhouettes (``cues``: the rule's own thresholds), and how far a band reaches from its
+    pair (see the module docstring)."""
 
-    jump_factor: float = 3.0
-    silhouettes: bool = True
+    cues: RangeCueParams = field(default_factory=RangeCueParams)
     inward_cells: float = 1.5
     outward_steps: int = 1
     along_steps: int = 2
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.jump_factor) and self.jump_factor > 1.0):
-            raise ValueError(f"jump_factor must be a number above 1, got {self.jump_factor}")
         if not (math.isfinite(self.inward_cells) and self.inward_cells >= 0):
             raise ValueError(f"inward_cells must be >= 0, got {self.inward_cells}")
         if self.outward_steps < 0 or self.along_steps < 0:
@@ -125,8 +122,8 @@ def row_band_mask(
     fine
         The level's fine grid (its steps and extent); the result has its shape.
     rule
-        The rule's depth-step factor, whether it flags silhouettes, and the reaches (default:
-        :class:`RowBands`' defaults).
+        The rule's cue thresholds (its depth-step factor, whether it flags silhouettes) and
+        the reaches (default: :class:`RowBands`' defaults).
     """
     w = rule or RowBands()
     # The rows' tilt spacing is the grid's: say so, in case the cloud does not.
@@ -143,7 +140,7 @@ def row_band_mask(
 
     # Along a row: the pair (j, j + 1) at the grid's spacing.
     step, here, there = _pair_kinds(
-        rows, 0, 1, w.jump_factor, math.radians(grid.pan_step_deg), w.silhouettes
+        rows, 0, 1, w.cues.jump_factor, math.radians(grid.pan_step_deg), w.cues.silhouettes
     )
     open_ = rows.hit | ~rows.measured  # an unshot cell may hold surface: no run ends there
     first, last = _runs(open_, step)
@@ -165,7 +162,7 @@ def row_band_mask(
     )
     # Across the rows: the pair (i, i + 1) at one column, at the rows' own spacing.
     step, here, there = _pair_kinds(
-        rows, 1, 0, w.jump_factor, math.radians(rows.tilt_step_deg), w.silhouettes
+        rows, 1, 0, w.cues.jump_factor, math.radians(rows.tilt_step_deg), w.cues.silhouettes
     )
     below, above = _runs(open_.T, step.T)
     below, above = below.T, above.T

@@ -14,6 +14,7 @@ from selscan.scan_cloud import ScanCloud
 from selscan.selection import make_strategy
 from selscan.strategies.band_plan import FineMask, cell_poses, trim_plan
 from selscan.strategies.base import Selection, SelectionRequest
+from selscan.strategies.range_cues import RangeCueParams
 from selscan.strategies.range_image import range_image
 from selscan.strategies.row_bands import RowBands, row_band_mask
 from selscan.sweep_plan import FineGrid
@@ -32,7 +33,7 @@ def band_of(range_m: np.ndarray, rule: RowBands | None = None) -> tuple[FineMask
     pan, tilt = cell_poses(grid)
     request = SelectionRequest(ORIGIN, None, FINE, MARGIN)
     fine = FineMask(request, pan[grid.measured], tilt[grid.measured])
-    return fine, row_band_mask(rows, grid, fine, rule or RowBands(JUMP))
+    return fine, row_band_mask(rows, grid, fine, rule or RowBands(RangeCueParams(jump_factor=JUMP)))
 
 
 def marked(fine: FineMask, mask: np.ndarray, tilt_index: int) -> list[int]:
@@ -74,7 +75,7 @@ def test_a_bar_thinner_than_a_cell_is_banded_to_its_own_width() -> None:
 def test_a_bar_along_a_row_is_banded_to_its_own_rows_at_any_reach() -> None:
     range_m = np.full((9, 41), np.nan)
     range_m[4] = 0.6  # a rail that only coarse row 4 (fine row 20) hits
-    fine, mask = band_of(range_m, RowBands(JUMP, inward_cells=2.0))
+    fine, mask = band_of(range_m, RowBands(RangeCueParams(jump_factor=JUMP), inward_cells=2.0))
     rows = [t + fine.t0 for t in range(mask.shape[0]) if mask[t].any()]
     assert rows == list(range(15, 26))  # the gaps either side of the rail, not two cells
 
@@ -99,7 +100,7 @@ def test_the_inward_reach_stops_at_a_step_but_not_at_an_unshot_cell() -> None:
     pan, tilt = cell_poses(grid)
     fine = FineMask(SelectionRequest(ORIGIN, None, FINE, MARGIN), pan[grid.measured],
                     tilt[grid.measured])  # fmt: skip
-    mask = row_band_mask(rows, grid, fine, RowBands(JUMP))
+    mask = row_band_mask(rows, grid, fine, RowBands(RangeCueParams(jump_factor=JUMP)))
     assert marked(fine, mask, 2) == list(range(12, 43))
 
 
@@ -122,7 +123,7 @@ def test_the_band_rule_is_checked() -> None:
     with pytest.raises(ValueError, match="outward_steps"):
         RowBands(outward_steps=-1)
     with pytest.raises(ValueError, match="jump_factor"):
-        RowBands(jump_factor=1.0)
+        RowBands(RangeCueParams(jump_factor=1.0))
 
 
 def select(range_m: np.ndarray, **options: object) -> tuple[Selection, Selection, ScanCloud]:
